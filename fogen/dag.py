@@ -1,0 +1,119 @@
+"""A sympy expression DAG: named intermediates plus memoised total derivatives.
+
+Backstepping differentiates alpha_{i-1}, which contains partials of
+alpha_{i-2}, which contain partials of alpha_{i-3}, ... Written out as one
+sympy tree, alpha_{n-1} grows exponentially with n. Here every quantity of
+the design (z_i, alpha_i, a law, a partial) is a *named intermediate*: a
+symbol whose definition refers to base variables and earlier intermediates.
+Total derivatives are taken through the chain rule
+
+    d w / d b = sum_s (partial def(w) / partial s) * (d s / d b),
+
+each one memoised as a new intermediate, and skipped when b is not among
+the base variables w depends on. The result stays a DAG whose size grows
+polynomially with n; CasADi receives it as a graph (see emit.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+
+@dataclass
+class ExprDAG:
+    base: frozenset[sp.Symbol]
+    defs: dict[sp.Symbol, sp.Expr] = field(default_factory=dict)   # insertion order = topological order
+    deps: dict[sp.Symbol, frozenset[sp.Symbol]] = field(default_factory=dict)
+    _derivs: dict[tuple[sp.Symbol, sp.Symbol], sp.Expr] = field(default_factory=dict)
+    _dep_cache: dict[sp.Expr, frozenset[sp.Symbol]] = field(default_factory=dict)
+
+    def define(self, name: str, expr: sp.Expr) -> sp.Expr:
+        """Name `expr`; trivial expressions (numbers, single symbols) stay as they are."""
+        expr = sp.sympify(expr)
+        if expr.is_Atom:
+            return expr
+        sym = sp.Symbol(name, real=True)
+        if sym in self.defs or sym in self.base:
+            raise ValueError(f"intermediate {name!r} defined twice")
+        self.defs[sym] = expr
+        self.deps[sym] = self.base_dependencies(expr)
+        return sym
+
+    def base_dependencies(self, expr: sp.Expr) -> frozenset[sp.Symbol]:
+        out: set[sp.Symbol] = set()
+        for s in expr.free_symbols:
+            out |= self.deps[s] if s in self.defs else ({s} if s in self.base else set())
+        return frozenset(out)
+
+    def diff(self, expr: sp.Expr, var: sp.Symbol) -> sp.Expr:
+        """Total derivative of `expr` with respect to the base variable `var`."""
+        if var not in self.base:
+            raise ValueError(f"{var} is not a base variable")
+        return self._diff(sp.sympify(expr), var)
+
+    def _diff(self, e: sp.Expr, var: sp.Symbol) -> sp.Expr:
+        # Structural recursion that prunes every subtree not depending on var:
+        # far cheaper than sympy's generic Derivative machinery on large sums.
+        if e.is_Symbol:
+            return self._total(e, var)
+        if e.is_Atom or var not in self._sub_deps(e):
+            return sp.Integer(0)
+        if e.is_Add:
+            return sp.Add(*[self._diff(a, var) for a in e.args])
+        if e.is_Mul:
+            args = e.args
+            terms = []
+            for k, f in enumerate(args):
+                df = self._diff(f, var)
+                if df != 0:
+                    terms.append(sp.Mul(*args[:k], df, *args[k + 1:]))
+            return sp.Add(*terms)
+        if e.is_Pow and not var in self._sub_deps(e.exp):
+            b, p = e.args
+            return p * b ** (p - 1) * self._diff(b, var)
+        # any other function: chain rule through each argument
+        terms = []
+        for arg in e.args:
+            da = self._diff(arg, var)
+            if da != 0:
+                dummy = sp.Dummy()
+                terms.append(sp.diff(e.xreplace({arg: dummy}), dummy).xreplace({dummy: arg}) * da)
+        return sp.Add(*terms)
+
+    def _sub_deps(self, e: sp.Expr) -> frozenset[sp.Symbol]:
+        hit = self._dep_cache.get(e)
+        if hit is None:
+            hit = self.base_dependencies(e)
+            self._dep_cache[e] = hit
+        return hit
+
+    def _total(self, s: sp.Symbol, var: sp.Symbol) -> sp.Expr:
+        if s not in self.defs:
+            return sp.Integer(1) if s == var else sp.Integer(0)
+        if var not in self.deps[s]:
+            return sp.Integer(0)
+        key = (s, var)
+        if key not in self._derivs:
+            self._derivs[key] = self.define(f"d{s.name}__d{var.name}", self._diff(self.defs[s], var))
+        return self._derivs[key]
+
+    def expand(self, expr: sp.Expr) -> sp.Expr:
+        """Substitute every intermediate: the tree form (only for small checks)."""
+        cache: dict[sp.Symbol, sp.Expr] = {}
+        for s, d in self.defs.items():
+            cache[s] = d.xreplace(cache)
+        return sp.sympify(expr).xreplace(cache)
+
+    def needed(self, exprs) -> list[sp.Symbol]:
+        """Intermediates that `exprs` depend on, in topological order."""
+        todo = [s for e in exprs for s in sp.sympify(e).free_symbols if s in self.defs]
+        seen: set[sp.Symbol] = set()
+        while todo:
+            s = todo.pop()
+            if s in seen:
+                continue
+            seen.add(s)
+            todo.extend(t for t in self.defs[s].free_symbols if t in self.defs and t not in seen)
+        return [s for s in self.defs if s in seen]

@@ -1,0 +1,164 @@
+"""Stage 3: PlantModel -> Controller (sympy derivation of the paper's design).
+
+The recursion of Li, Wen, Zou, section 3, with the open points of NOTES.md:
+
+    z_1 = x_1 - r,  z_i = x_i - alpha_{i-1}
+    alpha_1 = -c_1 z_1 - phi_1' th_{v,1} + D^a r                                  (eq:eqa1)
+    phi_{v,i} = [phi_i; -(d alpha_{i-1}/d x_{i-1}) phi_{i-1}; ...; -(d alpha_{i-1}/d x_1) phi_1]
+    zeta_i = -sum_{j=2..i} (d alpha_{i-1}/d x_{j-1}) x_j
+             -sum_{j=1..i-1} (d alpha_{i-1}/d th_{v,j})' D^a th_{v,j}               (eq:eqzder_vars)
+    alpha_i = -z_{i-1} - c_i z_i - phi_{v,i}' th_{v,i} - zeta_i - rho_{i-1}       (eq:eqai)
+    u = [-z_{n-1} - c_n z_n - phi_{v,n}' th_{v,n} - s(z_n) D - zeta_n - rho_{n-1}] / g(x)   (eq:equn)
+    D^a th_{v,i} = Gamma_i z_i phi_{v,i},  D^a rho_{i-1} = lambda_{i-1} z_i,
+    D^a D = eta z_n s(z_n)                                                       (eq:eqAL_1, eq:eqALi, eq:eqALn)
+
+s(z) is the robust term: sg(z, eps) = z / sqrt(z^2 + eps^2) with
+eps(t) = exp(-a t) (floored at eps_min when given) for the paper's design, or
+one of the robust-term variants sign(z), atan(10 z). Every quantity is a
+named intermediate of an ExprDAG (see dag.py), so the derivation scales to
+high n.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .dag import ExprDAG
+from .model import PlantModel
+
+
+class SmoothSign(sp.Function):
+    """sg(z, eps) = z / sqrt(z^2 + eps^2), Lemma 6 (eq:eqL2_2)."""
+
+    nargs = 2
+
+    @classmethod
+    def eval(cls, z, eps):
+        if z.is_zero:
+            return sp.Integer(0)
+        return None
+
+    def fdiff(self, argindex=1):
+        z, eps = self.args
+        den = (z**2 + eps**2) ** sp.Rational(3, 2)
+        return eps**2 / den if argindex == 1 else -z * eps / den
+
+    def as_explicit(self) -> sp.Expr:
+        z, eps = self.args
+        return z / sp.sqrt(z**2 + eps**2)
+
+    def _eval_evalf(self, prec):
+        return self.as_explicit()._eval_evalf(prec)
+
+    def _latex(self, printer):
+        z, eps = (printer._print(a) for a in self.args)
+        return rf"\operatorname{{sg}}\left({z}, {eps}\right)"
+
+    def _sympystr(self, printer):
+        return "sg(%s, %s)" % tuple(printer._print(a) for a in self.args)
+
+
+def robust_term(kind: str, z: sp.Expr, eps: sp.Expr) -> sp.Expr:
+    """The term that compensates the disturbance bound, in u and in the D_hat law."""
+    if kind == "sg":
+        return SmoothSign(z, eps)
+    if kind == "sign":
+        return sp.sign(z)
+    if kind == "atan10":
+        return sp.atan(10 * z)
+    raise ValueError(f"unknown robust term {kind!r}")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The derived design. Every field is a sympy expression over the DAG's
+    base variables and intermediates; `dag.expand` gives the tree form."""
+
+    model: PlantModel
+    dag: ExprDAG
+    z: tuple[sp.Expr, ...]                           # z_1..z_n
+    virtual_control: tuple[sp.Expr, ...]             # alpha_1..alpha_{n-1}
+    phi_v: tuple[sp.ImmutableMatrix, ...]            # phi_{v,1..n}
+    zeta: tuple[sp.Expr, ...]                        # zeta_2..zeta_n (index i-2)
+    dalpha_dx: dict[tuple[int, int], sp.Expr]        # (i, j): d alpha_{i-1} / d x_j, 1 <= j < i <= n
+    dalpha_dtheta: dict[tuple[int, int], sp.ImmutableMatrix]  # (i, j): d alpha_{i-1} / d th_{v,j}
+    adaptive_law: tuple[sp.Expr, ...]                # D^alpha of every estimate, est order
+    eps: sp.Expr                                     # epsilon(t)
+    robust: sp.Expr                                  # s(z_n)
+    u: sp.Expr                                       # the control (eq:equn)
+    plant_rhs: tuple[sp.Expr, ...]                   # D^alpha x (eq:eqPro), in x, u, theta, d
+
+    @property
+    def controller_inputs(self) -> tuple[sp.Symbol, ...]:
+        m = self.model
+        return (m.t, *m.x, m.r, m.dr, *(s.symbol for s in m.estimates))
+
+
+def derive(model: PlantModel) -> Controller:
+    m = model
+    n = m.n
+    est_syms = [s.symbol for s in m.estimates]
+    base = frozenset([m.t, *m.x, m.r, m.dr, *est_syms, *(s.symbol for s in m.theta_slots), m.d, m.u])
+    dag = ExprDAG(base)
+
+    eps = sp.exp(-m.a * m.t)
+    if m.eps_min > 0:
+        eps = sp.Max(eps, m.eps_min)
+    eps = dag.define("eps", eps)
+
+    z: list[sp.Expr] = []
+    alpha: list[sp.Expr] = []
+    phi_v: list[sp.ImmutableMatrix] = []
+    zeta: list[sp.Expr] = []
+    dalpha_dx: dict[tuple[int, int], sp.Expr] = {}
+    dalpha_dtheta: dict[tuple[int, int], sp.ImmutableMatrix] = {}
+    theta_law: list[sp.ImmutableMatrix] = []
+    u = sp.Integer(0)
+    s_n = sp.Integer(0)
+
+    def named_vector(prefix: str, vec) -> sp.ImmutableMatrix:
+        return sp.ImmutableMatrix([dag.define(f"{prefix}_{k}", e) for k, e in enumerate(vec, start=1)])
+
+    for i in range(1, n + 1):
+        th = m.theta_hat_v[i - 1]
+        if i == 1:
+            z.append(dag.define("z1", m.x[0] - m.r))
+            phi_v.append(named_vector("phiv1", m.phi[0]))
+            core = -m.c[0] * z[0] - (phi_v[0].T * th)[0] + m.dr               # eq:eqa1
+        else:
+            a_prev = alpha[i - 2]
+            z.append(dag.define(f"z{i}", m.x[i - 1] - a_prev))
+            for j in range(1, i):
+                dalpha_dx[(i, j)] = dag.diff(a_prev, m.x[j - 1])
+                dalpha_dtheta[(i, j)] = sp.ImmutableMatrix(
+                    [dag.diff(a_prev, s) for s in m.theta_hat_v[j - 1]])
+            # phi_j is the top block of the already named phi_{v,j}
+            blocks = [m.phi[i - 1]] + [-dalpha_dx[(i, j)] * phi_v[j - 1][:m.p[j - 1], 0]
+                                       for j in range(i - 1, 0, -1)]
+            phi_v.append(named_vector(f"phiv{i}", sp.ImmutableMatrix.vstack(*blocks)))
+            zeta_i = -sum((dalpha_dx[(i, j - 1)] * m.x[j - 1] for j in range(2, i + 1)), sp.Integer(0))
+            zeta_i -= sum(((dalpha_dtheta[(i, j)].T * theta_law[j - 1])[0] for j in range(1, i)), sp.Integer(0))
+            zeta.append(dag.define(f"zeta{i}", zeta_i))                        # eq:eqzder_vars
+            core = (-z[i - 2] - m.c[i - 1] * z[i - 1] - (phi_v[i - 1].T * th)[0]
+                    - zeta[i - 2] - m.rho_hat[i - 2])                          # eq:eqai
+        theta_law.append(named_vector(f"law_theta_v{i}", m.Gamma[i - 1] * phi_v[i - 1] * z[i - 1]))
+        if i < n:
+            alpha.append(dag.define(f"alpha{i}", core))
+        else:
+            s_n = dag.define("s_robust", robust_term(m.robust, z[n - 1], eps))
+            u = dag.define("u_ctrl", (core - s_n * m.D_hat) / m.g)            # eq:equn
+
+    rho_law = [dag.define(f"law_rho{i}", m.lam[i - 1] * z[i]) for i in range(1, n)]   # eq:eqALi
+    D_law = dag.define("law_D", m.eta * z[n - 1] * s_n)                                # eq:eqALn
+    laws = tuple([e for v in theta_law for e in v] + rho_law + [D_law])
+
+    rhs = [m.x[i] + (m.phi[i - 1].T * m.theta[i - 1])[0] for i in range(1, n)]
+    rhs.append(m.g * m.u + (m.phi[n - 1].T * m.theta[n - 1])[0] + m.d)                 # eq:eqPro
+
+    return Controller(
+        model=m, dag=dag, z=tuple(z), virtual_control=tuple(alpha), phi_v=tuple(phi_v),
+        zeta=tuple(zeta), dalpha_dx=dalpha_dx, dalpha_dtheta=dalpha_dtheta,
+        adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs),
+    )

@@ -1,0 +1,160 @@
+"""Stage 4: Controller -> C sources (`generated/<name>/`).
+
+The derived expressions are compiled to CasADi SX graphs (casadi_graph.py),
+printed as straight-line C in the chosen precision (cprinter.py) and placed
+into Jinja templates (templates/*.j2). Every symbol carries the spec name as
+prefix; work memory is owned by the caller (`<NAME>_WORK_SIZE` reals), so
+several controllers link into one firmware and nothing is allocated.
+
+Output is deterministic: the same spec and options give the same bytes.
+A build whose inputs hash to the stamp already in the output folder writes
+nothing (acados-style skip).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jinja2
+
+from . import __version__
+from .casadi_graph import GraphFunction, Port, compile_function
+from .cprinter import CPrinter
+from .derive import Controller
+from .errors import FogenError
+
+TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
+TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
+
+
+@dataclass(frozen=True)
+class EmittedCode:
+    name: str
+    precision: str
+    build_hash: str
+    files: dict[str, str]                   # file name -> text
+    functions: tuple[GraphFunction, ...]
+    sizes: dict[str, int] = field(default_factory=dict)   # NX, NEST, ... as in the header
+
+
+def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunction, ...]:
+    """The expression functions every build emits."""
+    m = ctrl.model
+    PREFIX = m.name.upper()
+    est = tuple(s.symbol for s in m.estimates)
+    t = Port("t", (m.t,), 1, "time [s] since the controller started (epsilon(t) = exp(-a t))", scalar=True)
+    x = Port("x", m.x, m.n, "measured state x_1..x_n")
+    r = Port("r", (m.r,), 1, "reference r(t)", scalar=True)
+    dr = Port("dr", (m.dr,), 1, "its Caputo derivative D^alpha r(t)", scalar=True)
+    e = Port("est", est, len(est), f"controller estimates, layout {PREFIX}_EST_*")
+    z_out = Port("z", None, m.n, "virtual errors z_1..z_n")
+    specs = [
+        ("control", "The control input u (eq:equn).", (t, x, r, dr, e),
+         (Port("u", None, 1, "control input u", scalar=True),), ((ctrl.u,),)),
+        ("adaptive_law", "Right-hand sides D^alpha est of every adaptive law (eq:eqAL_1, eq:eqALi, eq:eqALn).",
+         (t, x, r, dr, e), (Port("dest", None, len(est), "D^alpha of each estimate, same layout as est"),),
+         (ctrl.adaptive_law,)),
+    ]
+    if m.n > 1:
+        specs.append(("errors", "Virtual errors z_i and virtual controls alpha_i, for logging.",
+                      (x, r, dr, e), (z_out, Port("alpha", None, m.n - 1, "virtual controls alpha_1..alpha_{n-1}")),
+                      (ctrl.z, ctrl.virtual_control)))
+    else:
+        specs.append(("errors", "Virtual error z_1 (n = 1: no virtual control), for logging.",
+                      (x, r, dr, e), (z_out,), (ctrl.z,)))
+    theta = tuple(s.symbol for s in m.theta_slots)
+    specs.append((
+        "plant_rhs", "Plant right-hand side D^alpha x = f(x, u, theta, d) (eq:eqPro), for simulation.",
+        (Port("t", (m.t,), 1, "time (the plant class is autonomous; kept for a uniform signature)", scalar=True),
+         x, Port("u", (m.u,), 1, "control input", scalar=True),
+         Port("theta", theta, len(theta), f"true parameters theta_1, ..., theta_n (layout {PREFIX}_THETA_*)"),
+         Port("d", (m.d,), 1, "disturbance value d(t)", scalar=True)),
+        (Port("dx", None, m.n, "D^alpha x_1..x_n"),), (ctrl.plant_rhs,)))
+    return tuple(compile_function(ctrl.dag, name, doc, ins, outs, exprs, precision)
+                 for name, doc, ins, outs, exprs in specs)
+
+
+def _template_env() -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)), keep_trailing_newline=True,
+        undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+    )
+
+
+def _build_hash(ctrl: Controller, precision: str) -> str:
+    h = hashlib.sha256()
+    h.update(f"fogen {__version__}\n{ctrl.model.spec_hash}\n{precision}\n".encode())
+    for src in sorted(TEMPLATE_DIR.glob("*.j2")):
+        h.update(src.name.encode() + b"\n" + src.read_bytes())
+    return h.hexdigest()
+
+
+def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
+    m = ctrl.model
+    precision = precision or m.precision
+    prefix = m.name
+    real = f"{prefix}_real"
+    printer = CPrinter(precision, real)
+    functions = controller_functions(ctrl, precision)
+    build_hash = _build_hash(ctrl, precision)
+    sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
+             "WORK_SIZE": max(f.work_size for f in functions)}
+    env = _template_env()
+    context = dict(
+        prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, model=m,
+        version=__version__, spec_hash=m.spec_hash, build_hash=build_hash, sizes=sizes,
+        functions=[dict(fn=f, params=_params(printer, f, f"{prefix.upper()}_WORK_SIZE"), body=printer.body(f)) for f in functions],
+        literal=printer.literal,
+    )
+    files = {}
+    for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
+        files[out] = env.get_template(tpl).render(template=tpl, **context)
+    return EmittedCode(prefix, precision, build_hash, files, functions, sizes)
+
+
+def _params(printer: CPrinter, f: GraphFunction, work_macro: str) -> list[str]:
+    ins = [printer.parameter(p, output=False) for p in f.inputs]
+    outs = [(f"{printer.real} *{p.name}" if p.scalar else printer.parameter(p, output=True))
+            for p in f.outputs]
+    return ins + outs + [f"{printer.real} work[{work_macro}]"]
+
+
+def up_to_date(code: EmittedCode, out_dir: Path) -> bool:
+    """True when out_dir already holds exactly this build (same build hash, same bytes)."""
+    try:
+        return all((out_dir / n).read_text() == t for n, t in code.files.items())
+    except OSError:
+        return False
+
+
+def write(code: EmittedCode, out_dir: Path) -> list[Path]:
+    """Write all files or none: render into a temporary sibling folder, then
+    swap it into place. Returns the files that changed (empty: up to date)."""
+    out_dir = Path(out_dir)
+    if up_to_date(code, out_dir):
+        return []
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        changed = []
+        for name, text in code.files.items():
+            (tmp / name).write_text(text)
+            old = out_dir / name
+            if not old.exists() or old.read_text() != text:
+                changed.append(out_dir / name)
+        if out_dir.exists():
+            # keep files the user put there (e.g. build products) but replace ours
+            for name in code.files:
+                os.replace(tmp / name, out_dir / name)
+            shutil.rmtree(tmp)
+        else:
+            os.replace(tmp, out_dir)
+        return changed
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise FogenError(f"cannot write {out_dir}: {exc.strerror or exc}") from exc

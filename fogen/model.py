@@ -1,0 +1,122 @@
+"""Stage 2: PlantSpec -> PlantModel.
+
+The model fixes the symbols and the memory layout every later stage uses:
+the state x, the controller estimate vector, the true-parameter vector of the
+plant. Nothing after this stage reads the spec.
+
+Estimate vector layout (NOTES.md, "Controller state"):
+
+    est = [theta_hat_{v,1} (q_1), theta_hat_{v,2} (q_2), ..., theta_hat_{v,n} (q_n),
+           rho_hat_1, ..., rho_hat_{n-1}, D_hat]
+
+theta_hat_{v,i} estimates theta_{v,i} = [theta_i; theta_{i-1}; ...; theta_1]
+(eq:eqzder_vars), so its first p_i entries estimate theta_i and its last p_1
+entries estimate theta_1. Size: q_1 + ... + q_n + n.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from . import symbols
+from .spec import PlantSpec
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One entry of a C array: its C-friendly name and what it means."""
+
+    name: str         # e.g. "theta_v2_1"
+    symbol: sp.Symbol
+    meaning: str      # e.g. "theta_hat_{v,2}[1]: estimate of theta_2[1]"
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    name: str
+    n: int
+    p: tuple[int, ...]
+    q: tuple[int, ...]
+    alpha: sp.Rational
+    x: tuple[sp.Symbol, ...]
+    phi: tuple[sp.ImmutableMatrix, ...]        # phi_i as column vectors (p_i x 1)
+    g: sp.Expr
+    # controller inputs besides x
+    t: sp.Symbol
+    r: sp.Symbol
+    dr: sp.Symbol                              # D^alpha r
+    theta_hat_v: tuple[sp.ImmutableMatrix, ...]  # q_i x 1 symbol vectors
+    rho_hat: tuple[sp.Symbol, ...]             # n-1
+    D_hat: sp.Symbol
+    estimates: tuple[Slot, ...]                # the est vector, in order
+    # plant-only inputs (simulation and checks)
+    theta: tuple[sp.ImmutableMatrix, ...]      # true theta_i, p_i x 1 symbols
+    theta_slots: tuple[Slot, ...]              # the theta vector: theta_1, ..., theta_n
+    d: sp.Symbol                               # disturbance value d(t)
+    u: sp.Symbol                               # control input (plant argument)
+    # design
+    c: tuple[sp.Rational, ...]
+    Gamma: tuple[sp.ImmutableMatrix, ...]
+    lam: tuple[sp.Rational, ...]
+    eta: sp.Rational
+    a: sp.Rational
+    eps_min: sp.Rational
+    robust: str
+    precision: str
+    spec_hash: str
+
+    @property
+    def n_est(self) -> int:
+        return len(self.estimates)
+
+    @property
+    def n_theta(self) -> int:
+        return len(self.theta_slots)
+
+    def theta_v(self, i: int) -> sp.ImmutableMatrix:
+        """theta_{v,i} = [theta_i; ...; theta_1] (1-based i), true values."""
+        return sp.ImmutableMatrix.vstack(*[self.theta[j - 1] for j in range(i, 0, -1)])
+
+
+def _vec(prefix: str, size: int) -> sp.ImmutableMatrix:
+    return sp.ImmutableMatrix([sp.Symbol(f"{prefix}_{k}", real=True) for k in range(1, size + 1)])
+
+
+def build_model(spec: PlantSpec) -> PlantModel:
+    n, p, q = spec.n, spec.p, spec.q
+    theta_hat_v = tuple(_vec(f"theta_v{i}", q[i - 1]) for i in range(1, n + 1))
+    rho_hat = tuple(sp.Symbol(f"rho{i}", real=True) for i in range(1, n))
+    D_hat = sp.Symbol("D", real=True)
+
+    est: list[Slot] = []
+    for i in range(1, n + 1):
+        # entry k of theta_hat_{v,i} estimates component m of theta_j, walking j = i, i-1, ..., 1
+        owners = [(j, m) for j in range(i, 0, -1) for m in range(1, p[j - 1] + 1)]
+        for k, (j, m) in enumerate(owners, start=1):
+            sym = theta_hat_v[i - 1][k - 1]
+            est.append(Slot(sym.name, sym, f"theta_hat_{{v,{i}}}[{k}]: step-{i} estimate of theta_{j}[{m}]"))
+    for i, sym in enumerate(rho_hat, start=1):
+        est.append(Slot(sym.name, sym, f"rho_hat_{i}: estimate of the bound of the approximation error rho_{i}"))
+    est.append(Slot(D_hat.name, D_hat, "D_hat: estimate of the disturbance bound D"))
+
+    theta = tuple(_vec(f"theta{i}", p[i - 1]) for i in range(1, n + 1))
+    theta_slots = tuple(
+        Slot(s.name, s, f"theta_{i}[{k}]: true parameter")
+        for i in range(1, n + 1) for k, s in enumerate(theta[i - 1], start=1)
+    )
+    design = spec.design
+    return PlantModel(
+        name=spec.name, n=n, p=p, q=q, alpha=spec.alpha,
+        x=symbols.states(n),
+        phi=tuple(sp.ImmutableMatrix(list(f)) for f in spec.phi),
+        g=spec.g,
+        t=symbols.TIME, r=sp.Symbol("r", real=True), dr=sp.Symbol("dr", real=True),
+        theta_hat_v=theta_hat_v, rho_hat=rho_hat, D_hat=D_hat, estimates=tuple(est),
+        theta=theta, theta_slots=theta_slots,
+        d=sp.Symbol("d", real=True), u=sp.Symbol("u", real=True),
+        c=design.c, Gamma=design.Gamma, lam=design.lam, eta=design.eta, a=design.a,
+        eps_min=design.eps_min, robust=design.robust,
+        precision=spec.precision, spec_hash=spec.spec_hash,
+    )

@@ -1,0 +1,49 @@
+"""The expression DAG: total derivatives through named intermediates."""
+
+import random
+
+import sympy as sp
+
+from fogen.dag import ExprDAG
+
+x, y, w = sp.symbols("x y w", real=True)
+
+
+def test_trivial_expressions_are_not_named():
+    dag = ExprDAG(frozenset([x]))
+    assert dag.define("a", x) is x
+    assert dag.define("b", sp.Integer(3)) == 3
+    assert not dag.defs
+
+
+def test_diff_matches_sympy_on_the_expanded_tree():
+    dag = ExprDAG(frozenset([x, y, w]))
+    a = dag.define("a", sp.sin(x) * y + x**3 / (1 + y**2))
+    b = dag.define("b", a**2 * sp.exp(-w) + sp.sqrt(1 + a**2) * x)
+    c = dag.define("c", sp.atan(b * a) - sp.tanh(y) * b / a)
+    for var in (x, y, w):
+        for expr in (a, b, c, dag.diff(c, x)):
+            got = sp.lambdify((x, y, w), dag.expand(dag.diff(expr, var)), "mpmath")
+            ref = sp.lambdify((x, y, w), sp.diff(dag.expand(expr), var), "mpmath")
+            for _ in range(3):
+                pt = [random.uniform(0.2, 2.0) for _ in range(3)]
+                assert abs(got(*pt) - ref(*pt)) <= 1e-12 * max(1.0, abs(ref(*pt)))
+
+
+def test_derivatives_are_memoised_and_pruned():
+    dag = ExprDAG(frozenset([x, y]))
+    a = dag.define("a", x**2)
+    assert dag.diff(a, y) == 0                      # a does not depend on y: nothing defined
+    first = dag.diff(a, x)
+    n_defs = len(dag.defs)
+    assert dag.diff(a, x) == first and len(dag.defs) == n_defs
+    assert sp.Symbol("da__dx", real=True) in dag.defs
+
+
+def test_needed_is_topological():
+    dag = ExprDAG(frozenset([x]))
+    a = dag.define("a", sp.sin(x))
+    b = dag.define("b", a + x**2)
+    dag.define("unused", sp.cos(x))
+    c = dag.define("c", a * b)
+    assert dag.needed([c]) == [a, b, c]

@@ -1,0 +1,392 @@
+"""The Cortex-M4F cross build and QEMU harness (fogen.target).
+
+Tests marked ``target`` need arm-none-eabi-gcc and qemu-system-arm; they
+skip without them, unless FOGEN_REQUIRE_TARGET=1 (CI), where a missing
+toolchain fails. The parsing helpers are tested everywhere.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from fogen import target
+
+SKIP_REASON = "arm-none-eabi-gcc/qemu-system-arm not installed: run scripts/install-ci-deps.sh"
+
+
+def require_toolchain() -> None:
+    """Skip when the target toolchain (or host gcc) is missing; fail instead
+    when FOGEN_REQUIRE_TARGET=1."""
+    missing = target.missing_tools()
+    if shutil.which(os.environ.get("CC") or "gcc") is None:
+        missing.append(os.environ.get("CC") or "gcc")
+    if not missing:
+        return
+    if os.environ.get("FOGEN_REQUIRE_TARGET") == "1":
+        pytest.fail(f"{SKIP_REASON} (FOGEN_REQUIRE_TARGET=1; missing: {', '.join(missing)})")
+    pytest.skip(SKIP_REASON)
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(textwrap.dedent(text).lstrip(), encoding="utf-8")
+    return path
+
+
+# --------------------------------------------------------------------------
+# (a) target arithmetic equals host arithmetic
+
+FLOAT_PROGRAM = r"""
+#include <math.h>
+#include "fogen_target.h"
+
+/* volatile inputs: nothing below may be folded at compile time */
+volatile double in_a = 0.3;
+volatile double in_b = 3.7;
+volatile float in_af = 0.3f;
+volatile float in_bf = 3.7f;
+volatile double in_tiny = 1.0e-300;
+volatile float in_tinyf = 1.0e-30f;
+volatile double in_c = -1.11;
+volatile float in_cf = -1.11f;
+volatile int in_n = 7;
+
+int main(void)
+{
+    double a = in_a, b = in_b, x = in_a;
+    float af = in_af, bf = in_bf, xf = in_af;
+
+    for (int i = 0; i < 60; ++i) {
+        x = b * x * (1.0 - x);
+        xf = bf * xf * (1.0f - xf);
+    }
+    fgt_print_f64("logistic_d", x);
+    fgt_print_f32("logistic_f", xf);
+
+    fgt_print_f64("add_d", a + b);
+    fgt_print_f64("sub_d", a - b);
+    fgt_print_f64("mul_d", a * b);
+    fgt_print_f64("div_d", a / b);
+    fgt_print_f64("sqrt_d", sqrt(b));
+    fgt_print_f32("add_f", af + bf);
+    fgt_print_f32("sub_f", af - bf);
+    fgt_print_f32("mul_f", af * bf);
+    fgt_print_f32("div_f", af / bf);
+    fgt_print_f32("sqrt_f", sqrtf(bf));
+
+    /* a*b+c with c ~ -a*b: a fused vfma.f32 would give a different
+     * result, so this needs -ffp-contract=off on the target */
+    fgt_print_f64("muladd_d", in_a * in_b + in_c);
+    fgt_print_f32("muladd_f", in_af * in_bf + in_cf);
+
+    /* conversions */
+    fgt_print_f64("widen", (double)xf);
+    fgt_print_f32("narrow", (float)x);
+    fgt_print_f64("int_div_d", (double)in_n / 3.0);
+    fgt_print_f32("int_div_f", (float)in_n / 3.0f);
+
+    /* subnormal results: no flush-to-zero on the target FPU */
+    fgt_print_f32("subnormal_f", in_tinyf * 1.0e-10f);
+    fgt_print_f64("subnormal_d", in_tiny * 1.0e-10);
+
+    /* long sums: rounding error accumulates identically */
+    double hd = 0.0;
+    float hf = 0.0f;
+    for (int k = 1; k <= 2000; ++k) {
+        hd += 1.0 / (double)k;
+        hf += 1.0f / (float)k;
+    }
+    fgt_print_f64("harmonic_d", hd);
+    fgt_print_f32("harmonic_f", hf);
+
+    /* libm: not correctly rounded on either side, compared in ulps */
+    fgt_print_f64("lib_sin_d", sin(b));
+    fgt_print_f64("lib_cos_d", cos(x));
+    fgt_print_f64("lib_exp_d", exp(a));
+    fgt_print_f64("lib_log_d", log(b));
+    fgt_print_f32("lib_sin_f", sinf(bf));
+    fgt_print_f32("lib_cos_f", cosf(xf));
+    fgt_print_f32("lib_exp_f", expf(af));
+    fgt_print_f32("lib_log_f", logf(bf));
+
+#ifdef FGT_BARE_METAL
+    fgt_print_int("stack_high_water", (long)fgt_stack_high_water());
+    fgt_print_int("stack_size", (long)fgt_stack_size());
+#endif
+    return 0;
+}
+"""
+
+LIBM_ULPS = 4
+
+
+@pytest.mark.target
+def test_target_float_matches_host(tmp_path):
+    require_toolchain()
+    src = write(tmp_path / "float_ops.c", FLOAT_PROGRAM)
+    elf = target.cross_compile([src], [], tmp_path / "float_ops.elf")
+    exe = target.host_compile([src], [], tmp_path / "float_ops_host")
+
+    start = time.monotonic()
+    on_target = target.run_qemu(elf, timeout=20)
+    assert time.monotonic() - start < 5
+    on_host = target.run_host(exe, timeout=20)
+    assert on_target.exit_status == 0, on_target.stderr
+    assert on_host.exit_status == 0, on_host.stderr
+
+    tv = target.parse_values(on_target.stdout)
+    hv = target.parse_values(on_host.stdout)
+    assert 0 < tv.pop("stack_high_water").value < tv.pop("stack_size").value
+    assert tv.keys() == hv.keys()
+    assert len(tv) == 30
+
+    for name in tv:
+        t, h = tv[name], hv[name]
+        assert t.kind == h.kind, name
+        if name.startswith("lib_"):
+            assert target.ulp_distance(t, h) <= LIBM_ULPS, (name, t, h)
+        else:
+            assert t.bits == h.bits, (name, hex(t.bits), hex(h.bits))
+    # the subnormal really is one (and not flushed to zero)
+    assert 0 < tv["subnormal_f"].bits < 0x00800000
+    assert 0 < tv["subnormal_d"].bits < 0x0010000000000000
+
+
+# --------------------------------------------------------------------------
+# (b) exit status travels to the host
+
+EXIT_PROGRAM = r"""
+#include <stdio.h>
+#include <stdlib.h>
+
+int main(void)
+{
+    printf("partial line, no newline");
+#if MODE == 1
+    return 7;
+#elif MODE == 2
+    exit(42);
+#elif MODE == 3
+    abort();
+#elif MODE == 4
+    __asm__ volatile("udf #0");
+    return 0;
+#else
+    return 0;
+#endif
+}
+"""
+
+
+@pytest.mark.target
+@pytest.mark.parametrize(
+    "mode, status",
+    [(0, 0), (1, 7), (2, 42), (3, target.EXIT_ABORT), (4, target.EXIT_FAULT)],
+    ids=["return0", "return7", "exit42", "abort", "fault"],
+)
+def test_exit_status(tmp_path, mode, status):
+    require_toolchain()
+    src = write(tmp_path / "exit.c", EXIT_PROGRAM)
+    elf = target.cross_compile([src], [], tmp_path / "exit.elf", defines={"MODE": str(mode)})
+    result = target.run_qemu(elf, timeout=20)
+    assert result.exit_status == status, (result.stdout, result.stderr)
+    assert result.ok == (status == 0)
+    if mode <= 2:  # exit paths flush stdio; abort and faults do not
+        assert result.stdout == "partial line, no newline"
+    if mode == 3:
+        assert "FGT SIGNAL 006" in result.stderr
+    if mode == 4:
+        assert "FGT FAULT HardFault" in result.stderr
+
+
+@pytest.mark.target
+def test_hung_program_is_killed(tmp_path):
+    require_toolchain()
+    src = write(
+        tmp_path / "hang.c",
+        r"""
+        #include <stdio.h>
+        int main(void) { puts("started"); for (;;) { } }
+        """,
+    )
+    elf = target.cross_compile([src], [], tmp_path / "hang.elf")
+    start = time.monotonic()
+    with pytest.raises(target.QemuTimeout) as info:
+        target.run_qemu(elf, timeout=1.0)
+    assert time.monotonic() - start < 5
+    assert "started" in info.value.stdout
+
+
+@pytest.mark.target
+def test_compile_error_shows_compiler_output(tmp_path):
+    require_toolchain()
+    src = write(tmp_path / "broken.c", "int main(void) { return undeclared_name; }\n")
+    with pytest.raises(target.CompileError) as info:
+        target.cross_compile([src], [], tmp_path / "broken.elf")
+    assert "undeclared_name" in str(info.value)
+    assert "broken.c" in str(info.value)
+
+
+# --------------------------------------------------------------------------
+# (c) the double-helper checker
+
+
+@pytest.mark.target
+def test_double_helper_checker(tmp_path):
+    require_toolchain()
+    clean = write(
+        tmp_path / "clean.c",
+        r"""
+        #include <math.h>
+        float clean(float x, float y)
+        {
+            float s = sqrtf(x * x + y * y);
+            return s > 1.0f ? s * 0.5f : fabsf(x) - 2.0f * y;
+        }
+        """,
+    )
+    dirty = write(
+        tmp_path / "dirty.c",
+        r"""
+        float tenth(float x) { return x * 0.1; }       /* 0.1 is a double */
+        int less(double a, double b) { return a < b; }
+        """,
+    )
+    clean_o = target.compile_object(
+        clean, tmp_path / "clean.o", extra_cflags=["-Wdouble-promotion", "-Werror"]
+    )
+    dirty_o = target.compile_object(dirty, tmp_path / "dirty.o")
+
+    assert target.undefined_double_helpers(clean_o) == []
+    found = target.undefined_double_helpers(dirty_o)
+    assert {"__aeabi_f2d", "__aeabi_dmul", "__aeabi_d2f", "__aeabi_dcmplt"} <= set(found)
+
+
+# --------------------------------------------------------------------------
+# (d) size and stack reports
+
+KNOWN_OBJECT = r"""
+#include <stdint.h>
+
+int32_t table[4] = {1, 2, 3, 4};   /* .data: 16 bytes */
+uint8_t scratch[32];               /* .bss:  32 bytes */
+
+int32_t leaf(int32_t a, int32_t b)
+{
+    return a * b + 1;
+}
+
+int32_t deep(int32_t k)
+{
+    volatile int32_t buf[64];      /* at least 256 bytes of frame */
+    for (int32_t i = 0; i < 64; ++i) {
+        buf[i] = k + i;
+    }
+    scratch[k & 31] = (uint8_t)k;
+    return buf[k & 63] + table[k & 3] + scratch[(k + 1) & 31];
+}
+"""
+
+KNOWN_MAIN = r"""
+#include <stdint.h>
+#include "fogen_target.h"
+
+int32_t leaf(int32_t a, int32_t b);
+int32_t deep(int32_t k);
+volatile int32_t in_k = 5;
+
+int main(void)
+{
+    fgt_print_int("deep", (long)deep(in_k));
+    fgt_print_int("leaf", (long)leaf(in_k, 3));
+    fgt_print_int("stack_high_water", (long)fgt_stack_high_water());
+    return 0;
+}
+"""
+
+
+@pytest.mark.target
+def test_size_and_stack_reports(tmp_path):
+    require_toolchain()
+    known = write(tmp_path / "known.c", KNOWN_OBJECT)
+    obj = target.compile_object(known, tmp_path / "obj" / "known.o")
+    su = obj.with_suffix(".su")
+    assert su.is_file()
+
+    size = target.size_report(obj)
+    assert size["data"] == 16
+    assert size["bss"] == 32
+    assert 0 < size["text"] < 1024
+    assert size["total"] == size["text"] + size["data"] + size["bss"]
+
+    stack = target.stack_usage(su)
+    assert set(stack) == {"leaf", "deep"}
+    assert 256 <= stack["deep"] <= 512
+    assert 0 <= stack["leaf"] <= 16
+    assert target.dynamic_stack_functions(su) == []
+
+    # linked program: reports cover harness + sources; runtime agrees
+    main = write(tmp_path / "main.c", KNOWN_MAIN)
+    elf = target.cross_compile([main, known], [], tmp_path / "known.elf", stack_size=8192)
+    elf_size = target.size_report(elf)
+    assert elf_size["text"] > size["text"]
+    assert elf_size["data"] >= 16 and elf_size["bss"] >= 32
+    all_stack = target.stack_usage(target.build_dir_for(elf))
+    assert {"main", "deep", "leaf", "_write", "fgt_fault_report"} <= set(all_stack)
+    assert all_stack["deep"] == stack["deep"]
+
+    result = target.run_qemu(elf, timeout=20)
+    assert result.exit_status == 0, result.stderr
+    values = target.parse_values(result.stdout)
+    assert values["deep"].value == 12  # buf[5] = 10, table[1] = 2, scratch[6] = 0
+    assert values["leaf"].value == 16
+    assert stack["deep"] <= values["stack_high_water"].value < 8192
+
+
+# --------------------------------------------------------------------------
+# helpers that need no toolchain
+
+
+def test_parse_values_and_ulps():
+    one = struct.unpack("<Q", struct.pack("<d", 1.0))[0]
+    text = (
+        "noise\n"
+        f"FGT a f64 {one:016x} 1\n"
+        f"FGT b f64 {one + 3:016x} 1.0000000000000007\n"
+        "FGT c f32 3f800000 1\n"
+        "FGT d f32 bf800000 -1\n"
+        "FGT n int -12\n"
+        "FGT z f32 80000000 -0\n"
+        "FGT y f32 00000000 0\n"
+    )
+    v = target.parse_values(text)
+    assert v["a"].value == 1.0 and v["c"].value == 1.0 and v["d"].value == -1.0
+    assert v["n"] == target.Value("int", -12, -12)
+    assert target.ulp_distance(v["a"], v["b"]) == 3
+    assert target.ulp_distance(v["z"], v["y"]) == 0
+    assert target.ulp_distance(v["c"], v["d"]) == 2 * 0x3F800000
+    with pytest.raises(ValueError):
+        target.ulp_distance(v["a"], v["c"])
+    with pytest.raises(ValueError):
+        target.parse_values("FGT a int 1\nFGT a int 2\n")
+
+
+def test_missing_toolchain_skips_or_fails(monkeypatch):
+    monkeypatch.setattr(target, "missing_tools", lambda: ["qemu-system-arm"])
+    monkeypatch.delenv("FOGEN_REQUIRE_TARGET", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="install-ci-deps.sh"):
+        require_toolchain()
+    monkeypatch.setenv("FOGEN_REQUIRE_TARGET", "1")
+    with pytest.raises(pytest.fail.Exception, match="FOGEN_REQUIRE_TARGET"):
+        require_toolchain()
+
+
+def test_harness_files_present():
+    for name in (*target.HARNESS_SOURCES, "mps2_an386.ld", "fogen_target.h", "semihost.h"):
+        assert (target.HARNESS_DIR / name).is_file(), name
