@@ -84,8 +84,14 @@ class CFunctions:
                            + [ctypes.c_void_p] * (len(f.outputs) + 1))
             self.cfuncs[f.name] = cf
 
+    # the thin C wrappers around <name>_control_law, as (function, output index)
+    WRAPPERS = {"control": ("control_law", 0), "adaptive_law": ("control_law", 1)}
+
     def __call__(self, name: str, *args):
         """Call `name` with inputs in port order; returns one array per output port."""
+        if name in self.WRAPPERS:
+            fused, k = self.WRAPPERS[name]
+            return [self(fused, *args)[k]]
         np = self._np
         f = self.meta[name]
         keep, cargs = [], []

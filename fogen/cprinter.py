@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import struct
+from dataclasses import dataclass
 
 import casadi as ca
 
@@ -24,6 +25,16 @@ _LIBM1 = {
 }
 _LIBM2 = {ca.OP_POW: "pow", ca.OP_CONSTPOW: "pow", ca.OP_FMAX: "fmax", ca.OP_FMIN: "fmin",
           ca.OP_HYPOT: "hypot"}
+
+
+PART_SIZE = 400
+
+
+@dataclass(frozen=True)
+class CodePart:
+    statements: tuple[str, ...]
+    inputs: tuple[int, ...]     # indices of the input ports the part reads
+    outputs: tuple[int, ...]    # indices of the output ports it writes
 
 
 class CPrinter:
@@ -57,49 +68,67 @@ class CPrinter:
         qual = "" if output else "const "
         return f"{qual}{self.real} {p.name}[{max(p.size, 1)}]"
 
-    def body(self, fn: GraphFunction) -> list[str]:
-        """Statements of the function body; work memory is the caller's `work`."""
-        lines: list[str] = []
-        used_inputs: set[int] = set()
+    def statement(self, fn: GraphFunction, ins) -> tuple[str, int | None, int | None]:
+        """One C statement for one instruction, with the input / output port it touches."""
+        op, i, o = ins.op, ins.inputs, ins.outputs
         one, zero = self.literal(1.0), self.literal(0.0)
         w = "work[{}]".format
+        if op == ca.OP_INPUT:
+            port = fn.inputs[i[0]]
+            src = port.name if port.scalar else f"{port.name}[{i[1]}]"
+            return f"{w(o[0])} = {src};", i[0], None
+        if op == ca.OP_OUTPUT:
+            return f"{fn.outputs[o[0]].name}[{o[1]}] = {w(i[0])};", None, o[0]
+        if op == ca.OP_CONST:
+            rhs = self.literal(ins.constant)
+        elif op in _BINARY:
+            rhs = _BINARY[op].format(w(i[0]), w(i[1]))
+        elif op in _LIBM1:
+            rhs = f"{self.libm(_LIBM1[op])}({w(i[0])})"
+        elif op in _LIBM2:
+            rhs = f"{self.libm(_LIBM2[op])}({w(i[0])}, {w(i[1])})"
+        elif op == ca.OP_NEG:
+            rhs = f"-{w(i[0])}"
+        elif op == ca.OP_SQ:
+            rhs = f"{w(i[0])} * {w(i[0])}"
+        elif op == ca.OP_TWICE:
+            rhs = f"{w(i[0])} + {w(i[0])}"
+        elif op == ca.OP_INV:
+            rhs = f"{one} / {w(i[0])}"
+        elif op == ca.OP_ASSIGN:
+            rhs = w(i[0])
+        elif op == ca.OP_SIGN:
+            a = w(i[0])
+            rhs = f"({a} > {zero}) ? {one} : (({a} < {zero}) ? -{one} : {zero})"
+        elif op in (ca.OP_LE, ca.OP_LT):
+            rel = "<=" if op == ca.OP_LE else "<"
+            rhs = f"({w(i[0])} {rel} {w(i[1])}) ? {one} : {zero}"
+        elif op == ca.OP_IF_ELSE_ZERO:
+            rhs = f"({w(i[0])} != {zero}) ? {w(i[1])} : {zero}"
+        else:
+            raise NotImplementedError(f"CasADi operation {op} has no C printer")
+        return f"{w(o[0])} = {rhs};", None, None
+
+    def parts(self, fn: GraphFunction, max_statements: int = PART_SIZE) -> list[CodePart]:
+        """The body cut into parts of at most `max_statements` statements.
+
+        Values flow between parts through the caller's work array, so any cut
+        is valid. gcc's optimisation time grows faster than linearly with the
+        length of one function; parts keep large designs (n = 7) quick to build."""
+        out: list[CodePart] = []
+        lines: list[str] = []
+        ins_used: set[int] = set()
+        outs_used: set[int] = set()
         for ins in fn.instructions:
-            op, i, o = ins.op, ins.inputs, ins.outputs
-            if op == ca.OP_INPUT:
-                port = fn.inputs[i[0]]
-                used_inputs.add(i[0])
-                src = port.name if port.scalar else f"{port.name}[{i[1]}]"
-                lines.append(f"{w(o[0])} = {src};")
-            elif op == ca.OP_OUTPUT:
-                port = fn.outputs[o[0]]
-                lines.append(f"{port.name}[{o[1]}] = {w(i[0])};")
-            elif op == ca.OP_CONST:
-                lines.append(f"{w(o[0])} = {self.literal(ins.constant)};")
-            elif op in _BINARY:
-                lines.append(f"{w(o[0])} = " + _BINARY[op].format(w(i[0]), w(i[1])) + ";")
-            elif op in _LIBM1:
-                lines.append(f"{w(o[0])} = {self.libm(_LIBM1[op])}({w(i[0])});")
-            elif op in _LIBM2:
-                lines.append(f"{w(o[0])} = {self.libm(_LIBM2[op])}({w(i[0])}, {w(i[1])});")
-            elif op == ca.OP_NEG:
-                lines.append(f"{w(o[0])} = -{w(i[0])};")
-            elif op == ca.OP_SQ:
-                lines.append(f"{w(o[0])} = {w(i[0])} * {w(i[0])};")
-            elif op == ca.OP_TWICE:
-                lines.append(f"{w(o[0])} = {w(i[0])} + {w(i[0])};")
-            elif op == ca.OP_INV:
-                lines.append(f"{w(o[0])} = {one} / {w(i[0])};")
-            elif op == ca.OP_ASSIGN:
-                lines.append(f"{w(o[0])} = {w(i[0])};")
-            elif op == ca.OP_SIGN:
-                a = w(i[0])
-                lines.append(f"{w(o[0])} = ({a} > {zero}) ? {one} : (({a} < {zero}) ? -{one} : {zero});")
-            elif op in (ca.OP_LE, ca.OP_LT):
-                rel = "<=" if op == ca.OP_LE else "<"
-                lines.append(f"{w(o[0])} = ({w(i[0])} {rel} {w(i[1])}) ? {one} : {zero};")
-            elif op == ca.OP_IF_ELSE_ZERO:
-                lines.append(f"{w(o[0])} = ({w(i[0])} != {zero}) ? {w(i[1])} : {zero};")
-            else:
-                raise NotImplementedError(f"CasADi operation {op} has no C printer")
-        unused = [p.name for k, p in enumerate(fn.inputs) if k not in used_inputs]
-        return [f"(void){name};  /* not needed by this design */" for name in unused] + lines
+            text, pin, pout = self.statement(fn, ins)
+            lines.append(text)
+            if pin is not None:
+                ins_used.add(pin)
+            if pout is not None:
+                outs_used.add(pout)
+            if len(lines) == max_statements:
+                out.append(CodePart(tuple(lines), tuple(sorted(ins_used)), tuple(sorted(outs_used))))
+                lines, ins_used, outs_used = [], set(), set()
+        if lines or not out:
+            out.append(CodePart(tuple(lines), tuple(sorted(ins_used)), tuple(sorted(outs_used))))
+        return out

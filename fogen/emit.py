@@ -54,11 +54,12 @@ def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunctio
     e = Port("est", est, len(est), f"controller estimates, layout {PREFIX}_EST_*")
     z_out = Port("z", None, m.n, "virtual errors z_1..z_n")
     specs = [
-        ("control", "The control input u (eq:equn).", (t, x, r, dr, e),
-         (Port("u", None, 1, "control input u", scalar=True),), ((ctrl.u,),)),
-        ("adaptive_law", "Right-hand sides D^alpha est of every adaptive law (eq:eqAL_1, eq:eqALi, eq:eqALn).",
-         (t, x, r, dr, e), (Port("dest", None, len(est), "D^alpha of each estimate, same layout as est"),),
-         (ctrl.adaptive_law,)),
+        ("control_law", "The control u (eq:equn) and the adaptive-law right-hand sides D^alpha est "
+         "(eq:eqAL_1, eq:eqALi, eq:eqALn), evaluated together (they share most of their terms).",
+         (t, x, r, dr, e),
+         (Port("u", None, 1, "control input u", scalar=True),
+          Port("dest", None, len(est), "D^alpha of each estimate, same layout as est")),
+         ((ctrl.u,), ctrl.adaptive_law)),
     ]
     if m.n > 1:
         specs.append(("errors", "Virtual errors z_i and virtual controls alpha_i, for logging.",
@@ -67,6 +68,9 @@ def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunctio
     else:
         specs.append(("errors", "Virtual error z_1 (n = 1: no virtual control), for logging.",
                       (x, r, dr, e), (z_out,), (ctrl.z,)))
+    specs.append(("input_gain", "The known input gain g(x); the step function refuses to divide by a |g| "
+                  "below {PREFIX}_G_MIN.".replace("{PREFIX}", PREFIX), (x,),
+                  (Port("g", None, 1, "g(x)", scalar=True),), ((m.g,),)))
     theta = tuple(s.symbol for s in m.theta_slots)
     specs.append((
         "plant_rhs", "Plant right-hand side D^alpha x = f(x, u, theta, d) (eq:eqPro), for simulation.",
@@ -108,7 +112,7 @@ def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
     context = dict(
         prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, model=m,
         version=__version__, spec_hash=m.spec_hash, build_hash=build_hash, sizes=sizes,
-        functions=[dict(fn=f, params=_params(printer, f, f"{prefix.upper()}_WORK_SIZE"), body=printer.body(f)) for f in functions],
+        functions=[_render_data(printer, f, f"{prefix.upper()}_WORK_SIZE") for f in functions],
         literal=printer.literal,
     )
     files = {}
@@ -117,11 +121,27 @@ def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
     return EmittedCode(prefix, precision, build_hash, files, functions, sizes)
 
 
-def _params(printer: CPrinter, f: GraphFunction, work_macro: str) -> list[str]:
-    ins = [printer.parameter(p, output=False) for p in f.inputs]
-    outs = [(f"{printer.real} *{p.name}" if p.scalar else printer.parameter(p, output=True))
-            for p in f.outputs]
-    return ins + outs + [f"{printer.real} work[{work_macro}]"]
+def _port_params(printer: CPrinter, f: GraphFunction, ins, outs, work_macro: str) -> list[str]:
+    return ([printer.parameter(f.inputs[k], output=False) for k in ins]
+            + [(f"{printer.real} *{f.outputs[k].name}" if f.outputs[k].scalar
+                else printer.parameter(f.outputs[k], output=True)) for k in outs]
+            + [f"{printer.real} work[{work_macro}]"])
+
+
+def _render_data(printer: CPrinter, f: GraphFunction, work_macro: str) -> dict:
+    """What the templates need to print one function: its parameters, and its
+    body as parts (static functions taking only the ports they touch)."""
+    all_in, all_out = range(len(f.inputs)), range(len(f.outputs))
+    parts = []
+    used_in: set[int] = set()
+    for k, part in enumerate(printer.parts(f)):
+        used_in.update(part.inputs)
+        parts.append(dict(
+            name=f"{f.name}_part{k}", statements=part.statements,
+            params=_port_params(printer, f, part.inputs, part.outputs, work_macro),
+            args=[f.inputs[i].name for i in part.inputs] + [f.outputs[o].name for o in part.outputs] + ["work"]))
+    return dict(fn=f, params=_port_params(printer, f, all_in, all_out, work_macro), parts=parts,
+                unused=[f.inputs[k].name for k in all_in if k not in used_in])
 
 
 def up_to_date(code: EmittedCode, out_dir: Path) -> bool:

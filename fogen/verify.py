@@ -38,6 +38,7 @@ class CheckResult:
     worst: float        # worst relative error seen
     tol: float
     where: str          # what the worst case was
+    note: str = ""      # extra figure worth printing
 
     @property
     def passed(self) -> bool:
@@ -46,7 +47,8 @@ class CheckResult:
     def line(self) -> str:
         mark = "ok  " if self.passed else "FAIL"
         return (f"{mark} {self.name}: {self.count} comparisons, worst relative error "
-                f"{self.worst:.2e} (tolerance {self.tol:.0e}){'' if self.passed else ' at ' + self.where}")
+                f"{self.worst:.2e} (tolerance {self.tol:.0e})" + (f"; {self.note}" if self.note else "")
+                + ("" if self.passed else " at " + self.where))
 
 
 @dataclass(frozen=True)
@@ -158,36 +160,52 @@ class _MpEvaluator:
             return [f(*[env[a] for a in args]) for _t, args, f in self.outs]
 
 
+def _condition_scales(f) -> ca.Function:
+    """sum_j |v_j df_k/dv_j| for every output k: the size of the terms that
+    make up f_k (its componentwise condition scale)."""
+    ins = f.function.sx_in()
+    v = ca.vertcat(*ins)
+    out = ca.vertcat(*f.function.call(ins))
+    jac = ca.jacobian(out, v)
+    return ca.Function("scale", ins, [ca.mtimes(ca.fabs(jac), ca.fabs(v))])
+
+
 def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> CheckResult:
+    """Error of each output relative to max(|f|, sum_j |v_j df/dv_j|): an output
+    that is a small difference of large terms is judged against those terms,
+    since no evaluation in floating point can do better. The plain relative
+    error is reported alongside."""
     lib = load(compile_shared(code.files, f"{code.name}.c"))
     cf = CFunctions(lib, code.name, code.functions, code.precision, code.sizes["WORK_SIZE"])
     tol = REL_TOL_C[code.precision]
-    per_fn = []
-    for f in code.functions:
-        exprs = _function_exprs(ctrl, f.name)
-        per_fn.append((f, _MpEvaluator(ctrl, exprs)))
+    per_fn = [(f, _MpEvaluator(ctrl, _function_exprs(ctrl, f.name)), _condition_scales(f))
+              for f in code.functions]
     sampler = _Sampler(ctrl, seed)
-    worst, where, count = 0.0, "", 0
+    worst, where, count, worst_plain = 0.0, "", 0, 0.0
     for _ in range(points):
         pt = sampler.point()
         # C receives the sample rounded to its precision; the reference uses the same values
         pt = {k: float(np.asarray(v, dtype=cf.dtype)) for k, v in pt.items()}
-        for f, ev in per_fn:
+        for f, ev, scale_fn in per_fn:
             args = [pt[p.symbols[0]] if p.scalar else np.array([pt[s] for s in p.symbols]) for p in f.inputs]
             got = np.concatenate(cf(f.name, *args)) if f.outputs else np.zeros(0)
             ref = ev(pt)
+            scales = np.array(scale_fn(*[np.atleast_1d(a) for a in args])).ravel()
             for k, (g, r) in enumerate(zip(got, ref)):
-                err = float(abs(mpmath.mpf(float(g)) - r) / max(abs(r), mpmath.mpf(1e-300)))
+                diff = abs(mpmath.mpf(float(g)) - r)
+                err = float(diff / max(abs(r), mpmath.mpf(scales[k]), mpmath.mpf(1e-300)))
+                worst_plain = max(worst_plain, float(diff / max(abs(r), mpmath.mpf(1e-300))))
                 count += 1
                 if not err <= worst:
                     worst, where = err, f"{code.name}_{f.name} output {k} (C {float(g):.17g}, exact {mpmath.nstr(r, 20)})"
-    return CheckResult(f"emitted C ({code.precision}) vs sympy in 40-digit arithmetic", count, worst, tol, where)
+    return CheckResult(f"emitted C ({code.precision}) vs sympy in 40-digit arithmetic", count, worst, tol, where,
+                       note=f"plain relative error {worst_plain:.1e}")
 
 
 def _function_exprs(ctrl: Controller, name: str) -> list[sp.Expr]:
     return {
-        "control": [ctrl.u],
-        "adaptive_law": list(ctrl.adaptive_law),
+        "control_law": [ctrl.u, *ctrl.adaptive_law],
+        "input_gain": [ctrl.model.g],
         "errors": list(ctrl.z) + list(ctrl.virtual_control),
         "plant_rhs": list(ctrl.plant_rhs),
     }[name]

@@ -1,0 +1,207 @@
+"""Product-trapezoidal PECE for D^alpha y = f(t, y): weights and the
+full-memory reference solver.
+
+The scheme (see docs/integrator.md):
+
+    y(t) = y0 + 1/Gamma(alpha) int_0^t (t - s)^(alpha-1) f(s, y(s)) ds
+
+with f replaced by its piecewise-linear interpolant on the grid
+t_0 = 0 < t_1 < ... (graded start-up substeps in [0, h], then t = p h).
+Integrating the kernel exactly against the hat functions gives the
+product-trapezoidal weights; at each node
+
+    C_q      = y0 + sum_{j < q} w_{q,j} f_j            (known part)
+    y^P_q    = C_q + w_{q,q} f_{q-1}                   (predict: f_q ~ f_{q-1})
+    y_q      = C_q + w_{q,q} f(t_q, y^P_q)             (correct)
+    f_q      = f(t_q, y_q)                             (evaluate, commit)
+
+`solve_full_memory` keeps every f value and uses exact weights over the
+whole history: it is the reference the fixed-memory scheme
+(`fixed_memory.py`) is measured against (same grid, same predictor).
+
+Weights are computed in double without cancellation: intervals next to the
+target in closed form, all others by 16-point Gauss-Legendre (the kernel is
+analytic there, the singularity at least one interval length away, so the
+rule is exact to rounding).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+_GL_N = 16
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(_GL_N)
+
+
+def interval_weights(alpha: float, a, b, t):
+    """Weights (w_a, w_b) of the hat values at a and b for
+    1/Gamma(alpha) int_a^b (t - s)^(alpha-1) [f_a (b-s)/(b-a) + f_b (s-a)/(b-a)] ds,
+    t >= b.  Arrays broadcast.  Requires t - b == 0 or t - b >= (b - a)/2.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    t = np.asarray(t, dtype=float)
+    a, b, t = np.broadcast_arrays(a, b, t)
+    L = b - a
+    d = t - b
+    wa = np.empty(a.shape)
+    wb = np.empty(a.shape)
+    adj = d == 0.0
+    g2 = math.gamma(alpha + 2.0)
+    if np.any(adj):
+        La = L[adj] ** alpha
+        wb[adj] = La / g2
+        wa[adj] = alpha * La / g2
+    far = ~adj
+    if np.any(far):
+        if np.any(d[far] < 0.5 * L[far]):
+            raise ValueError("interval_weights: target too close to a non-adjacent interval")
+        Lf = L[far][..., None]
+        af = a[far][..., None]
+        tf = t[far][..., None]
+        xi = 0.5 * (_GL_X + 1.0)                 # in [0, 1]: position within the interval
+        s = af + Lf * xi
+        ker = (tf - s) ** (alpha - 1.0) * (0.5 * _GL_W) * Lf
+        wb[far] = np.sum(ker * xi, axis=-1) / math.gamma(alpha)
+        wa[far] = np.sum(ker * (1.0 - xi), axis=-1) / math.gamma(alpha)
+    return wa, wb
+
+
+def graded_substeps(h: float, m: int, r: float, nb: int = 1) -> np.ndarray:
+    """Start-up nodes tau_i = nb h (i/m)^r, i = 0..m (tau_m = nb h exactly)."""
+    i = np.arange(m + 1, dtype=float)
+    tau = nb * h * (i / m) ** r
+    tau[-1] = nb * h
+    return tau
+
+
+def uniform_weights(alpha: float, h: float, n: int):
+    """Distance weights of the uniform part (nodes p h, p >= 1).
+
+    Returns (c, R):
+      c[d], d = 0..n: full hat weight of the node at distance d h from the
+             target (c[0] = h^alpha/Gamma(alpha+2) is the implicit weight);
+      R[d], d = 1..n: right half only (the node whose left half lies in the
+             start-up block or in the exponential history), R[0] = 0.
+    """
+    d = np.arange(n + 1, dtype=float)
+    # interval [t-(d+1), t-d] in units of h: weights (wa(d), wb(d))
+    wa, wb = interval_weights(alpha, -(d + 1.0), -d, np.zeros_like(d))
+    scale = h ** alpha
+    c = np.empty(n + 1)
+    c[0] = wb[0]
+    c[1:] = wb[1:] + wa[:-1]
+    R = np.zeros(n + 1)
+    R[1:] = wa[:-1]
+    return c * scale, R * scale
+
+
+def block_weights(alpha: float, tau: np.ndarray, t) -> np.ndarray:
+    """Weights of the start-up block values F_0..F_m (nodes tau) for targets
+    t >= tau[-1] (array, shape (T,)): the integral over [0, tau_m] only, so
+    the last entry holds the left half of the hat at tau_m.  Shape (T, m+1)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    m = len(tau) - 1
+    out = np.zeros((t.size, m + 1))
+    for i in range(m):
+        wa, wb = interval_weights(alpha, tau[i], tau[i + 1], t)
+        out[:, i] += wa
+        out[:, i + 1] += wb
+    return out
+
+
+def fine_weights(alpha: float, tau: np.ndarray) -> list[np.ndarray]:
+    """Rows for the start-up targets tau_k, k = 1..m: weights of F_0..F_k
+    (the last one is the implicit weight)."""
+    rows = []
+    for k in range(1, len(tau)):
+        row = np.zeros(k + 1)
+        for i in range(k):
+            wa, wb = interval_weights(alpha, tau[i], tau[i + 1], tau[k])
+            row[i] += float(wa)
+            row[i + 1] += float(wb)
+        rows.append(row)
+    return rows
+
+
+def block_steps(h: float, tau: np.ndarray) -> int:
+    """nb: the start-up block spans [0, nb h] (tau[-1] = nb h)."""
+    nb = int(round(tau[-1] / h))
+    if nb < 1 or abs(tau[-1] - nb * h) > 1e-12 * tau[-1]:
+        raise ValueError("start-up block must end at a multiple of h")
+    return nb
+
+
+def make_grid(h: float, n_steps: int, tau: np.ndarray) -> np.ndarray:
+    """All nodes: the start-up nodes tau (tau[-1] = nb h) then p h, p = nb+1..n_steps."""
+    nb = block_steps(h, tau)
+    return np.concatenate([tau, h * np.arange(nb + 1, n_steps + 1, dtype=float)])
+
+
+RHS = Callable[[float, np.ndarray], np.ndarray]
+
+
+def solve_full_memory(alpha: float, f: RHS, y0, h: float, n_steps: int,
+                      tau: np.ndarray | None = None, predictor: str = "constant"):
+    """Full-memory product-trapezoidal PECE (the reference).
+
+    f(t, y) -> array like y.  The grid is tau (start-up nodes in [0, h],
+    default [0, h], i.e. no grading) followed by p h up to n_steps h.
+    Returns (t, y) with y of shape (len(t), dim).  O(N^2) work, O(N) memory.
+    """
+    y0 = np.atleast_1d(np.asarray(y0, dtype=float))
+    dim = y0.size
+    if tau is None:
+        tau = np.array([0.0, h])
+    m = len(tau) - 1
+    t = make_grid(h, n_steps, tau)
+    ntot = len(t)
+    Y = np.empty((ntot, dim))
+    F = np.empty((ntot, dim))
+    Y[0] = y0
+    F[0] = f(0.0, y0)
+    if alpha == 1.0:
+        for q in range(1, ntot):
+            dt = t[q] - t[q - 1]
+            C = Y[q - 1] + 0.5 * dt * F[q - 1]
+            yp = C + 0.5 * dt * F[q - 1]
+            Y[q] = C + 0.5 * dt * f(t[q], yp)
+            F[q] = f(t[q], Y[q])
+        return t, Y
+
+    def pece(q, C, w):
+        if predictor == "linear" and q >= 2:
+            r_ = (t[q] - t[q - 1]) / (t[q - 1] - t[q - 2])
+            fp = F[q - 1] + r_ * (F[q - 1] - F[q - 2])
+        else:
+            fp = F[q - 1]
+        yp = C + w * fp
+        Y[q] = C + w * f(t[q], yp)
+        F[q] = f(t[q], Y[q])
+
+    # start-up block
+    for k, row in enumerate(fine_weights(alpha, tau), start=1):
+        C = y0 + row[:-1] @ F[:k]
+        pece(k, C, row[-1])
+    nb = block_steps(h, tau)
+    if n_steps <= nb:
+        return t, Y
+    c, R = uniform_weights(alpha, h, n_steps)
+    P = np.arange(nb + 1, n_steps + 1)
+    chunk = 4096
+    crev = c[::-1].copy()                       # crev[n_steps - d] = c[d]
+    for p0 in range(0, P.size, chunk):
+        Pc = P[p0:p0 + chunk]
+        Bf = block_weights(alpha, tau, Pc * h)
+        Bf[:, m] += R[Pc - nb]                  # right half of the node t = nb h
+        for i, p in enumerate(Pc):
+            q = m + p - nb                      # global index of node p h
+            # uniform nodes j = nb+1..p-1 are global m+1..q-1, distance p-j
+            C = y0 + Bf[i] @ F[:m + 1]
+            if p > nb + 1:
+                C = C + crev[n_steps - p + nb + 1:n_steps] @ F[m + 1:q]
+            pece(q, C, c[0])
+    return t, Y

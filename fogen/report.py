@@ -1,0 +1,406 @@
+"""Size report of the emitted C: code, data, stack and work memory.
+
+`build_report` compiles the emitted `<name>.c` of a controller for the host
+(`cc -O2`) and for a Cortex-M4F (`arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb
+-mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffp-contract=off`, the flags of
+fogen/target.py), in double and in float, each with `-fstack-usage`, and
+reads back
+
+    sections    .text/.data/.bss of the object (Berkeley `size`: text
+                includes read-only data such as the literal pools);
+    stack       worst case of each external function over the object's own
+                call tree (wrappers -> control_law -> static parts): frames
+                from the .su file, edges from gcc `-fcallgraph-info` (other
+                compilers: from the C source), qualifier "static" unless some
+                frame allocates at run time. Callees outside the object (libm;
+                on the Cortex-M4 the soft-double helpers `__aeabi_d*`) are not
+                included: the QEMU test measures them (tests/test_embedded.py);
+    code        each external function's machine code in bytes (`nm -S`);
+                static parts gcc did not inline are summed apart
+                (`Build.static_code`: several functions may share them);
+    undefined   the object's external references (libm, libgcc helpers);
+    work        `<NAME>_WORK_SIZE * sizeof(real)`: the scratch memory the
+                caller passes to every function (one buffer serves all);
+    ops         floating-point operations emitted per function
+                (GraphFunction.ops; a wrapper counts the graph it runs).
+
+`format_report` renders it as text tables; `fogen build --report` prints it.
+A missing cross compiler drops the Cortex-M4 rows (see `SizeReport.skipped`)
+instead of failing: the host numbers are still useful.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import target as tgt
+from .cbuild import find_cc
+from .derive import Controller
+from .emit import EmittedCode, emit
+from .errors import FogenError
+
+TARGETS = ("host", "cortex-m4")
+PRECISIONS = ("double", "float")
+REAL_BYTES = {"double": 8, "float": 4}
+
+HOST_FLAGS = ("-std=c99", "-O2", "-fstack-usage")
+# fogen.target.compile_object adds CPU_FLAGS + OPT_FLAGS (-Os -ffp-contract=off
+# -ffunction-sections -fdata-sections -g -fstack-usage); -g adds no allocated bytes.
+CM4_FLAGS = (*tgt.CPU_FLAGS, *tgt.OPT_FLAGS)
+CALLGRAPH_FLAG = "-fcallgraph-info=su"   # gcc >= 10: the call graph, next to the .su
+
+_SHORT = {("host", "double"): "host-d", ("host", "float"): "host-f",
+          ("cortex-m4", "double"): "cm4-d", ("cortex-m4", "float"): "cm4-f"}
+
+
+@dataclass(frozen=True)
+class Sections:
+    text: int      # code + read-only data (flash)
+    data: int      # initialised RAM (also occupies flash)
+    bss: int       # zeroed RAM
+
+
+@dataclass(frozen=True)
+class FunctionBuild:
+    """One external emitted function in one build."""
+
+    frame: int          # its own stack frame [bytes] (-fstack-usage)
+    stack: int          # worst case over the object's own call tree: frame + deepest chain
+                        # of emitted callees (wrappers, static parts); libm/libgcc not included
+    stack_kind: str     # "static", or "dynamic"/"dynamic,bounded" (VLA, alloca) somewhere in the tree
+    code: int           # its own machine code [bytes]
+
+
+@dataclass(frozen=True)
+class Build:
+    """The object of one (target, precision)."""
+
+    target: str
+    precision: str
+    sections: Sections
+    functions: dict[str, FunctionBuild]   # unprefixed name -> numbers
+    undefined: tuple[str, ...]            # external references (libm, libgcc helpers)
+    calls: dict[str, tuple[str, ...]]     # call graph among the object's own functions (prefixed names)
+    static_code: int                      # machine code of static functions (parts not inlined) [bytes]
+    object: Path
+    command: tuple[str, ...] = field(default=(), repr=False)
+
+
+@dataclass(frozen=True)
+class SizeReport:
+    name: str
+    functions: tuple[str, ...]              # external functions, unprefixed, in source order
+    ops: dict[str, int]                     # floating-point operations emitted (a wrapper: those it runs)
+    work_size: int                          # <NAME>_WORK_SIZE [reals]
+    work_bytes: dict[str, int]              # precision -> work_size * sizeof(real)
+    builds: dict[tuple[str, str], Build]    # (target, precision) -> build
+    skipped: tuple[str, ...] = ()           # targets that could not be built, with the reason
+
+    @property
+    def precisions(self) -> tuple[str, ...]:
+        return tuple(self.work_bytes)
+
+    def build(self, target: str, precision: str) -> Build:
+        return self.builds[(target, precision)]
+
+    def dynamic_stack(self) -> list[tuple[str, str, str]]:
+        """(target, precision, function) of every function whose call tree has a non-static frame."""
+        return [(b.target, b.precision, f) for b in self.builds.values()
+                for f, fb in b.functions.items() if fb.stack_kind != "static"]
+
+
+# --------------------------------------------------------------------------
+# the emitted C: its functions and who calls whom
+
+
+_DEF = re.compile(r"^(static\s+)?void\s+(\w+)\s*\([^)]*\)\s*\{", re.M)
+
+
+def source_functions(c_text: str, prefix: str) -> dict[str, tuple[bool, tuple[str, ...]]]:
+    """Functions defined in emitted C: name -> (is_static, emitted functions it calls),
+    in source order. Bodies end at the next line that is just `}`."""
+    out: dict[str, tuple[bool, tuple[str, ...]]] = {}
+    call = re.compile(rf"\b({re.escape(prefix)}_\w+)\s*\(")
+    for m in _DEF.finditer(c_text):
+        end = c_text.find("\n}", m.end())
+        body = c_text[m.end(): end if end >= 0 else len(c_text)]
+        calls = tuple(dict.fromkeys(c.group(1) for c in call.finditer(body)))
+        out[m.group(2)] = (bool(m.group(1)), calls)
+    return out
+
+
+_CI_EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
+
+
+def callgraph_info(ci: Path) -> dict[str, set[str]]:
+    """caller -> callees from gcc -fcallgraph-info (VCG); `file.c:name` of a
+    static function becomes `name`."""
+    graph: dict[str, set[str]] = {}
+    for a, b in _CI_EDGE.findall(ci.read_text(errors="replace")):
+        graph.setdefault(a.rsplit(":", 1)[-1], set()).add(b.rsplit(":", 1)[-1])
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]] | dict[str, tuple[str, ...]]) -> list[str] | None:
+    """A call cycle (recursion) as [f, g, ..., f], or None."""
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(f: str) -> list[str] | None:
+        state[f] = 1
+        path.append(f)
+        for g in graph.get(f, ()):
+            if state.get(g) == 1:
+                return path[path.index(g):] + [g]
+            if g not in state and (c := visit(g)):
+                return c
+        path.pop()
+        state[f] = 2
+        return None
+
+    for f in list(graph):
+        if f not in state and (c := visit(f)):
+            return c
+    return None
+
+
+# --------------------------------------------------------------------------
+# building
+
+
+def build_report(source: Controller | EmittedCode, work_dir: Path,
+                 precisions: Sequence[str] | None = None,
+                 targets: Sequence[str] = TARGETS) -> SizeReport:
+    """Compile the emitted C of `source` per (target, precision) and measure it.
+
+    `source` is a Controller (every precision can be emitted; default: the
+    spec's precision, then the other one) or an EmittedCode (its own
+    precision only). Files go to `work_dir/<target>-<precision>/`.
+    """
+    work_dir = Path(work_dir)
+    if isinstance(source, EmittedCode):
+        codes = {source.precision: source}
+        precisions = tuple(precisions or (source.precision,))
+        other = [p for p in precisions if p != source.precision]
+        if other:
+            raise ValueError(f"an EmittedCode has only precision {source.precision!r}; "
+                             f"pass the Controller to report {', '.join(other)}")
+    else:
+        own = source.model.precision
+        precisions = tuple(precisions or (own, *(p for p in PRECISIONS if p != own)))
+        for p in precisions:
+            if p not in PRECISIONS:
+                raise ValueError(f"unknown precision {p!r}")
+        codes = {p: emit(source, p) for p in precisions}
+    for t in targets:
+        if t not in TARGETS:
+            raise ValueError(f"unknown target {t!r} (one of {', '.join(TARGETS)})")
+
+    first = codes[precisions[0]]
+    skipped: list[str] = []
+    if "cortex-m4" in targets:
+        missing = [t for t in (tgt.CROSS_CC, tgt.CROSS_NM, tgt.CROSS_SIZE) if shutil.which(t) is None]
+        if missing:
+            skipped.append(f"cortex-m4: {', '.join(missing)} not installed ({tgt.INSTALL_HINT})")
+            targets = [t for t in targets if t != "cortex-m4"]
+
+    builds: dict[tuple[str, str], Build] = {}
+    for p in precisions:
+        code = codes[p]
+        for t in targets:
+            d = work_dir / f"{t}-{p}"
+            d.mkdir(parents=True, exist_ok=True)
+            for fname, text in code.files.items():
+                (d / fname).write_text(text)
+            builds[(t, p)] = _build(code, t, d)
+
+    prefix = first.name
+    defs = source_functions(first.files[f"{prefix}.c"], prefix)
+    graph_ops = {f"{prefix}_{f.name}": f.ops for f in first.functions}
+    external = [f for f, (is_static, _) in defs.items() if not is_static]
+    return SizeReport(
+        name=prefix,
+        functions=tuple(f[len(prefix) + 1:] for f in external),
+        ops={f[len(prefix) + 1:]: _ops(f, defs, graph_ops) for f in external},
+        work_size=first.sizes["WORK_SIZE"],
+        work_bytes={p: codes[p].sizes["WORK_SIZE"] * REAL_BYTES[p] for p in precisions},
+        builds=builds,
+        skipped=tuple(skipped),
+    )
+
+
+def _ops(f: str, defs, graph_ops: dict[str, int], seen: frozenset = frozenset()) -> int:
+    """Operations f runs: its own graph's, else those of the graphs it calls."""
+    if f in graph_ops:
+        return graph_ops[f]
+    return sum(_ops(g, defs, graph_ops, seen | {f}) for g in defs.get(f, (False, ()))[1] if g not in seen)
+
+
+def _build(code: EmittedCode, target: str, d: Path) -> Build:
+    prefix = code.name
+    src = d / f"{prefix}.c"
+    obj = d / f"{prefix}.o"
+    su, ci = obj.with_suffix(".su"), obj.with_suffix(".ci")
+    su.unlink(missing_ok=True)
+    ci.unlink(missing_ok=True)
+    if target == "host":
+        plain = [find_cc(), *HOST_FLAGS, "-c", str(src), "-o", str(obj)]
+        cmd = [*plain[:-4], CALLGRAPH_FLAG, *plain[-4:]]
+        try:
+            _run(cmd)
+        except FogenError:          # not gcc (no -fcallgraph-info): the source gives the graph
+            cmd = plain
+            _run(cmd)
+        nm, size = "nm", "size"
+    else:
+        cmd = [tgt.CROSS_CC, *CM4_FLAGS, *tgt.SOURCE_CFLAGS, CALLGRAPH_FLAG, "-c", str(src), "-o", str(obj)]
+        tgt.compile_object(src, obj, extra_cflags=[CALLGRAPH_FLAG])
+        nm, size = tgt.CROSS_NM, tgt.CROSS_SIZE
+    if not su.exists():
+        raise FogenError(f"{cmd[0]} wrote no stack-usage file {su}")
+    frames = tgt.stack_usage(su)
+    kinds = _su_kinds(su)
+    symbols = _nm(nm, obj)
+    defs = source_functions(src.read_text(), prefix)
+    # who calls whom among our functions: from the compiler when it says, else from the
+    # source (then a callee gcc inlined has no frame of its own and adds nothing)
+    if ci.exists():
+        raw = callgraph_info(ci)
+        calls = {f: tuple(sorted(g for g in raw.get(f, ()) if g in frames)) for f in frames}
+    else:
+        calls = {f: tuple(g for g in defs.get(f, (False, ()))[1] if g in frames) for f in frames}
+    if cycle := find_cycle(calls):
+        raise FogenError(f"{src}: recursion {' -> '.join(cycle)}")
+
+    def worst(f: str) -> tuple[int, bool]:
+        deep = [worst(g) for g in calls.get(f, ())]
+        return (frames[f] + max((s for s, _ in deep), default=0),
+                kinds.get(f, "static") == "static" and all(ok for _, ok in deep))
+
+    functions = {}
+    for f, (is_static, _) in defs.items():
+        if is_static:
+            continue
+        if f not in frames:
+            raise FogenError(f"{su}: no stack usage for {f}")
+        stack, ok = worst(f)
+        functions[f[len(prefix) + 1:]] = FunctionBuild(
+            frame=frames[f], stack=stack,
+            stack_kind="static" if ok else "dynamic",
+            code=symbols.get(f, ("?", 0))[1],
+        )
+    static_code = sum(symbols.get(f, ("?", 0))[1] for f, (is_static, _) in defs.items()
+                      if is_static and symbols.get(f, ("?",))[0] in ("t", "T"))
+    undefined = tuple(sorted(n for n, (kind, _) in symbols.items() if kind == "U"))
+    return Build(target, code.precision, berkeley_size(size, obj), functions, undefined,
+                 calls, static_code, obj, tuple(cmd))
+
+
+def _run(cmd: Sequence[str]) -> str:
+    try:
+        proc = subprocess.run(list(cmd), capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    except FileNotFoundError as exc:
+        raise FogenError(f"{cmd[0]} not found (needed for the size report)") from exc
+    if proc.returncode != 0:
+        raise FogenError(f"failed: {' '.join(cmd)}\n{(proc.stdout + proc.stderr).strip()}")
+    return proc.stdout
+
+
+def berkeley_size(tool: str, obj: Path) -> Sections:
+    """text/data/bss of an object from `size -B -d` (binutils)."""
+    out = _run([tool, "-B", "-d", str(obj)])
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 3 and all(p.isdigit() for p in parts[:3]):
+            return Sections(*(int(p) for p in parts[:3]))
+    raise FogenError(f"cannot parse `{tool} -B -d {obj}`:\n{out}")
+
+
+def _nm(tool: str, obj: Path) -> dict[str, tuple[str, int]]:
+    """symbol -> (nm type letter, size in bytes; 0 if unknown)."""
+    out = _run([tool, "-S", str(obj)])
+    symbols: dict[str, tuple[str, int]] = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 2 and parts[0] == "U":
+            symbols[parts[1]] = ("U", 0)
+        elif len(parts) == 4:
+            symbols[parts[3]] = (parts[2], int(parts[1], 16))
+        elif len(parts) == 3:
+            symbols[parts[2]] = (parts[1], 0)
+    return symbols
+
+
+def _su_kinds(su: Path) -> dict[str, str]:
+    kinds = {}
+    for line in su.read_text(errors="replace").splitlines():
+        fields = line.split("\t")
+        if len(fields) >= 3:
+            kinds[fields[0].rsplit(":", 1)[-1]] = fields[2].strip()
+    return kinds
+
+
+# --------------------------------------------------------------------------
+# rendering
+
+
+def format_report(report: SizeReport) -> str:
+    keys = [k for k in ((t, p) for t in TARGETS for p in PRECISIONS) if k in report.builds]
+    prefix = report.name
+    lines = [f"fogen size report: {prefix} ({len(report.functions)} functions)", ""]
+
+    work = ", ".join(f"{b} B {p}" for p, b in report.work_bytes.items())
+    lines.append(f"work memory: {prefix.upper()}_WORK_SIZE = {report.work_size} reals = {work}"
+                 " (caller-owned, one buffer serves every function)")
+    lines.append("")
+
+    lines.append("object sections [bytes]  (text includes read-only data)")
+    lines.append(f"  {'build':<18} {'text':>7} {'data':>6} {'bss':>6}")
+    for k in keys:
+        s = report.builds[k].sections
+        lines.append(f"  {k[0] + ' ' + k[1]:<18} {s.text:>7} {s.data:>6} {s.bss:>6}")
+    lines.append("")
+
+    width = max([len(f"{prefix}_{f}") for f in report.functions] + [8])
+    cols = [_SHORT[k] for k in keys]
+    head = f"  {'function':<{width}} {'ops':>6}"
+    if keys:
+        head += "   stack: " + " ".join(f"{c:>7}" for c in cols)
+        head += "   code: " + " ".join(f"{c:>7}" for c in cols)
+    lines.append("per function: ops = floating-point operations; stack = worst case over the emitted")
+    lines.append("call tree [bytes] (-fstack-usage; libm/libgcc not included); code = machine code [bytes]")
+    lines.append(head)
+    for f in report.functions:
+        row = f"  {prefix + '_' + f:<{width}} {report.ops[f]:>6}"
+        if keys:
+            row += "          " + " ".join(f"{_stack_cell(report.builds[k].functions[f]):>7}" for k in keys)
+            row += "         " + " ".join(f"{report.builds[k].functions[f].code:>7}" for k in keys)
+        lines.append(row)
+    if keys and any(report.builds[k].static_code for k in keys):
+        row = f"  {'(static parts)':<{width}} {'':>6}          " + " ".join(f"{'':>7}" for _ in keys)
+        row += "         " + " ".join(f"{report.builds[k].static_code:>7}" for k in keys)
+        lines.append(row)
+    lines.append("")
+
+    if keys:
+        lines.append("external references")
+        for k in keys:
+            refs = " ".join(report.builds[k].undefined) or "(none)"
+            lines.append(f"  {_SHORT[k]:<6} {refs}")
+    dyn = report.dynamic_stack()
+    if dyn:
+        lines.append("")
+        lines.append("* DYNAMIC stack (a frame in the call tree is not fixed at compile time): "
+                     + ", ".join(f"{prefix}_{f} ({t} {p})" for t, p, f in dyn))
+    for s in report.skipped:
+        lines.append(f"skipped {s}")
+    return "\n".join(lines) + "\n"
+
+
+def _stack_cell(fb: FunctionBuild) -> str:
+    return str(fb.stack) if fb.stack_kind == "static" else f"{fb.stack}*"

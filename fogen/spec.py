@@ -1,0 +1,662 @@
+"""Stage 1: YAML plant spec -> validated PlantSpec.
+
+The spec is untrusted data. Expressions go through the whitelist parser in
+`fogen.expr` (Python `ast`, closed namespace); nothing is eval'd or
+sympify'd. Numbers are kept exact (sympy Rational from their decimal text).
+Every error is a SpecError naming file, key and YAML line.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import os
+import random
+import re
+from dataclasses import dataclass, field
+from typing import Any, NoReturn
+
+import sympy as sp
+import yaml
+
+from fogen.errors import SpecError
+from fogen.expr import ExprError, UnknownNameError, parse_expression, parse_number
+from fogen.symbols import TIME, states
+
+ROBUST_TERMS = ("sg", "sign", "atan10")
+PRECISIONS = ("double", "float")
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    c: tuple[sp.Rational, ...]                 # c_1..c_n > 0
+    Gamma: tuple[sp.ImmutableMatrix, ...]      # Gamma_i, q_i x q_i, symmetric PD
+    lam: tuple[sp.Rational, ...]               # lambda_1..lambda_{n-1} > 0 (YAML key `lambda`)
+    eta: sp.Rational                           # > 0
+    a: sp.Rational                             # epsilon(t) = exp(-a t), a > 0
+    eps_min: sp.Rational = sp.Integer(0)       # floor on epsilon (NOTES.md; outside Theorem 1 if > 0)
+    robust: str = "sg"                         # robust-term variant: sg | sign | atan10
+
+
+@dataclass(frozen=True)
+class InitialEstimates:
+    theta_v: tuple[tuple[sp.Rational, ...], ...]   # theta_hat_{v,i}(0), q_i values each
+    rho: tuple[sp.Rational, ...]                   # rho_hat_i(0), n-1 values
+    D: sp.Rational                                  # D_hat(0)
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    theta: tuple[tuple[sp.Rational, ...], ...]  # true theta_i, p_i values each
+    d: sp.Expr                                  # disturbance d(t): may use t and U
+    r: sp.Expr                                  # reference r(t): may use t and U
+    x0: tuple[sp.Rational, ...]                 # n values
+    t_end: sp.Rational
+    h: sp.Rational
+    initial_estimates: InitialEstimates         # defaults to zeros
+
+
+@dataclass(frozen=True)
+class PlantSpec:
+    name: str                                   # C identifier; prefix of every emitted symbol
+    alpha: sp.Rational                          # Caputo order, 0 < alpha <= 1
+    phi: tuple[tuple[sp.Expr, ...], ...]        # phi_i(x_1..x_i), p_i >= 1 entries each; n = len(phi)
+    g: sp.Expr                                  # input gain g(x), not identically zero
+    design: DesignSpec
+    precision: str = "double"                   # double | float
+    simulation: SimulationSpec | None = None
+    source: str = "<string>"                    # file name for messages
+    spec_hash: str = ""                         # sha256 of the canonical spec content
+    warnings: tuple[str, ...] = field(default=())  # non-fatal findings, one line each
+    lines: dict = field(default_factory=dict, compare=False, hash=False)  # "design.c" -> YAML line
+
+    @property
+    def n(self) -> int:
+        return len(self.phi)
+
+    @property
+    def p(self) -> tuple[int, ...]:
+        return tuple(len(f) for f in self.phi)
+
+    @property
+    def q(self) -> tuple[int, ...]:
+        """q_i = p_1 + ... + p_i, the size of theta_{v,i}."""
+        out, s = [], 0
+        for pi in self.p:
+            s += pi
+            out.append(s)
+        return tuple(out)
+
+
+_TAG = "tag:yaml.org,2002:"
+_MAX_SPEC_CHARS = 1_000_000
+_MAX_YAML_DEPTH = 16
+_SAMPLES = 32                 # deterministic sample states for the g checks
+_ZERO_TOL = 1e-9              # |g| below this at every sample: ask simplify whether g == 0
+_MAX_ROOT_DEGREE = 30         # exact real-root search on univariate g up to this degree
+
+_TOP_KEYS = ("name", "alpha", "phi", "g", "design")
+_TOP_OPTIONAL = ("precision", "simulation")
+_DESIGN_KEYS = ("c", "Gamma", "eta", "a")
+_DESIGN_OPTIONAL = ("lambda", "eps_min", "robust")
+_SIM_KEYS = ("theta", "x0", "t_end", "h")
+_SIM_OPTIONAL = ("d", "r", "initial_estimates")
+_INIT_OPTIONAL = ("theta_v", "rho", "D")
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_MAX_NAME = 40
+_C_KEYWORDS = frozenset("""
+    auto break case char const continue default do double else enum extern float for goto if
+    inline int long register restrict return short signed sizeof static struct switch typedef
+    union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic
+    _Imaginary _Noreturn _Static_assert _Thread_local alignas alignof bool constexpr false
+    nullptr static_assert thread_local true typeof typeof_unqual
+""".split())
+_STATE_NAME = re.compile(r"x([1-9][0-9]*)")
+_PARENT = re.compile(r"(\[\d+\]|\.?[^.\[\]]+)$")   # last component of a dotted path
+_INF_NAN = re.compile(r"[-+]?\.?(inf|nan)", re.IGNORECASE)
+
+
+def load_spec(path: str | os.PathLike[str]) -> PlantSpec:
+    """Read and validate a spec file. Raises SpecError (one line) on bad input,
+    including a missing or unreadable file and text that is not UTF-8."""
+    source = os.fspath(path)
+    try:
+        with open(source, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise SpecError(source, "", f"cannot read spec file: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8", errors="strict")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise SpecError(source, "", f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})", line) from None
+    return parse_spec(text, source=source)
+
+
+def parse_spec(text: str, source: str = "<string>") -> PlantSpec:
+    """Validate spec text and return the PlantSpec. Raises SpecError on bad input."""
+    if len(text) > _MAX_SPEC_CHARS:
+        raise SpecError(source, "", f"spec is too large ({len(text)} characters; at most {_MAX_SPEC_CHARS})")
+    root = _compose(text, source)
+    if root is None:
+        raise SpecError(source, "", "spec is empty: expected a mapping with keys " + ", ".join(_TOP_KEYS), 1)
+    tree = _Tree(source)
+    data = tree.plain(root, "", 0)
+    digest = hashlib.sha256(_canonical_json(data).encode("utf-8")).hexdigest()
+    return _Reader(source, tree.lines, root.start_mark.line + 1).plant(data, digest)
+
+
+# --- YAML -> plain tree with line numbers -------------------------------------------------
+
+@dataclass(frozen=True)
+class _Scalar:
+    """A YAML scalar as written: its text and its resolved tag."""
+
+    text: str
+    tag: str
+
+    @property
+    def kind(self) -> str:
+        return self.tag.removeprefix(_TAG)
+
+
+def _compose(text: str, source: str) -> yaml.Node | None:
+    """yaml.compose with every failure turned into a located SpecError."""
+    try:
+        return yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        detail = "; ".join(_one_line(part) for part in (exc.problem, exc.context) if part)
+        raise SpecError(source, "", f"YAML syntax error: {detail}", mark.line + 1 if mark else None) from None
+    except yaml.reader.ReaderError as exc:
+        line = text[: exc.position].count("\n") + 1
+        raise SpecError(source, "", f"YAML error: {_one_line(exc.reason)} (character {exc.character!r})", line) from None
+    except yaml.YAMLError as exc:
+        raise SpecError(source, "", f"YAML error: {_one_line(str(exc))}") from None
+    except RecursionError:
+        raise SpecError(source, "", "YAML nesting is too deep") from None
+
+
+class _Tree:
+    """Turns a composed YAML node tree into dicts, lists and _Scalars, recording the
+    line of every key and element under its dotted path (e.g. `design.Gamma[1]`)."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.lines: dict[str, int] = {}
+        self._seen: set[int] = set()
+
+    def plain(self, node: yaml.Node, path: str, depth: int) -> Any:
+        line = node.start_mark.line + 1
+        if depth > _MAX_YAML_DEPTH:
+            raise SpecError(self.source, path, "nesting is too deep for a spec", line)
+        if id(node) in self._seen:
+            raise SpecError(self.source, path, "YAML aliases (*name) are not supported: write the value out", line)
+        self._seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            return self._mapping(node, path, depth)
+        if isinstance(node, yaml.SequenceNode):
+            return self._sequence(node, path, depth)
+        return _Scalar(node.value, node.tag)
+
+    def _mapping(self, node: yaml.MappingNode, path: str, depth: int) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key_node, value_node in node.value:
+            line = key_node.start_mark.line + 1
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise SpecError(self.source, path, "mapping keys must be plain names", line)
+            key = key_node.value
+            child = f"{path}.{key}" if path else key
+            if key in out:
+                first = self.lines[child]
+                raise SpecError(self.source, child, f"duplicate key '{_shorten(key)}' (first given at line {first})", line)
+            self.lines[child] = line
+            out[key] = self.plain(value_node, child, depth + 1)
+        return out
+
+    def _sequence(self, node: yaml.SequenceNode, path: str, depth: int) -> list[Any]:
+        out = []
+        for index, item in enumerate(node.value):
+            child = f"{path}[{index}]"
+            self.lines[child] = item.start_mark.line + 1
+            out.append(self.plain(item, child, depth + 1))
+        return out
+
+
+def _canonical_json(data: Any) -> str:
+    """The spec content independent of comments, layout and key order."""
+
+    def plain(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {key: plain(item) for key, item in value.items()}
+        if isinstance(value, list):
+            return [plain(item) for item in value]
+        return value.text
+
+    return json.dumps(plain(data), sort_keys=True, separators=(",", ":"))
+
+
+# --- validation -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Field:
+    """What one expression field may contain, and how messages name it."""
+
+    label: str                          # "phi_2", "g", "d"
+    variables: tuple[sp.Symbol, ...]    # the names it may use
+    n: int                              # number of states
+    allow_step: bool = False            # U(...) allowed (d and r only)
+    strict_feedback: bool = False       # phi_i: x_j with i < j <= n breaks strict feedback
+
+    def unknown_name(self, name: str) -> str:
+        """The message for a name outside this field's variables."""
+        allowed = ", ".join(str(v) for v in self.variables)
+        state = _STATE_NAME.fullmatch(name)
+        if state and int(state.group(1)) > self.n:
+            return f"'{name}' is not a state: the plant has n = {self.n} states ({_state_list(self.n)})"
+        if state and self.strict_feedback:
+            return f"{name} violates strict feedback: {self.label} may use {allowed} only"
+        if state:
+            return f"{self.label} cannot depend on the state: it may use {allowed} only"
+        if name == "t" and TIME not in self.variables:
+            return f"t is not allowed in {self.label}: the plant is time-invariant; t may appear only in d and r"
+        return f"unknown name '{_shorten(name)}': {self.label} may use {allowed}"
+
+
+class _Reader:
+    """Validates the plain tree section by section; the first problem raises SpecError."""
+
+    def __init__(self, source: str, lines: dict[str, int], root_line: int):
+        self.source = source
+        self.lines = lines
+        self.root_line = root_line
+
+    # -- plumbing --
+
+    def line(self, path: str) -> int:
+        """The YAML line of `path`, or of its nearest recorded parent."""
+        while path not in self.lines:
+            parent = _PARENT.sub("", path, count=1)
+            if not path or parent == path:
+                return self.root_line
+            path = parent
+        return self.lines[path]
+
+    def fail(self, path: str, message: str) -> NoReturn:
+        raise SpecError(self.source, path, message, self.line(path))
+
+    def mapping(self, value: Any, path: str, required: tuple[str, ...], optional: tuple[str, ...]) -> dict[str, Any]:
+        """A mapping with exactly the known keys: all required ones, no unknown ones."""
+        if not isinstance(value, dict):
+            self.fail(path, f"expected a mapping with keys {', '.join(required + optional)}, got {_kind(value)}")
+        known = required + optional
+        for key in value:
+            if key not in known:
+                close = difflib.get_close_matches(key, known, n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                self.fail(_join(path, key), f"unknown key '{_shorten(key)}'{hint}; allowed here: {', '.join(known)}")
+        for key in required:
+            if key not in value:
+                self.fail(_join(path, key), "required key is missing")
+        return value
+
+    def sequence(self, value: Any, path: str, what: str, length: int | None = None) -> list[Any]:
+        if not isinstance(value, list):
+            self.fail(path, f"expected a list ({what}), got {_kind(value)}")
+        if length is not None and len(value) != length:
+            self.fail(path, f"expected {length} value{'s' * (length != 1)} ({what}), got {len(value)}")
+        return value
+
+    def scalar(self, value: Any, path: str, what: str) -> _Scalar:
+        if not isinstance(value, _Scalar) or value.kind in ("null", "bool"):
+            self.fail(path, f"expected {what}, got {_kind(value)}")
+        return value
+
+    def number(self, value: Any, path: str) -> sp.Rational:
+        """An exact Rational from the scalar's text: 0.95, -2, 1e-3, 10/7."""
+        text = self.scalar(value, path, "a number").text
+        if _INF_NAN.fullmatch(text.strip()):
+            self.fail(path, f"expected a finite number, got '{text}'")
+        try:
+            return parse_number(text)
+        except ExprError as exc:
+            self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{_shorten(text)}' ({exc})")
+
+    def positive(self, value: Any, path: str, what: str) -> sp.Rational:
+        number = self.number(value, path)
+        if number <= 0:
+            self.fail(path, f"{what} must be > 0, got {number}")
+        return number
+
+    def numbers(self, value: Any, path: str, what: str, length: int, positive: bool = False) -> tuple[sp.Rational, ...]:
+        items = self.sequence(value, path, what, length)
+        if positive:
+            return tuple(self.positive(item, f"{path}[{k}]", what) for k, item in enumerate(items))
+        return tuple(self.number(item, f"{path}[{k}]") for k, item in enumerate(items))
+
+    def choice(self, value: Any, path: str, choices: tuple[str, ...]) -> str:
+        text = self.scalar(value, path, f"one of {', '.join(choices)}").text
+        if text not in choices:
+            self.fail(path, f"expected one of {', '.join(choices)}, got '{_shorten(text)}'")
+        return text
+
+    def expression(self, value: Any, path: str, field: _Field) -> sp.Expr:
+        text = self.scalar(value, path, "an expression (a string or a number)").text
+        names = {str(v): v for v in field.variables}
+        try:
+            return parse_expression(text, names, allow_step=field.allow_step)
+        except UnknownNameError as exc:
+            self.fail(path, field.unknown_name(exc.name))
+        except ExprError as exc:
+            self.fail(path, str(exc))
+
+    # -- sections --
+
+    def plant(self, data: Any, digest: str) -> PlantSpec:
+        top = self.mapping(data, "", _TOP_KEYS, _TOP_OPTIONAL)
+        name = self.c_name(top["name"])
+        alpha = self.number(top["alpha"], "alpha")
+        if not 0 < alpha <= 1:
+            self.fail("alpha", f"the Caputo order must satisfy 0 < alpha <= 1, got {alpha}")
+        phi = self.phi(top["phi"])
+        n = len(phi)
+        g = self.expression(top["g"], "g", _Field("g", states(n), n))
+        precision = self.choice(top["precision"], "precision", PRECISIONS) if "precision" in top else PRECISIONS[0]
+        p = tuple(len(row) for row in phi)
+        q = tuple(itertools.accumulate(p))
+        design = self.design(top["design"], n, q)
+        simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
+        return PlantSpec(
+            name=name, alpha=alpha, phi=phi, g=g, design=design, precision=precision,
+            simulation=simulation, source=self.source, spec_hash=digest,
+            warnings=self.g_warnings(g, n), lines=dict(self.lines),
+        )
+
+    def c_name(self, value: Any) -> str:
+        scalar = self.scalar(value, "name", "a C identifier")
+        name = scalar.text
+        if scalar.kind != "str" or not _IDENTIFIER.fullmatch(name):
+            self.fail("name", f"'{_shorten(name)}' is not a C identifier (letters, digits, '_'; not starting with a digit)")
+        if len(name) > _MAX_NAME:
+            self.fail("name", f"'{_shorten(name)}' is too long ({len(name)} characters; at most {_MAX_NAME})")
+        if name in _C_KEYWORDS:
+            self.fail("name", f"'{name}' is a C keyword")
+        if name.startswith("__") or re.match(r"_[A-Z]", name):
+            self.fail("name", f"'{name}' is reserved in C (starts with '__' or '_' and a capital)")
+        return name
+
+    def phi(self, value: Any) -> tuple[tuple[sp.Expr, ...], ...]:
+        rows = self.sequence(value, "phi", "one regressor list phi_i per state")
+        if not rows:
+            self.fail("phi", "is empty: give one list phi_i per state (n >= 1)")
+        n = len(rows)
+        out = []
+        for i, row in enumerate(rows, start=1):
+            path = f"phi[{i - 1}]"
+            what = f"the regressor phi_{i}; for one entry write [\"...\"]"
+            entries = self.sequence(row, path, what)
+            if not entries:
+                self.fail(path, f"phi_{i} is empty: each regressor needs p_{i} >= 1 entries")
+            field = _Field(f"phi_{i}", states(i), n, strict_feedback=True)
+            out.append(tuple(self.expression(e, f"{path}[{k}]", field) for k, e in enumerate(entries)))
+        return tuple(out)
+
+    def design(self, value: Any, n: int, q: tuple[int, ...]) -> DesignSpec:
+        required = _DESIGN_KEYS + (("lambda",) if n >= 2 else ())
+        design = self.mapping(value, "design", required, tuple(k for k in _DESIGN_OPTIONAL if k not in required))
+        gammas = self.sequence(design["Gamma"], "design.Gamma", f"Gamma_1..Gamma_{n}", n)
+        eps_min = self.number(design["eps_min"], "design.eps_min") if "eps_min" in design else sp.Integer(0)
+        if eps_min < 0:
+            self.fail("design.eps_min", f"the floor on epsilon must be >= 0, got {eps_min}")
+        return DesignSpec(
+            c=self.numbers(design["c"], "design.c", f"c_1..c_{n}", n, positive=True),
+            Gamma=tuple(self.gamma(g, i, qi) for i, (g, qi) in enumerate(zip(gammas, q), start=1)),
+            lam=self.numbers(design.get("lambda", _EMPTY), "design.lambda", _lambda_what(n), n - 1, positive=True),
+            eta=self.positive(design["eta"], "design.eta", "eta"),
+            a=self.positive(design["a"], "design.a", "a (epsilon = exp(-a t))"),
+            eps_min=eps_min,
+            robust=self.choice(design["robust"], "design.robust", ROBUST_TERMS) if "robust" in design else ROBUST_TERMS[0],
+        )
+
+    def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:
+        """Gamma_i as a scalar (s*I), q_i diagonal entries, or a symmetric PD q_i x q_i matrix."""
+        path, label = f"design.Gamma[{index - 1}]", f"Gamma_{index}"
+        if isinstance(value, _Scalar):
+            return sp.ImmutableMatrix(sp.eye(q) * self.positive(value, path, f"the scalar {label}"))
+        what = f"a scalar, {q} diagonal entries or a {q}x{q} matrix for {label} (q_{index} = {q})"
+        items = self.sequence(value, path, what, q)
+        if all(isinstance(item, list) for item in items):
+            return self.gamma_matrix(items, path, label)
+        if any(isinstance(item, list) for item in items):
+            self.fail(path, f"mixes numbers and rows: expected {what}")
+        diagonal = (self.positive(v, f"{path}[{k}]", f"a diagonal entry of {label}") for k, v in enumerate(items))
+        return sp.ImmutableMatrix(sp.diag(*diagonal))
+
+    def gamma_matrix(self, rows: list[Any], path: str, label: str) -> sp.ImmutableMatrix:
+        q = len(rows)
+        matrix = sp.ImmutableMatrix([
+            self.numbers(row, f"{path}[{i}]", f"row {i + 1} of the {q}x{q} matrix {label}", q)
+            for i, row in enumerate(rows)
+        ])
+        for i, j in itertools.combinations(range(q), 2):
+            if matrix[i, j] != matrix[j, i]:
+                self.fail(f"{path}[{i}][{j}]", f"{label} must be symmetric: entry ({i + 1},{j + 1}) = {matrix[i, j]} "
+                                               f"but ({j + 1},{i + 1}) = {matrix[j, i]}")
+        order = _first_nonpositive_minor(matrix)
+        if order is not None:
+            self.fail(path, f"{label} is not positive definite (its leading principal minor of order {order} is <= 0)")
+        return matrix
+
+    def simulation(self, value: Any, p: tuple[int, ...], q: tuple[int, ...]) -> SimulationSpec:
+        sim = self.mapping(value, "simulation", _SIM_KEYS, _SIM_OPTIONAL)
+        n = len(p)
+        thetas = self.sequence(sim["theta"], "simulation.theta", f"theta_1..theta_{n}, one list each", n)
+        t_end = self.positive(sim["t_end"], "simulation.t_end", "t_end")
+        h = self.positive(sim["h"], "simulation.h", "the step h")
+        if h > t_end:
+            self.fail("simulation.h", f"the step h = {h} is larger than t_end = {t_end}")
+        return SimulationSpec(
+            theta=tuple(self.numbers(theta, f"simulation.theta[{i}]", f"theta_{i + 1}, p_{i + 1} = {pi} values", pi)
+                        for i, (theta, pi) in enumerate(zip(thetas, p))),
+            d=self.signal(sim, "d", n),
+            r=self.signal(sim, "r", n),
+            x0=self.numbers(sim["x0"], "simulation.x0", f"x_1(0)..x_{n}(0)", n),
+            t_end=t_end,
+            h=h,
+            initial_estimates=self.initial_estimates(sim.get("initial_estimates", {}), q),
+        )
+
+    def signal(self, sim: dict[str, Any], key: str, n: int) -> sp.Expr:
+        """d(t) or r(t); 0 when absent."""
+        if key not in sim:
+            return sp.Integer(0)
+        return self.expression(sim[key], f"simulation.{key}", _Field(key, (TIME,), n, allow_step=True))
+
+    def initial_estimates(self, value: Any, q: tuple[int, ...]) -> InitialEstimates:
+        """theta_hat_{v,i}(0), rho_hat(0), D_hat(0); zero where not given."""
+        path = "simulation.initial_estimates"
+        init = self.mapping(value, path, (), _INIT_OPTIONAL)
+        n = len(q)
+        zeros = [[_ZERO_TEXT] * qi for qi in q]
+        theta_v = self.sequence(init.get("theta_v", zeros), f"{path}.theta_v", f"theta_hat_v1..theta_hat_v{n}", n)
+        return InitialEstimates(
+            theta_v=tuple(self.numbers(t, f"{path}.theta_v[{i}]", f"theta_hat_v{i + 1}(0), q_{i + 1} = {qi} values", qi)
+                          for i, (t, qi) in enumerate(zip(theta_v, q))),
+            rho=self.numbers(init.get("rho", [_ZERO_TEXT] * (n - 1)), f"{path}.rho", _rho_what(n), n - 1),
+            D=self.number(init.get("D", _ZERO_TEXT), f"{path}.D"),
+        )
+
+    # -- g --
+
+    def g_warnings(self, g: sp.Expr, n: int) -> tuple[str, ...]:
+        """Error if g is identically zero; a warning if it can vanish on the state space."""
+        xs = states(n)
+        points = _sample_points(n) if g.free_symbols else [(0.0,) * n]
+        values = [_float_at(g, dict(zip(xs, point))) for point in points]
+        if _identically_zero(g, values):
+            self.fail("g", "the input gain g(x) is identically zero; it must be nonzero")
+        if all(v is None for v in values):
+            message = "g cannot be evaluated (not real or not finite) at any sampled state; check its domain"
+        else:
+            witness = _vanishing_witness(g, xs, points, values) if g.free_symbols else None
+            if witness is None:
+                return ()
+            message = f"g can vanish: {witness}; u = (...)/g(x) is undefined there (the paper assumes g != 0)"
+        return (str(SpecError(self.source, "g", message, self.line("g"))),)
+
+
+_EMPTY: list[Any] = []
+_ZERO_TEXT = _Scalar("0", _TAG + "int")
+
+
+# --- helpers ----------------------------------------------------------------------------
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _one_line(message: str) -> str:
+    return " ".join(str(message).split())
+
+
+def _shorten(text: str, limit: int = 40) -> str:
+    text = _one_line(text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _kind(value: Any) -> str:
+    """How a value reads in a message: 'a mapping', 'a list', "'abc'", 'nothing (null)'."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    if value.kind == "null":
+        return "nothing (null)"
+    if value.kind == "bool":
+        return f"the boolean '{value.text}'"
+    return f"'{_shorten(value.text)}'"
+
+
+def _state_list(n: int) -> str:
+    return ", ".join(str(x) for x in states(n))
+
+
+def _lambda_what(n: int) -> str:
+    return f"lambda_1..lambda_{n - 1}" if n >= 2 else "no lambda for n = 1"
+
+
+def _rho_what(n: int) -> str:
+    return f"rho_hat_1..rho_hat_{n - 1}" if n >= 2 else "no rho for n = 1"
+
+
+def _first_nonpositive_minor(matrix: sp.ImmutableMatrix) -> int | None:
+    """Order of the first leading principal minor <= 0, by exact symmetric elimination
+    (all pivots > 0 <=> positive definite for a symmetric matrix); None if PD."""
+    work = [list(matrix.row(i)) for i in range(matrix.rows)]
+    size = len(work)
+    for k in range(size):
+        pivot = work[k][k]
+        if pivot <= 0:
+            return k + 1
+        for i in range(k + 1, size):
+            ratio = work[i][k] / pivot
+            for j in range(k + 1, size):
+                work[i][j] -= ratio * work[k][j]
+    return None
+
+
+def _sample_points(n: int) -> list[tuple[float, ...]]:
+    """The origin and fixed pseudo-random states in [-10, 10]^n (deterministic)."""
+    rng = random.Random(20240101)
+    return [(0.0,) * n] + [tuple(rng.uniform(-10, 10) for _ in range(n)) for _ in range(_SAMPLES - 1)]
+
+
+_MATH = {
+    sp.Abs: abs, sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan, sp.exp: math.exp, sp.log: math.log,
+    sp.sinh: math.sinh, sp.cosh: math.cosh, sp.tanh: math.tanh, sp.atan: math.atan,
+}
+
+
+def _float_at(expr: sp.Expr, values: dict[sp.Symbol, float]) -> float | None:
+    """Evaluate a phi/g-grammar expression in floats; None where undefined or not finite."""
+    try:
+        value = _evaluate(expr, values)
+    except (ArithmeticError, ValueError, TypeError, LookupError):
+        return None
+    return value if math.isfinite(value) else None
+
+
+def _evaluate(expr: sp.Expr, values: dict[sp.Symbol, float]) -> float:
+    if expr.is_Symbol:
+        return values[expr]
+    if not expr.free_symbols:
+        return float(expr)
+    args = [_evaluate(arg, values) for arg in expr.args]
+    if expr.is_Add:
+        return math.fsum(args)
+    if expr.is_Mul:
+        return math.prod(args)
+    if expr.is_Pow:
+        return math.pow(*args)
+    return _MATH[expr.func](*args)
+
+
+def _identically_zero(g: sp.Expr, values: list[float | None]) -> bool:
+    """Exactly zero after simplification; simplify runs only when g is ~0 at every
+    sample that could be evaluated (and at least one could)."""
+    if g == 0:
+        return True
+    finite = [v for v in values if v is not None]
+    if not finite or any(abs(v) > _ZERO_TOL for v in finite):
+        return False
+    return sp.simplify(g) == 0
+
+
+def _vanishing_witness(g: sp.Expr, xs: tuple[sp.Symbol, ...], points: list, values: list) -> str | None:
+    """Where g can vanish: a sampled zero, a sign change between samples, or a real
+    root of a univariate rational g; None if none is found (not a proof of g != 0)."""
+    for point, value in zip(points, values):
+        if value == 0:
+            return f"g = 0 at {_format_point(xs, point)}"
+    positive = next((pt for pt, v in zip(points, values) if v is not None and v > 0), None)
+    negative = next((pt for pt, v in zip(points, values) if v is not None and v < 0), None)
+    if positive is not None and negative is not None:
+        return f"g changes sign between {_format_point(xs, positive)} and {_format_point(xs, negative)}"
+    root = _real_root(g)
+    return None if root is None else f"g = 0 near {root}"
+
+
+def _real_root(g: sp.Expr) -> str | None:
+    """A real root of g's numerator when g is a rational function of one state
+    of modest degree (exact root isolation), else None."""
+    if len(g.free_symbols) != 1:
+        return None
+    (x,) = g.free_symbols
+    if not g.is_rational_function(x) or _degree_bound(g) > _MAX_ROOT_DEGREE:
+        return None
+    numerator = sp.Poly(sp.fraction(sp.cancel(g))[0], x)
+    if numerator.degree() > _MAX_ROOT_DEGREE:
+        return None
+    intervals = numerator.intervals()
+    if not intervals:
+        return None
+    (low, high), _ = intervals[0]
+    return f"{x} = {float((low + high) / 2):.4g}"
+
+
+def _degree_bound(expr: sp.Expr) -> int:
+    """An upper bound on the degrees of numerator and denominator of a rational function
+    once brought to one fraction: every part's degree added up."""
+    if expr.is_Pow and expr.exp.is_Integer:
+        return abs(int(expr.exp)) * _degree_bound(expr.base)
+    if expr.is_Symbol:
+        return 1
+    return sum(_degree_bound(arg) for arg in expr.args)
+
+
+def _format_point(xs: tuple[sp.Symbol, ...], point: tuple[float, ...]) -> str:
+    return ", ".join(f"{x} = {v:.4g}" for x, v in zip(xs, point))

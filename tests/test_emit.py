@@ -1,0 +1,123 @@
+"""Emission: determinism, compile cleanliness, numeric agreement with CasADi, writing."""
+
+import re
+import subprocess
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from fogen.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
+from fogen.emit import emit, write
+from fogen.symbols import states
+
+from conftest import chain_spec, make_spec
+
+x1, x2 = states(2)
+
+
+@pytest.fixture(scope="module")
+def ctrl2():
+    from fogen.derive import derive
+    from fogen.model import build_model
+    return derive(build_model(chain_spec(2)))
+
+
+def test_same_controller_same_bytes(ctrl2, controller_of):
+    a = emit(ctrl2).files
+    b = emit(controller_of(chain_spec(2))).files
+    assert a == b
+
+
+def test_banner_names_template_hash_and_do_not_edit(ctrl2):
+    code = emit(ctrl2)
+    for name, text in code.files.items():
+        head = "\n".join(text.splitlines()[:4])
+        assert "do not edit" in head
+        assert re.search(r"template \S+\.j2", head), name
+        assert code.build_hash in head
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_strict_compile(ctrl2, tmp_path, precision):
+    code = emit(ctrl2, precision)
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    proc = subprocess.run([find_cc(), *STRICT_FLAGS, "-O2", "-c", "chain2.c"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
+def test_c_matches_casadi_graph(ctrl2):
+    """The printer writes what the CasADi instruction list computes."""
+    code = emit(ctrl2)
+    cf = CFunctions(load(compile_shared(code.files, "chain2.c")), "chain2", code.functions,
+                    "double", code.sizes["WORK_SIZE"])
+    rng = np.random.default_rng(0)
+    for f in code.functions:
+        for _ in range(20):
+            args = [rng.uniform(-1, 1) if p.scalar else rng.uniform(-1, 1, p.size) for p in f.inputs]
+            got = cf(f.name, *args)
+            ref = f.function(*[np.atleast_1d(a) for a in args])
+            ref = ref if isinstance(ref, (list, tuple)) else [ref]
+            for g, r in zip(got, ref):
+                np.testing.assert_allclose(g, np.array(r).ravel(), rtol=1e-14, atol=1e-300)
+
+
+def test_every_exported_symbol_has_the_prefix(ctrl2, tmp_path):
+    code = emit(ctrl2)
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    subprocess.run([find_cc(), "-std=c99", "-c", "chain2.c"], cwd=tmp_path, check=True)
+    nm = subprocess.run(["nm", "-g", "--defined-only", "chain2.o"], cwd=tmp_path,
+                        capture_output=True, text=True, check=True).stdout
+    names = [line.split()[-1] for line in nm.splitlines() if line.strip()]
+    assert names and all(n.startswith("chain2_") for n in names), names
+
+
+def test_cse_never_worse_than_the_graph(ctrl2):
+    for f in emit(ctrl2).functions:
+        assert f.ops <= f.ops_graph <= max(f.ops_tree, f.ops_graph)
+
+
+def test_float_build_has_float_literals_only(ctrl2):
+    text = re.sub(r"/\*.*?\*/", "", emit(ctrl2, "float").files["chain2.c"], flags=re.S)   # code only
+    literals = re.findall(r"(?<![\w.])(\d+\.\d*(?:e[-+]?\d+)?f?|\d+e[-+]?\d+f?)", text)
+    assert literals and all(lit.endswith("f") for lit in literals)
+    assert re.search(r"\b(exp|sin|cos|sqrt|hypot|fmax)\(", text) is None
+
+
+def test_sg_is_finite_when_epsilon_underflows(controller_of):
+    """t far past 745/a: exp(-a t) = 0 in double, and sg(0, 0) must not be NaN."""
+    ctrl = controller_of(make_spec([[x1]], a=10))
+    code = emit(ctrl)
+    cf = CFunctions(load(compile_shared(code.files, "plant.c")), "plant", code.functions, "double",
+                    code.sizes["WORK_SIZE"])
+    est = np.zeros(ctrl.model.n_est)
+    for x in (0.0, 1e-300, -1e-310, 0.5):
+        (u,) = cf("control", 1e4, np.array([x]), 0.0, 0.0, est + 1)
+        (dest,) = cf("adaptive_law", 1e4, np.array([x]), 0.0, 0.0, est + 1)
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(dest))
+
+
+def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatch):
+    code = emit(ctrl2)
+    out = tmp_path / "gen" / "chain2"
+    assert len(write(code, out)) == 3
+    stamp = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert write(code, out) == []
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamp
+    # a failure while writing leaves the previous files untouched
+    import fogen.emit as emit_mod
+    changed = emit(ctrl2, "float")
+    real_replace = emit_mod.os.replace
+
+    def failing_replace(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(emit_mod.os, "replace", failing_replace)
+    with pytest.raises(Exception, match="cannot write"):
+        write(changed, out)
+    monkeypatch.setattr(emit_mod.os, "replace", real_replace)
+    assert all((out / n).read_text() == t for n, t in code.files.items())
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]

@@ -1,0 +1,27 @@
+"""Golden files: generated/ holds the emitted C of the bundled examples, and
+regenerating must reproduce it byte for byte. Refresh on purpose with
+`make regen` or `pytest tests/test_golden.py --update-golden`."""
+
+import pytest
+
+from fogen.derive import derive
+from fogen.emit import emit, write
+from fogen.model import build_model
+from fogen.spec import load_spec
+
+from conftest import EXAMPLES, ROOT
+
+GOLDEN = ["paper_second_order", "chua_hartley"]
+
+
+@pytest.mark.parametrize("name", GOLDEN)
+def test_generated_matches_golden(name, update_golden):
+    spec = load_spec(str(EXAMPLES / f"{name}.yaml"))
+    code = emit(derive(build_model(spec)))
+    folder = ROOT / "generated" / spec.name
+    if update_golden:
+        write(code, folder)
+    for file, text in code.files.items():
+        path = folder / file
+        assert path.exists(), f"{path} missing: run `make regen`"
+        assert path.read_text() == text, f"{path} differs from a fresh build: run `make regen` if intended"

@@ -1,0 +1,72 @@
+"""`verify` passes on correct designs and fails on each kind of corruption."""
+
+import dataclasses
+
+import pytest
+import sympy as sp
+
+from fogen.emit import emit
+from fogen.symbols import states
+from fogen.verify import check_c, check_identity, check_partials, verify
+
+from conftest import chain_spec, make_spec
+
+x = states(4)
+
+PLANTS = {
+    "n1_vector": lambda: make_spec([[x[0] ** 3, sp.sin(x[0])]], g=2 + x[0] ** 2, name="n1"),
+    "n2_gain": lambda: make_spec([[x[0] ** 2], [x[0] * x[1], sp.sin(x[1])]], g=1 + x[0] ** 2, name="n2"),
+    "n3_chain": lambda: chain_spec(3),
+    "n4_vector": lambda: make_spec(
+        [[x[0], sp.sin(x[0])], [x[0] * x[1], sp.cos(x[1]) - 1], [x[2] ** 2 / (1 + x[0] ** 2)],
+         [x[3] * x[0], sp.tanh(x[2]), sp.Integer(1)]], g=2 + sp.cos(x[0]), name="n4"),
+}
+
+
+@pytest.mark.parametrize("plant", PLANTS)
+def test_verify_passes(plant, controller_of):
+    ctrl = controller_of(PLANTS[plant]())
+    report = verify(ctrl, emit(ctrl), points=100)
+    assert report.passed, [c.line() for c in report.checks]
+    assert all(c.count >= 100 or c.count == 0 for c in report.checks)
+
+
+def test_verify_float_build(controller_of):
+    ctrl = controller_of(chain_spec(2))
+    result = check_c(ctrl, emit(ctrl, "float"), points=50, seed=3)
+    assert result.passed, result.line()
+
+
+def test_a_wrong_partial_is_caught(controller_of):
+    ctrl = controller_of(chain_spec(3))
+    bad = dict(ctrl.dalpha_dx)
+    bad[(3, 1)] = bad[(3, 1)] * (1 + sp.Rational(1, 10**5))
+    result = check_partials(dataclasses.replace(ctrl, dalpha_dx=bad), points=20, seed=0)
+    assert not result.passed and "alpha2/d x1" in result.where
+
+
+def test_wrong_c_is_caught(controller_of):
+    ctrl = controller_of(chain_spec(2))
+    code = emit(ctrl)
+    text = code.files["chain2.c"]
+    first_const = text.index("work[0] = -2.0;")
+    corrupted = text[:first_const] + "work[0] = -2.0000001;" + text[first_const + len("work[0] = -2.0;"):]
+    bad = dataclasses.replace(code, files=dict(code.files, **{"chain2.c": corrupted}))
+    assert not check_c(ctrl, bad, points=10, seed=0).passed
+
+
+def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
+    """Drop the theta_hat_{v,1} term of zeta_3: the identity must fail."""
+    from fogen.dag import ExprDAG
+
+    assert check_identity(controller_of(chain_spec(3)), points=20, seed=0).passed
+    original = ExprDAG.define
+
+    def sabotage(self, name, expr):
+        if name == "zeta3":
+            expr = expr.subs({s: 0 for s in self.defs if s.name.startswith("law_theta_v1")})
+        return original(self, name, expr)
+
+    monkeypatch.setattr(ExprDAG, "define", sabotage)
+    broken = controller_of(chain_spec(3))
+    assert not check_identity(broken, points=20, seed=0).passed
