@@ -3,6 +3,7 @@
     fogen build SPEC [-o DIR] [--precision double|float]
     fogen verify SPEC [--points N] [--seed S]
     fogen show SPEC [--latex]
+    fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [-h H] [--robust sg|sign|atan10]
 
 Every user error is one line on stderr and exit status 2.
 """
@@ -57,6 +58,9 @@ def cmd_build(args) -> int:
     out_dir = Path(args.output) if args.output else Path("generated") / spec.name
     with _stage(f"emitting C ({precision})"):
         code = emit(ctrl, precision)
+    if ctrl.model.h is None:
+        print(f"fogen: warning: {args.spec}: no sampling period (integrator.h or simulation.h): "
+              "the controller step and the simulation driver are not emitted", file=sys.stderr)
     changed = write(code, out_dir)
     if not changed:
         print(f"{out_dir}: up to date (build {code.build_hash[:12]})")
@@ -67,7 +71,20 @@ def cmd_build(args) -> int:
         print(f"{f.name:<14} {f.ops_tree:>10} {f.ops_graph:>10} {f.ops:>10} {f.work_size:>6}")
     print("tree ops: formulas written out without sharing; graph ops: the derivation's DAG; "
           "after cse: emitted (casadi.cse)")
+    if args.report:
+        import tempfile
+
+        from .report import build_report, format_report
+
+        with _stage("compiling for the size report (host and Cortex-M4F, double and float)"):
+            with tempfile.TemporaryDirectory(prefix="fogen-report-") as tmp:
+                report = build_report(ctrl, Path(tmp), precisions=(precision, _other(precision)))
+        print(format_report(report))
     return 0
+
+
+def _other(precision: str) -> str:
+    return "float" if precision == "double" else "double"
 
 
 def cmd_verify(args) -> int:
@@ -82,6 +99,50 @@ def cmd_verify(args) -> int:
         print(check.line())
     print(f"{spec.name}: {'all checks passed' if report.passed else 'VERIFICATION FAILED'}")
     return 0 if report.passed else 1
+
+
+def cmd_simulate(args) -> int:
+    import dataclasses
+
+    from .derive import derive
+    from .emit import emit
+    from .model import build_model
+    from .simulate import plot, simulate, write_csv
+    from .spec import load_spec
+
+    spec = load_spec(args.spec)
+    for w in spec.warnings:
+        print(f"fogen: warning: {w}", file=sys.stderr)
+    if spec.simulation is None:
+        raise FogenError(f"{args.spec}: no `simulation` section: fogen simulate needs theta, x0, t_end and h")
+    sim = spec.simulation
+    if args.h is not None:
+        if not args.h > 0:
+            raise FogenError(f"-h must be positive, got {args.h}")
+        sim = dataclasses.replace(sim, h=args.h)
+    t_end = args.t_end if args.t_end is not None else float(sim.t_end)
+    if not t_end > 0:
+        raise FogenError(f"--t-end must be positive, got {t_end}")
+    design = spec.design
+    if args.robust:
+        design = dataclasses.replace(design, robust=args.robust)
+    # the simulation integrates at its own step: the integrator tables are built for it
+    integ = dataclasses.replace(spec.integrator, h=sim.h, horizon=max(spec.integrator.horizon, t_end))
+    spec = dataclasses.replace(spec, design=design, simulation=sim, integrator=integ)
+    with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
+        ctrl = derive(build_model(spec))
+    with _stage(f"emitting C ({args.precision or spec.precision})"):
+        code = emit(ctrl, args.precision or spec.precision)
+    result = simulate(ctrl, code, sim, t_end=t_end, uncontrolled=args.uncontrolled)
+    out_dir = Path(args.output) if args.output else Path("out") / spec.name
+    tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
+    csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
+    print(f"wrote {csv_path} ({len(result.data)} rows; {result.dr_method})")
+    if not args.no_plots:
+        for path in plot(result, out_dir, suffix=tag):
+            print(f"wrote {path}")
+    print(result.summary())
+    return 3 if result.stopped else 0
 
 
 def cmd_show(args) -> int:
@@ -105,6 +166,8 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("spec", help="plant spec (YAML)")
     b.add_argument("-o", "--output", help="output folder (default generated/<name>)")
     b.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's, else double)")
+    b.add_argument("--report", action="store_true",
+                   help="also print .text/.data/.bss, stack and memory for host and Cortex-M4F, double and float")
     b.set_defaults(func=cmd_build)
 
     v = sub.add_parser("verify", help="check partials, emitted C and the design identity")
@@ -113,6 +176,19 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--seed", type=int, default=1)
     v.add_argument("--precision", choices=("double", "float"))
     v.set_defaults(func=cmd_verify)
+
+    m = sub.add_parser("simulate", add_help=False, help="run the closed loop through the emitted C; CSV and plots")
+    m.add_argument("--help", action="help", help="show this help message and exit")
+    m.add_argument("spec")
+    m.add_argument("-o", "--output", help="output folder (default out/<name>)")
+    m.add_argument("--uncontrolled", action="store_true", help="u = 0 (the plant alone)")
+    m.add_argument("--t-end", type=float, help="horizon [s] (default: the spec's)")
+    m.add_argument("-h", type=float, help="integration step [s] (default: the spec's)")
+    m.add_argument("--robust", choices=("sg", "sign", "atan10"),
+                   help="robust-term variant replacing sg(z_n, eps) in u and the D_hat law")
+    m.add_argument("--precision", choices=("double", "float"))
+    m.add_argument("--no-plots", action="store_true", help="write the CSV only")
+    m.set_defaults(func=cmd_simulate)
 
     s = sub.add_parser("show", help="print the derived design")
     s.add_argument("spec")

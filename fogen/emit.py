@@ -27,9 +27,12 @@ from .casadi_graph import GraphFunction, Port, compile_function
 from .cprinter import CPrinter
 from .derive import Controller
 from .errors import FogenError
+from .fractional.c_render import render_integrator
+from .fractional.fixed_memory import design_scheme
 
 TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
 TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
+G_MIN = {"double": 1e-9, "float": 1e-6}      # default <NAME>_G_MIN
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,8 @@ def _template_env() -> jinja2.Environment:
 def _build_hash(ctrl: Controller, precision: str) -> str:
     h = hashlib.sha256()
     h.update(f"fogen {__version__}\n{ctrl.model.spec_hash}\n{precision}\n".encode())
+    m = ctrl.model
+    h.update(f"{m.h!r} {m.horizon!r} {m.tol!r}\n".encode())    # the CLI can override the spec's
     for src in sorted(TEMPLATE_DIR.glob("*.j2")):
         h.update(src.name.encode() + b"\n" + src.read_bytes())
     return h.hexdigest()
@@ -108,8 +113,10 @@ def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
     build_hash = _build_hash(ctrl, precision)
     sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
              "WORK_SIZE": max(f.work_size for f in functions)}
+    step = _step_context(m, printer, real, precision, sizes)
     env = _template_env()
     context = dict(
+        step=step, **(step or {}),
         prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, model=m,
         version=__version__, spec_hash=m.spec_hash, build_hash=build_hash, sizes=sizes,
         functions=[_render_data(printer, f, f"{prefix.upper()}_WORK_SIZE") for f in functions],
@@ -119,6 +126,21 @@ def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
         files[out] = env.get_template(tpl).render(template=tpl, **context)
     return EmittedCode(prefix, precision, build_hash, files, functions, sizes)
+
+
+def _step_context(m, printer: CPrinter, real: str, precision: str, sizes: dict) -> dict | None:
+    """The integrators and the step/simulation driver, when a sampling period is known."""
+    if m.h is None:
+        return None
+    scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
+    hist = real        # history in the scalar type (docs/integrator.md discusses float)
+    fi_ctrl_h, fi_ctrl_c = render_integrator(scheme, f"{m.name}_ctrl_fi", m.n_est, real, hist, printer.literal,
+                                             emit_constants=True, const_prefix=f"{m.name}_fi")
+    fi_sim_h, fi_sim_c = render_integrator(scheme, f"{m.name}_sim_fi", m.n + m.n_est, real, hist,
+                                           printer.literal, emit_constants=False, const_prefix=f"{m.name}_fi")
+    sizes.update(HIST_PER_STATE=scheme.memory_per_state)
+    return dict(fi_ctrl_h=fi_ctrl_h, fi_ctrl_c=fi_ctrl_c, fi_sim_h=fi_sim_h, fi_sim_c=fi_sim_c, scheme=scheme,
+                h=m.h, g_min=G_MIN[precision], fabs=printer.libm("fabs"))
 
 
 def _port_params(printer: CPrinter, f: GraphFunction, ins, outs, work_macro: str) -> list[str]:

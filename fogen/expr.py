@@ -88,7 +88,7 @@ class UnknownNameError(ExprError):
 
     def __init__(self, name: str):
         self.name = name
-        super().__init__(f"unknown name '{name}'")
+        super().__init__(f"unknown name '{_short(name)}'")
 
 
 def parse_expression(text: str, names: Mapping[str, sp.Symbol], allow_step: bool = False) -> sp.Expr:
@@ -108,9 +108,9 @@ def parse_expression(text: str, names: Mapping[str, sp.Symbol], allow_step: bool
         expr = builder.build(tree.body, 0)
     except RecursionError:
         raise ExprError("expression is too deeply nested") from None
-    except (ArithmeticError, ValueError) as exc:
-        if isinstance(exc, ExprError):
-            raise
+    except ExprError:
+        raise
+    except (ArithmeticError, ValueError) as exc:  # sympy's automatic evaluation giving up
         raise ExprError(f"cannot evaluate expression: {_one_line(str(exc))}") from None
     _check_result(expr)
     return expr
@@ -141,6 +141,10 @@ def _parse_ast(text: str) -> ast.Expression:
 
 def _one_line(message: str) -> str:
     return " ".join(message.split())
+
+
+def _short(name: str, limit: int = 40) -> str:
+    return name if len(name) <= limit else name[: limit - 3] + "..."
 
 
 class _Builder:
@@ -246,9 +250,9 @@ class _Builder:
         if name in NON_SMOOTH:
             raise ExprError(_non_smooth_message(name))
         if name in self.names:
-            raise ExprError(f"'{name}' is not a function")
+            raise ExprError(f"'{name}' is a variable, not a function")
         allowed = ", ".join([*FUNCTIONS, *([STEP] if self.allow_step else [])])
-        raise ExprError(f"unknown function '{name}'; allowed functions: {allowed}")
+        raise ExprError(f"unknown function '{_short(name)}'; allowed functions: {allowed}")
 
 
 def _chain(node: ast.BinOp, ops: tuple[type, ...]) -> tuple[ast.AST, list[tuple[ast.operator, ast.AST]]]:

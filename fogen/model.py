@@ -66,6 +66,10 @@ class PlantModel:
     robust: str
     precision: str
     spec_hash: str
+    # fixed-memory integrator (NOTES.md, "Controller state")
+    h: float | None                            # sampling period [s]; None: no integrator, no step
+    horizon: float | None                      # design horizon of its tables [s]
+    tol: float | None                          # relative kernel tolerance
 
     @property
     def n_est(self) -> int:
@@ -119,4 +123,12 @@ def build_model(spec: PlantSpec) -> PlantModel:
         c=design.c, Gamma=design.Gamma, lam=design.lam, eta=design.eta, a=design.a,
         eps_min=design.eps_min, robust=design.robust,
         precision=spec.precision, spec_hash=spec.spec_hash,
+        **_integrator_fields(spec),
     )
+
+
+def _integrator_fields(spec: PlantSpec) -> dict:
+    i = spec.integrator
+    if i is None:
+        return dict(h=None, horizon=None, tol=None)
+    return dict(h=float(i.h), horizon=float(i.horizon), tol=float(i.tol))

@@ -60,6 +60,15 @@ class SimulationSpec:
 
 
 @dataclass(frozen=True)
+class IntegratorSpec:
+    """The fixed-memory fractional integrator's design (YAML key `integrator`)."""
+
+    h: sp.Rational                              # sampling period [s]; default simulation.h
+    horizon: sp.Rational                        # tables valid (kernel error <= tol) up to here [s]; default 10^6 h
+    tol: sp.Rational                            # relative kernel tolerance; default 1e-9
+
+
+@dataclass(frozen=True)
 class PlantSpec:
     name: str                                   # C identifier; prefix of every emitted symbol
     alpha: sp.Rational                          # Caputo order, 0 < alpha <= 1
@@ -68,6 +77,7 @@ class PlantSpec:
     design: DesignSpec
     precision: str = "double"                   # double | float
     simulation: SimulationSpec | None = None
+    integrator: IntegratorSpec | None = None    # None: no sampling period given (no step function emitted)
     source: str = "<string>"                    # file name for messages
     spec_hash: str = ""                         # sha256 of the canonical spec content
     warnings: tuple[str, ...] = field(default=())  # non-fatal findings, one line each
@@ -99,12 +109,15 @@ _ZERO_TOL = 1e-9              # |g| below this at every sample: ask simplify whe
 _MAX_ROOT_DEGREE = 30         # exact real-root search on univariate g up to this degree
 
 _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
-_TOP_OPTIONAL = ("precision", "simulation")
+_TOP_OPTIONAL = ("precision", "simulation", "integrator")
 _DESIGN_KEYS = ("c", "Gamma", "eta", "a")
 _DESIGN_OPTIONAL = ("lambda", "eps_min", "robust")
 _SIM_KEYS = ("theta", "x0", "t_end", "h")
 _SIM_OPTIONAL = ("d", "r", "initial_estimates")
 _INIT_OPTIONAL = ("theta_v", "rho", "D")
+_INTEGRATOR_OPTIONAL = ("h", "horizon", "tol")
+DEFAULT_HORIZON_STEPS = 10**6       # design horizon of the integrator tables, in steps, by default
+DEFAULT_INTEGRATOR_TOL = 1e-9
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _MAX_NAME = 40
@@ -133,7 +146,8 @@ def load_spec(path: str | os.PathLike[str]) -> PlantSpec:
         text = raw.decode("utf-8", errors="strict")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
-        raise SpecError(source, "", f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})", line) from None
+        message = f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
+        raise SpecError(source, "", message, line) from None
     return parse_spec(text, source=source)
 
 
@@ -174,7 +188,8 @@ def _compose(text: str, source: str) -> yaml.Node | None:
         raise SpecError(source, "", f"YAML syntax error: {detail}", mark.line + 1 if mark else None) from None
     except yaml.reader.ReaderError as exc:
         line = text[: exc.position].count("\n") + 1
-        raise SpecError(source, "", f"YAML error: {_one_line(exc.reason)} (character {exc.character!r})", line) from None
+        message = f"YAML error: {_one_line(exc.reason)} (character {exc.character!r})"
+        raise SpecError(source, "", message, line) from None
     except yaml.YAMLError as exc:
         raise SpecError(source, "", f"YAML error: {_one_line(str(exc))}") from None
     except RecursionError:
@@ -191,7 +206,7 @@ class _Tree:
         self._seen: set[int] = set()
 
     def plain(self, node: yaml.Node, path: str, depth: int) -> Any:
-        line = node.start_mark.line + 1
+        line = self.lines.get(path, node.start_mark.line + 1)  # an alias's node sits at its anchor
         if depth > _MAX_YAML_DEPTH:
             raise SpecError(self.source, path, "nesting is too deep for a spec", line)
         if id(node) in self._seen:
@@ -213,7 +228,8 @@ class _Tree:
             child = f"{path}.{key}" if path else key
             if key in out:
                 first = self.lines[child]
-                raise SpecError(self.source, child, f"duplicate key '{_shorten(key)}' (first given at line {first})", line)
+                message = f"duplicate key '{_shorten(key)}' (first given at line {first})"
+                raise SpecError(self.source, child, message, line)
             self.lines[child] = line
             out[key] = self.plain(value_node, child, depth + 1)
         return out
@@ -289,7 +305,8 @@ class _Reader:
     def fail(self, path: str, message: str) -> NoReturn:
         raise SpecError(self.source, path, message, self.line(path))
 
-    def mapping(self, value: Any, path: str, required: tuple[str, ...], optional: tuple[str, ...]) -> dict[str, Any]:
+    def mapping(self, value: Any, path: str, required: tuple[str, ...],
+                optional: tuple[str, ...]) -> dict[str, Any]:
         """A mapping with exactly the known keys: all required ones, no unknown ones."""
         if not isinstance(value, dict):
             self.fail(path, f"expected a mapping with keys {', '.join(required + optional)}, got {_kind(value)}")
@@ -298,7 +315,8 @@ class _Reader:
             if key not in known:
                 close = difflib.get_close_matches(key, known, n=1)
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
-                self.fail(_join(path, key), f"unknown key '{_shorten(key)}'{hint}; allowed here: {', '.join(known)}")
+                allowed = ", ".join(known)
+                self.fail(_join(path, key), f"unknown key '{_shorten(key)}'{hint}; allowed here: {allowed}")
         for key in required:
             if key not in value:
                 self.fail(_join(path, key), "required key is missing")
@@ -323,26 +341,35 @@ class _Reader:
             self.fail(path, f"expected a finite number, got '{text}'")
         try:
             return parse_number(text)
+        except UnknownNameError:
+            self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{_shorten(text)}'")
         except ExprError as exc:
             self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{_shorten(text)}' ({exc})")
 
     def positive(self, value: Any, path: str, what: str) -> sp.Rational:
         number = self.number(value, path)
         if number <= 0:
-            self.fail(path, f"{what} must be > 0, got {number}")
+            self.fail(path, f"{what} must be > 0, got {value.text}")
         return number
 
-    def numbers(self, value: Any, path: str, what: str, length: int, positive: bool = False) -> tuple[sp.Rational, ...]:
+    def numbers(self, value: Any, path: str, what: str, length: int) -> tuple[sp.Rational, ...]:
         items = self.sequence(value, path, what, length)
-        if positive:
-            return tuple(self.positive(item, f"{path}[{k}]", what) for k, item in enumerate(items))
         return tuple(self.number(item, f"{path}[{k}]") for k, item in enumerate(items))
+
+    def gains(self, value: Any, path: str, symbol: str, length: int) -> tuple[sp.Rational, ...]:
+        """`length` positive numbers symbol_1..symbol_length (c, lambda)."""
+        items = self.sequence(value, path, _indexed(symbol, length), length)
+        return tuple(self.positive(item, f"{path}[{k}]", f"{symbol}_{k + 1}") for k, item in enumerate(items))
 
     def choice(self, value: Any, path: str, choices: tuple[str, ...]) -> str:
         text = self.scalar(value, path, f"one of {', '.join(choices)}").text
         if text not in choices:
             self.fail(path, f"expected one of {', '.join(choices)}, got '{_shorten(text)}'")
         return text
+
+    def option(self, section: dict[str, Any], key: str, path: str, choices: tuple[str, ...]) -> str:
+        """An optional choice; the first of `choices` is the default."""
+        return self.choice(section[key], path, choices) if key in section else choices[0]
 
     def expression(self, value: Any, path: str, field: _Field) -> sp.Expr:
         text = self.scalar(value, path, "an expression (a string or a number)").text
@@ -361,26 +388,51 @@ class _Reader:
         name = self.c_name(top["name"])
         alpha = self.number(top["alpha"], "alpha")
         if not 0 < alpha <= 1:
-            self.fail("alpha", f"the Caputo order must satisfy 0 < alpha <= 1, got {alpha}")
+            self.fail("alpha", f"the Caputo order must satisfy 0 < alpha <= 1, got {top['alpha'].text}")
         phi = self.phi(top["phi"])
         n = len(phi)
         g = self.expression(top["g"], "g", _Field("g", states(n), n))
-        precision = self.choice(top["precision"], "precision", PRECISIONS) if "precision" in top else PRECISIONS[0]
+        precision = self.option(top, "precision", "precision", PRECISIONS)
         p = tuple(len(row) for row in phi)
         q = tuple(itertools.accumulate(p))
         design = self.design(top["design"], n, q)
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
+        integrator = self.integrator(top.get("integrator"), simulation)
         return PlantSpec(
             name=name, alpha=alpha, phi=phi, g=g, design=design, precision=precision,
-            simulation=simulation, source=self.source, spec_hash=digest,
+            simulation=simulation, integrator=integrator, source=self.source, spec_hash=digest,
             warnings=self.g_warnings(g, n), lines=dict(self.lines),
         )
+
+    def integrator(self, value: Any, simulation: SimulationSpec | None) -> IntegratorSpec | None:
+        """The sampling period and design horizon of the fixed-memory integrator;
+        None when the spec gives no sampling period at all (then only the
+        expression functions are emitted)."""
+        sec = self.mapping(value, "integrator", (), _INTEGRATOR_OPTIONAL) if value is not None else {}
+        if "h" in sec:
+            h = self.positive(sec["h"], "integrator.h", "the sampling period h")
+        elif simulation is not None:
+            h = simulation.h
+        elif value is None:
+            return None
+        else:
+            self.fail("integrator.h", "the controller's sampling period is needed: give integrator.h (or simulation.h)")
+        horizon = (self.positive(sec["horizon"], "integrator.horizon", "the design horizon")
+                   if "horizon" in sec else h * DEFAULT_HORIZON_STEPS)
+        if horizon < h:
+            self.fail("integrator.horizon", f"the design horizon {horizon} is shorter than one step h = {h}")
+        tol = (self.positive(sec["tol"], "integrator.tol", "the kernel tolerance")
+               if "tol" in sec else sp.Rational(str(DEFAULT_INTEGRATOR_TOL)))
+        if not tol < 1:
+            self.fail("integrator.tol", "the kernel tolerance must be below 1")
+        return IntegratorSpec(h=h, horizon=horizon, tol=tol)
 
     def c_name(self, value: Any) -> str:
         scalar = self.scalar(value, "name", "a C identifier")
         name = scalar.text
         if scalar.kind != "str" or not _IDENTIFIER.fullmatch(name):
-            self.fail("name", f"'{_shorten(name)}' is not a C identifier (letters, digits, '_'; not starting with a digit)")
+            self.fail("name", f"'{_shorten(name)}' is not a C identifier "
+                              "(letters, digits and '_', not starting with a digit)")
         if len(name) > _MAX_NAME:
             self.fail("name", f"'{_shorten(name)}' is too long ({len(name)} characters; at most {_MAX_NAME})")
         if name in _C_KEYWORDS:
@@ -392,7 +444,7 @@ class _Reader:
     def phi(self, value: Any) -> tuple[tuple[sp.Expr, ...], ...]:
         rows = self.sequence(value, "phi", "one regressor list phi_i per state")
         if not rows:
-            self.fail("phi", "is empty: give one list phi_i per state (n >= 1)")
+            self.fail("phi", "phi is empty: give one list phi_i per state (n >= 1)")
         n = len(rows)
         out = []
         for i, row in enumerate(rows, start=1):
@@ -411,15 +463,15 @@ class _Reader:
         gammas = self.sequence(design["Gamma"], "design.Gamma", f"Gamma_1..Gamma_{n}", n)
         eps_min = self.number(design["eps_min"], "design.eps_min") if "eps_min" in design else sp.Integer(0)
         if eps_min < 0:
-            self.fail("design.eps_min", f"the floor on epsilon must be >= 0, got {eps_min}")
+            self.fail("design.eps_min", f"the floor on epsilon must be >= 0, got {design['eps_min'].text}")
         return DesignSpec(
-            c=self.numbers(design["c"], "design.c", f"c_1..c_{n}", n, positive=True),
+            c=self.gains(design["c"], "design.c", "c", n),
             Gamma=tuple(self.gamma(g, i, qi) for i, (g, qi) in enumerate(zip(gammas, q), start=1)),
-            lam=self.numbers(design.get("lambda", _EMPTY), "design.lambda", _lambda_what(n), n - 1, positive=True),
+            lam=self.gains(design.get("lambda", _EMPTY), "design.lambda", "lambda", n - 1),
             eta=self.positive(design["eta"], "design.eta", "eta"),
             a=self.positive(design["a"], "design.a", "a (epsilon = exp(-a t))"),
             eps_min=eps_min,
-            robust=self.choice(design["robust"], "design.robust", ROBUST_TERMS) if "robust" in design else ROBUST_TERMS[0],
+            robust=self.option(design, "robust", "design.robust", ROBUST_TERMS),
         )
 
     def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:
@@ -444,11 +496,12 @@ class _Reader:
         ])
         for i, j in itertools.combinations(range(q), 2):
             if matrix[i, j] != matrix[j, i]:
-                self.fail(f"{path}[{i}][{j}]", f"{label} must be symmetric: entry ({i + 1},{j + 1}) = {matrix[i, j]} "
-                                               f"but ({j + 1},{i + 1}) = {matrix[j, i]}")
+                self.fail(f"{path}[{i}][{j}]", f"{label} must be symmetric: entry ({i + 1},{j + 1}) = "
+                                               f"{matrix[i, j]} but ({j + 1},{i + 1}) = {matrix[j, i]}")
         order = _first_nonpositive_minor(matrix)
         if order is not None:
-            self.fail(path, f"{label} is not positive definite (its leading principal minor of order {order} is <= 0)")
+            self.fail(path, f"{label} is not positive definite "
+                            f"(its leading principal minor of order {order} is <= 0)")
         return matrix
 
     def simulation(self, value: Any, p: tuple[int, ...], q: tuple[int, ...]) -> SimulationSpec:
@@ -458,9 +511,9 @@ class _Reader:
         t_end = self.positive(sim["t_end"], "simulation.t_end", "t_end")
         h = self.positive(sim["h"], "simulation.h", "the step h")
         if h > t_end:
-            self.fail("simulation.h", f"the step h = {h} is larger than t_end = {t_end}")
+            self.fail("simulation.h", f"the step h = {sim['h'].text} is larger than t_end = {sim['t_end'].text}")
         return SimulationSpec(
-            theta=tuple(self.numbers(theta, f"simulation.theta[{i}]", f"theta_{i + 1}, p_{i + 1} = {pi} values", pi)
+            theta=tuple(self.numbers(theta, f"simulation.theta[{i}]", f"theta_{i + 1}, p_{i + 1} = {pi}", pi)
                         for i, (theta, pi) in enumerate(zip(thetas, p))),
             d=self.signal(sim, "d", n),
             r=self.signal(sim, "r", n),
@@ -484,9 +537,10 @@ class _Reader:
         zeros = [[_ZERO_TEXT] * qi for qi in q]
         theta_v = self.sequence(init.get("theta_v", zeros), f"{path}.theta_v", f"theta_hat_v1..theta_hat_v{n}", n)
         return InitialEstimates(
-            theta_v=tuple(self.numbers(t, f"{path}.theta_v[{i}]", f"theta_hat_v{i + 1}(0), q_{i + 1} = {qi} values", qi)
+            theta_v=tuple(self.numbers(t, f"{path}.theta_v[{i}]", f"theta_hat_v{i + 1}(0), q_{i + 1} = {qi}", qi)
                           for i, (t, qi) in enumerate(zip(theta_v, q))),
-            rho=self.numbers(init.get("rho", [_ZERO_TEXT] * (n - 1)), f"{path}.rho", _rho_what(n), n - 1),
+            rho=self.numbers(init.get("rho", [_ZERO_TEXT] * (n - 1)), f"{path}.rho",
+                             _indexed("rho_hat", n - 1), n - 1),
             D=self.number(init.get("D", _ZERO_TEXT), f"{path}.D"),
         )
 
@@ -545,12 +599,11 @@ def _state_list(n: int) -> str:
     return ", ".join(str(x) for x in states(n))
 
 
-def _lambda_what(n: int) -> str:
-    return f"lambda_1..lambda_{n - 1}" if n >= 2 else "no lambda for n = 1"
-
-
-def _rho_what(n: int) -> str:
-    return f"rho_hat_1..rho_hat_{n - 1}" if n >= 2 else "no rho for n = 1"
+def _indexed(symbol: str, count: int) -> str:
+    """'c_1..c_3', 'lambda_1', or 'no rho_hat when n = 1' for count 0."""
+    if count == 0:
+        return f"no {symbol} when n = 1"
+    return f"{symbol}_1" if count == 1 else f"{symbol}_1..{symbol}_{count}"
 
 
 def _first_nonpositive_minor(matrix: sp.ImmutableMatrix) -> int | None:
@@ -631,16 +684,16 @@ def _vanishing_witness(g: sp.Expr, xs: tuple[sp.Symbol, ...], points: list, valu
 
 
 def _real_root(g: sp.Expr) -> str | None:
-    """A real root of g's numerator when g is a rational function of one state
-    of modest degree (exact root isolation), else None."""
+    """A real root of g's numerator when g is a rational function of one state with
+    rational coefficients and modest degree (exact root isolation), else None."""
     if len(g.free_symbols) != 1:
         return None
     (x,) = g.free_symbols
     if not g.is_rational_function(x) or _degree_bound(g) > _MAX_ROOT_DEGREE:
         return None
     numerator = sp.Poly(sp.fraction(sp.cancel(g))[0], x)
-    if numerator.degree() > _MAX_ROOT_DEGREE:
-        return None
+    if not (numerator.domain.is_ZZ or numerator.domain.is_QQ):
+        return None  # e.g. sqrt(3) in a coefficient: no exact isolation
     intervals = numerator.intervals()
     if not intervals:
         return None

@@ -9,7 +9,7 @@ import sympy as sp
 
 from fogen.derive import derive
 from fogen.model import build_model
-from fogen.spec import DesignSpec, PlantSpec
+from fogen.spec import DesignSpec, IntegratorSpec, PlantSpec
 from fogen.symbols import states
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,6 +40,7 @@ def make_spec(phi, g=1, c=None, Gamma=None, lam=None, eta=1, a=1, name="plant",
             Gamma=tuple(sp.ImmutableMatrix(sp.eye(qi) * R(s)) for qi, s in zip(q, Gamma or [1] * n)),
             lam=tuple(R(v) for v in (lam or [1] * (n - 1))), eta=R(eta), a=R(a),
             eps_min=R(eps_min), robust=robust),
+        integrator=IntegratorSpec(R(1, 100), R(100), R(1, 10**9)),
         spec_hash="0" * 64,
     )
 

@@ -33,7 +33,7 @@ def rejected(text: str, names=STATES, allow_step: bool = False) -> str:
     with pytest.raises(ExprError) as info:
         parse_expression(text, names, allow_step=allow_step)
     message = str(info.value)
-    assert "\n" not in message
+    assert "\n" not in message and len(message) < 300
     return message
 
 
@@ -117,6 +117,7 @@ def test_parse_number() -> None:
         ("sin(x1)(x2)", "named function"),
         ("erf(x1)", "unknown function 'erf'"),
         ("x1(2)", "not a function"),
+        ("f" * 500 + "(x1)", "unknown function 'fffff"),
         ("sin + 1", "is a function"),
         ("abs(x1)", "not smooth"),
         ("Abs(x1)", "not smooth"),

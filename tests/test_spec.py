@@ -395,11 +395,12 @@ def test_expression_field_type(value: str) -> None:
 @pytest.mark.parametrize("old, new, key, fragment", [
     ("  c: [30, 1]", "  c: [30, 1, 2]", "design.c", "expected 2 values"),
     ("  Gamma: [2, 2]", "  Gamma: [2]", "design.Gamma", "expected 2 values"),
-    ("  lambda: [2]", "  lambda: [2, 3]", "design.lambda", "expected 1 value (lambda_1..lambda_1)"),
+    ("  lambda: [2]", "  lambda: [2, 3]", "design.lambda", "expected 1 value (lambda_1)"),
     ("  theta: [[1], [1]]", "  theta: [[1]]", "simulation.theta", "expected 2 values"),
     ("  theta: [[1], [1]]", "  theta: [[1], [1, 2]]", "simulation.theta[1]", "p_2 = 1"),
     ("  x0: [0.5, -0.5]", "  x0: [0.5]", "simulation.x0", "expected 2 values"),
-    ("    theta_v: [[0], [0, 0]]", "    theta_v: [[0], [0]]", "simulation.initial_estimates.theta_v[1]", "q_2 = 2"),
+    ("    theta_v: [[0], [0, 0]]", "    theta_v: [[0], [0]]",
+     "simulation.initial_estimates.theta_v[1]", "q_2 = 2"),
     ("    theta_v: [[0], [0, 0]]", "    theta_v: [[0]]", "simulation.initial_estimates.theta_v", "expected 2"),
     ("    rho: [0]", "    rho: [0, 1]", "simulation.initial_estimates.rho", "expected 1 value"),
     ("    D: 0", "    D: [0]", "simulation.initial_estimates.D", "expected a number"),
@@ -429,17 +430,18 @@ def test_gamma_not_spd_or_wrong_size(gamma: str, key: str, fragment: str) -> Non
     error(edit("  Gamma: [2, 2]", f"  Gamma: {gamma}  " + MARK), key, fragment)
 
 
-@pytest.mark.parametrize("old, new, key", [
-    ("  c: [30, 1]", "  c: [30, 0]", "design.c[1]"),
-    ("  c: [30, 1]", "  c: [-30, 1]", "design.c[0]"),
-    ("  lambda: [2]", "  lambda: [0]", "design.lambda[0]"),
-    ("  eta: 4", "  eta: -4", "design.eta"),
-    ("  a: 1", "  a: 0", "design.a"),
-    ("  t_end: 40", "  t_end: 0", "simulation.t_end"),
-    ("  h: 0.01", "  h: -0.01", "simulation.h"),
+@pytest.mark.parametrize("old, new, key, label", [
+    ("  c: [30, 1]", "  c: [30, 0]", "design.c[1]", "c_2 must be > 0, got 0"),
+    ("  c: [30, 1]", "  c: [-30, 1]", "design.c[0]", "c_1 must be > 0, got -30"),
+    ("  lambda: [2]", "  lambda: [0]", "design.lambda[0]", "lambda_1"),
+    ("  eta: 4", "  eta: -4", "design.eta", "eta"),
+    ("  a: 1", "  a: 0", "design.a", "a (epsilon"),
+    ("  t_end: 40", "  t_end: 0", "simulation.t_end", "t_end"),
+    ("  h: 0.01", "  h: -0.01", "simulation.h", "got -0.01"),
 ])
-def test_non_positive_values(old: str, new: str, key: str) -> None:
-    error(edit(old, f"{new}  " + MARK), key, "must be > 0")
+def test_non_positive_values(old: str, new: str, key: str, label: str) -> None:
+    err = error(edit(old, f"{new}  " + MARK), key, "must be > 0")
+    assert label in str(err)
 
 
 def test_negative_eps_min() -> None:
@@ -459,7 +461,7 @@ def test_g_identically_zero(g: str) -> None:
     ("x1", "g = 0 at x1 = 0, x2 = 0"),
     ("1 + x1*x2", "changes sign"),
     ("(x1 - 2)**2", "g = 0 near x1 = 2"),
-    ("x1**2 - 2*x1*sqrt(3) + 3", "changes sign"),
+    ("4*x1**2 - 12*x1 + 9", "g = 0 near x1 = 1.5"),
     ("sqrt(-1 - x1**2)", "cannot be evaluated"),
 ])
 def test_g_that_can_vanish_is_a_warning(g: str, fragment: str) -> None:
@@ -469,7 +471,8 @@ def test_g_that_can_vanish_is_a_warning(g: str, fragment: str) -> None:
     assert fragment in warning
 
 
-@pytest.mark.parametrize("g", ["1", "-3", "2 + sin(x1)", "1 + x1**2 + x2**4", "exp(x1)", "1/(1 + x2**2)"])
+@pytest.mark.parametrize("g", ["1", "-3", "2 + sin(x1)", "x1**2 - 2*sqrt(3)*x1 + 4", "1 + x1**2 + x2**4",
+                               "exp(x1)", "1/(1 + x2**2)"])
 def test_g_bounded_away_from_zero_has_no_warning(g: str) -> None:
     assert parse(edit('g: "1"', f'g: "{g}"')).warnings == ()
 
@@ -569,7 +572,16 @@ TOKENS = [
     "null", "- ", "? ", "|", ">", "x1**99999999", "10**10**10",
 ]
 token_text = st.lists(st.sampled_from(TOKENS), max_size=25).map("".join)
-hostile = st.one_of(st.text(max_size=50), token_text)
+grammar_text = st.recursive(  # well-formed expressions, so the valid paths (and g checks) run too
+    st.sampled_from(["x1", "x2", "x3", "t", "0", "1", "2.5", "10/7", "1e-3"]),
+    lambda inner: st.one_of(
+        st.tuples(inner, st.sampled_from(["+", "-", "*", "/", "**"]), inner).map(lambda p: "(%s%s%s)" % p),
+        st.tuples(st.sampled_from([*FUNCTIONS, "U", "abs"]), inner).map(lambda p: f"{p[0]}({p[1]})"),
+        inner.map(lambda e: f"-{e}"),
+    ),
+    max_leaves=12,
+)
+hostile = st.one_of(st.text(max_size=50), token_text, grammar_text)
 
 
 def injected(field: str, text: str, raw: bool) -> str:
@@ -584,7 +596,7 @@ def injected(field: str, text: str, raw: bool) -> str:
 
 
 @pytest.mark.parametrize("field", sorted(FIELDS))
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(text=hostile, raw=st.booleans())
 def test_hostile_expression_text_gives_spec_or_spec_error(field: str, text: str, raw: bool) -> None:
     spec_text = injected(field, text, raw)

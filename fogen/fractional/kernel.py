@@ -91,20 +91,23 @@ def fit_unit(alpha: float, X: float, M: int):
         w = _lsq(mu, xs, g)
         return _max_rel(mu, w, alpha, xt, gt), mu, w
 
-    best = None
-    a, b = -1.5, 2.2
     # coordinate search on the two ends of the log-grid of nodes
-    for _ in range(2):
-        for bb in np.arange(1.0, 3.61, 0.2):
-            r = trial(a, bb)
-            if best is None or r[0] < best[0][0]:
-                best = (r, a, bb)
-        b = best[2]
-        for aa in np.arange(-3.5, 0.51, 0.25):
-            r = trial(aa, b)
-            if r[0] < best[0][0]:
-                best = (r, aa, b)
-        a = best[1]
+    a = -1.5
+    best = None
+    for bb in np.arange(1.4, 3.21, 0.2):
+        r = trial(a, bb)
+        if best is None or r[0] < best[0][0]:
+            best = (r, a, bb)
+    b = best[2]
+    for aa in np.arange(-3.5, 0.51, 0.25):
+        r = trial(aa, b)
+        if r[0] < best[0][0]:
+            best = (r, aa, b)
+    a = best[1]
+    for bb in np.arange(b - 0.3, b + 0.31, 0.1):
+        r = trial(a, bb)
+        if r[0] < best[0][0]:
+            best = (r, a, bb)
     (err, mu, w), _, _ = best
     return mu, w, err
 

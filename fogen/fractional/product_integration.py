@@ -143,14 +143,60 @@ def make_grid(h: float, n_steps: int, tau: np.ndarray) -> np.ndarray:
 
 RHS = Callable[[float, np.ndarray], np.ndarray]
 
+_DIRECT = 64          # base block: direct sequential sums
+_FFT_MIN = 256        # below this the far-field block product is done directly
+
+
+def online_convolution(n: int, dim: int, kernels, step) -> np.ndarray:
+    """Sequential history sums in O(n log^2 n) (recursive halving with
+    fast convolution of each finished half into the next one).
+
+    For u = 0..n-1 in order: acc[k][:, u] = sum_{v < u} kernels[k][u - v] src[:, v]
+    (complete once all v < u are known), then src[:, u] = step(u, [acc[k][:, u]]).
+    kernels[k] must have length >= n (index = distance).  Returns src.
+    """
+    from scipy.signal import fftconvolve
+
+    src = np.zeros((dim, n))
+    acc = [np.zeros((dim, n)) for _ in kernels]
+
+    def far(lo, mid, hi):
+        L = hi - lo
+        for a, ker in zip(acc, kernels):
+            if mid - lo >= _FFT_MIN:
+                conv = fftconvolve(src[:, lo:mid], ker[None, :L], axes=1)
+                a[:, mid:hi] += conv[:, mid - lo:L]
+            else:
+                # T[i, v] = ker[mid + i - v - lo'] for target mid+i, source lo+v
+                idx = (np.arange(mid, hi)[:, None] - np.arange(lo, mid)[None, :])
+                a[:, mid:hi] += src[:, lo:mid] @ ker[idx].T
+
+    def rec(lo, hi):
+        if hi - lo <= _DIRECT:
+            for u in range(lo, hi):
+                if u > lo:
+                    for a, ker in zip(acc, kernels):
+                        a[:, u] += src[:, lo:u] @ ker[u - lo:0:-1]
+                src[:, u] = step(u, [a[:, u] for a in acc])
+            return
+        mid = (lo + hi) // 2
+        rec(lo, mid)
+        far(lo, mid, hi)
+        rec(mid, hi)
+
+    if n > 0:
+        rec(0, n)
+    return src
+
 
 def solve_full_memory(alpha: float, f: RHS, y0, h: float, n_steps: int,
-                      tau: np.ndarray | None = None, predictor: str = "constant"):
+                      tau: np.ndarray | None = None):
     """Full-memory product-trapezoidal PECE (the reference).
 
-    f(t, y) -> array like y.  The grid is tau (start-up nodes in [0, h],
+    f(t, y) -> array like y.  The grid is tau (start-up nodes in [0, nb h],
     default [0, h], i.e. no grading) followed by p h up to n_steps h.
-    Returns (t, y) with y of shape (len(t), dim).  O(N^2) work, O(N) memory.
+    Returns (t, y) with y of shape (len(t), dim).  Exact weights over the
+    whole history; O(N) memory, O(N log^2 N) work (online fast convolution).
     """
     y0 = np.atleast_1d(np.asarray(y0, dtype=float))
     dim = y0.size
@@ -160,48 +206,50 @@ def solve_full_memory(alpha: float, f: RHS, y0, h: float, n_steps: int,
     t = make_grid(h, n_steps, tau)
     ntot = len(t)
     Y = np.empty((ntot, dim))
-    F = np.empty((ntot, dim))
+    Fb = np.empty((dim, m + 1))         # f on the start-up block
     Y[0] = y0
-    F[0] = f(0.0, y0)
+    Fb[:, 0] = f(0.0, y0)
     if alpha == 1.0:
+        fl = Fb[:, 0]
         for q in range(1, ntot):
             dt = t[q] - t[q - 1]
-            C = Y[q - 1] + 0.5 * dt * F[q - 1]
-            yp = C + 0.5 * dt * F[q - 1]
+            C = Y[q - 1] + 0.5 * dt * fl
+            yp = C + 0.5 * dt * fl
             Y[q] = C + 0.5 * dt * f(t[q], yp)
-            F[q] = f(t[q], Y[q])
+            fl = f(t[q], Y[q])
         return t, Y
-
-    def pece(q, C, w):
-        if predictor == "linear" and q >= 2:
-            r_ = (t[q] - t[q - 1]) / (t[q - 1] - t[q - 2])
-            fp = F[q - 1] + r_ * (F[q - 1] - F[q - 2])
-        else:
-            fp = F[q - 1]
-        yp = C + w * fp
-        Y[q] = C + w * f(t[q], yp)
-        F[q] = f(t[q], Y[q])
 
     # start-up block
     for k, row in enumerate(fine_weights(alpha, tau), start=1):
-        C = y0 + row[:-1] @ F[:k]
-        pece(k, C, row[-1])
+        C = y0 + Fb[:, :k] @ row[:-1]
+        w = row[-1]
+        yp = C + w * Fb[:, k - 1]
+        Y[k] = C + w * f(t[k], yp)
+        Fb[:, k] = f(t[k], Y[k])
     nb = block_steps(h, tau)
     if n_steps <= nb:
         return t, Y
+    nu = n_steps - nb                   # uniform nodes p = nb+1..n_steps, u = p - nb - 1
     c, R = uniform_weights(alpha, h, n_steps)
     P = np.arange(nb + 1, n_steps + 1)
-    chunk = 4096
-    crev = c[::-1].copy()                       # crev[n_steps - d] = c[d]
-    for p0 in range(0, P.size, chunk):
+    base = np.empty((dim, nu))          # y0 + block part (incl. right half at nb h)
+    chunk = 8192
+    for p0 in range(0, nu, chunk):
         Pc = P[p0:p0 + chunk]
         Bf = block_weights(alpha, tau, Pc * h)
-        Bf[:, m] += R[Pc - nb]                  # right half of the node t = nb h
-        for i, p in enumerate(Pc):
-            q = m + p - nb                      # global index of node p h
-            # uniform nodes j = nb+1..p-1 are global m+1..q-1, distance p-j
-            C = y0 + Bf[i] @ F[:m + 1]
-            if p > nb + 1:
-                C = C + crev[n_steps - p + nb + 1:n_steps] @ F[m + 1:q]
-            pece(q, C, c[0])
+        Bf[:, m] += R[Pc - nb]
+        base[:, p0:p0 + chunk] = y0[:, None] + Fb @ Bf.T
+    w = c[0]
+    state = {"fl": Fb[:, m]}
+
+    def step(u, accs):
+        q = m + 1 + u
+        C = base[:, u] + accs[0]
+        yp = C + w * state["fl"]
+        Y[q] = C + w * f(t[q], yp)
+        fq = np.asarray(f(t[q], Y[q]), dtype=float)
+        state["fl"] = fq
+        return fq
+
+    online_convolution(nu, dim, [c], step)
     return t, Y

@@ -1,0 +1,348 @@
+"""Fixed-memory product-trapezoidal PECE: scheme design and the Python
+version of the algorithm the C template implements (same order of
+operations, so C and Python agree to rounding).
+
+At a uniform target t_p = p h (p >= nb + K) the known part of the corrector is
+
+    C_p = y0 + sum_m Z_m + R_K f_{p-K} + sum_{d=1}^{K-1} c_d f_{p-d}
+
+      * window: the last K values f_{p-K} .. f_{p-1}, exact product-
+        trapezoidal weights c_d (R_K: right half of the hat at f_{p-K});
+      * history [0, t_{p-K}]: the kernel is replaced by
+        sum_m W_m exp(-lambda_m tau) (kernel.py, valid for tau >= K h), so
+        Z_m = W_m e^{-lambda_m K h} int_0^{t_{p-K}} e^{-lambda_m (t_{p-K}-s)} f~(s) ds
+        obeys the exact recursion for piecewise-linear f~
+            Z_m <- E_m Z_m + P_m f_{j} + Q_m f_{j+1},   E_m = e^{-lambda_m h}.
+Then y^P = C_p + c_0 f_{p-1}, y_p = C_p + c_0 f(t_p, y^P).
+
+Start-up: the block [0, nb h] is covered by m graded substeps
+tau_i = nb h (i/m)^r (or, with graded start-up off, nb = m = 1: the plain
+uniform grid).  Its values F_0..F_{m-1} are kept in the mode slots (unused
+until the history starts, so M >= m is enforced); while the block is inside
+the window its weights are exact (tables `early`), and when it leaves the
+window it is folded into the modes exactly (table G).
+
+Memory per state: K (window) + M (modes) + 2 (y0 and C) doubles; everything
+else is shared constant tables.  alpha = 1 degenerates to the trapezoidal
+(Heun) PECE with 2 doubles per state (C and the last f).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mpmath
+import numpy as np
+
+from .kernel import SOE, design_soe
+from .product_integration import (
+    block_weights,
+    fine_weights,
+    graded_substeps,
+    uniform_weights,
+)
+
+DEFAULT_WINDOW = 4
+DEFAULT_MARGIN = 10.0
+GRADED_M = 16        # substeps of the graded start-up block
+GRADED_R = 3.0       # grading exponent tau_i = nb h (i/m)^r
+GRADED_NB = 4        # the block spans [0, nb h]
+
+
+@dataclass(frozen=True)
+class Startup:
+    """Start-up block: m substeps tau_0 = 0 < ... < tau_m = nb h."""
+    m: int
+    r: float
+    nb: int
+    tau: tuple[float, ...]                      # m + 1 nodes
+    fine: tuple[tuple[float, ...], ...]         # row k-1: target tau_k, weights of F_0..F_k
+    early: tuple[tuple[float, ...], ...]        # row i: target (nb+1+i) h, weights of F_0..F_m (F_m = f at nb h incl. its right half)
+    G: tuple[tuple[float, ...], ...]            # M x (m+1): modes Z^{(nb)} from F_0..F_m
+
+    @property
+    def graded(self) -> bool:
+        return self.m > 1
+
+
+@dataclass(frozen=True)
+class FixedMemoryScheme:
+    alpha: float
+    h: float
+    horizon: float                  # requested design horizon T
+    fit_horizon: float              # kernel fitted on [K h, fit_horizon] (= margin T)
+    tol: float                      # relative kernel tolerance
+    K: int                          # window (steps with exact weights)
+    M: int                          # exponential modes
+    lam: tuple[float, ...]          # lambda_m
+    soe_weight: tuple[float, ...]   # W_m
+    E: tuple[float, ...]            # exp(-lambda_m h)
+    P: tuple[float, ...]            # mode coefficient of the older value
+    Q: tuple[float, ...]            # mode coefficient of the newer value
+    c: tuple[float, ...]            # c_0..c_{K-1} (c_0 = implicit weight)
+    r_edge: float                   # R_K
+    plain: Startup | None
+    graded: Startup | None
+    kernel_rel_err: float           # measured max |SOE/k - 1| on [K h, T]
+    valid_horizon: float            # t up to which the kernel error stays <= tol
+    horizon_steps: int              # beyond_horizon once the committed step index exceeds this
+
+    @property
+    def classical(self) -> bool:
+        return self.alpha == 1.0
+
+    @property
+    def memory_per_state(self) -> int:
+        """Doubles one state costs (window + modes + y0 + C)."""
+        if self.classical:
+            return 2
+        return self.K + self.M + 2
+
+    def startup(self, graded_startup: bool) -> Startup | None:
+        if self.classical:
+            return None
+        if graded_startup and self.graded is not None:
+            return self.graded
+        return self.plain
+
+    def soe(self) -> SOE:
+        return SOE(self.alpha, self.K * self.h, self.fit_horizon, self.lam,
+                   self.soe_weight, self.kernel_rel_err)
+
+
+def _mode_coefficients(lam, W, h, lag):
+    """E, P, Q for each mode (mpmath, 40 digits), S = W exp(-lam lag)."""
+    E, P, Q = [], [], []
+    with mpmath.workdps(40):
+        hh = mpmath.mpf(h)
+        for l, w in zip(lam, W):
+            l = mpmath.mpf(l)
+            S = mpmath.mpf(w) * mpmath.exp(-l * mpmath.mpf(lag))
+            e = mpmath.exp(-l * hh)
+            A0 = -mpmath.expm1(-l * hh) / l
+            A1 = (1 - e * (1 + l * hh)) / (l * l * hh)
+            E.append(float(e))
+            P.append(float(S * A1))
+            Q.append(float(S * (A0 - A1)))
+    return tuple(E), tuple(P), tuple(Q)
+
+
+def _block_to_modes(lam, W, tau, lag):
+    """G[m][i]: W_m e^{-lam lag} int_0^{T_b} e^{-lam (T_b - s)} phi_i(s) ds."""
+    Tb = tau[-1]
+    rows = []
+    with mpmath.workdps(40):
+        for l, w in zip(lam, W):
+            l = mpmath.mpf(l)
+            S = mpmath.mpf(w) * mpmath.exp(-l * mpmath.mpf(lag))
+            row = [mpmath.mpf(0)] * len(tau)
+            for i in range(len(tau) - 1):
+                d = mpmath.mpf(tau[i + 1]) - mpmath.mpf(tau[i])
+                decay = mpmath.exp(-l * (mpmath.mpf(Tb) - mpmath.mpf(tau[i + 1])))
+                e = mpmath.exp(-l * d)
+                A0 = -mpmath.expm1(-l * d) / l
+                A1 = (1 - e * (1 + l * d)) / (l * l * d)
+                row[i] += S * decay * A1
+                row[i + 1] += S * decay * (A0 - A1)
+            rows.append(tuple(float(v) for v in row))
+    return tuple(rows)
+
+
+def _make_startup(alpha, h, K, lam, W, m, r, nb) -> Startup:
+    tau = graded_substeps(h, m, r, nb) if m > 1 else np.array([0.0, nb * h])
+    fine = tuple(tuple(float(v) for v in row) for row in fine_weights(alpha, tau))
+    _, R = uniform_weights(alpha, h, K)
+    early = []
+    for i in range(K - 1):
+        p = nb + 1 + i
+        row = block_weights(alpha, tau, np.array([p * h]))[0]
+        row[m] += R[p - nb]
+        early.append(tuple(float(v) for v in row))
+    G = _block_to_modes(lam, W, tau, K * h)
+    return Startup(m, float(r), nb, tuple(float(v) for v in tau), fine, tuple(early), G)
+
+
+@lru_cache(maxsize=64)
+def design_scheme(alpha: float, h: float, horizon: float, tol: float = 1e-9,
+                  graded_startup: bool = True, window: int = DEFAULT_WINDOW,
+                  margin: float = DEFAULT_MARGIN) -> FixedMemoryScheme:
+    """Design the fixed-memory scheme for D^alpha y = f(t, y), step h.
+
+    The kernel is fitted (relative error <= tol) on [window h, margin horizon],
+    so a scheme designed for `horizon` stays within tolerance up to at least
+    margin x horizon (default 10x); the exact end of validity is
+    `valid_horizon` and the C integrator reports passing it
+    (beyond_horizon).  With graded_startup the graded start-up tables are
+    generated too (the C init then chooses at run time)."""
+    alpha = float(alpha)
+    h = float(h)
+    horizon = float(horizon)
+    if not (0.0 < alpha <= 1.0):
+        raise ValueError("design_scheme: need 0 < alpha <= 1")
+    if not (h > 0.0 and horizon > 0.0 and tol > 0.0):
+        raise ValueError("design_scheme: need h > 0, horizon > 0, tol > 0")
+    if alpha == 1.0:
+        hsteps = 2 ** 62
+        return FixedMemoryScheme(alpha, h, horizon, horizon, tol, 1, 0, (), (), (), (), (),
+                                 (0.5 * h,), 0.0, None, None, 0.0, math.inf, hsteps)
+    K = int(window)
+    if K < 2:
+        raise ValueError("design_scheme: window must be >= 2")
+    if margin < 1.0:
+        raise ValueError("design_scheme: margin must be >= 1")
+    fit_T = max(float(margin) * horizon, 2.0 * K * h)
+    m_min = GRADED_M if graded_startup else 1
+    soe = design_soe(alpha, K * h, fit_T, tol, min_modes=m_min)
+    lam, W = soe.lam, soe.weight
+    E, P, Q = _mode_coefficients(lam, W, h, K * h)
+    c, R = uniform_weights(alpha, h, K)
+    plain = _make_startup(alpha, h, K, lam, W, 1, 1.0, 1)
+    graded = _make_startup(alpha, h, K, lam, W, GRADED_M, GRADED_R, GRADED_NB) if graded_startup else None
+    valid = soe.valid_until(tol)
+    hsteps = int(math.floor(valid / h * (1.0 + 1e-12)))
+    return FixedMemoryScheme(alpha, h, horizon, fit_T, float(tol), K, len(lam), lam, W, E, P, Q,
+                             tuple(float(v) for v in c[:K]), float(R[K]), plain, graded,
+                             soe.max_rel_err, valid, hsteps)
+
+
+def _seqsum(a, axis=0):
+    """Left-to-right sum (the C loops' order; np.sum is pairwise)."""
+    return np.take(np.cumsum(a, axis=axis), -1, axis=axis)
+
+
+class FixedMemoryIntegrator:
+    """Python twin of the generated C integrator (same call sequence:
+    init, then per node predict -> f(t, y_pred) -> correct -> f(t, y) -> commit)."""
+
+    def __init__(self, scheme: FixedMemoryScheme, y0, f0, graded_startup: bool = True):
+        self.s = scheme
+        y0 = np.array(y0, dtype=float).ravel()
+        f0 = np.array(f0, dtype=float).ravel()
+        self.dim = y0.size
+        self.k = 0
+        self.y0 = y0.copy()
+        if scheme.classical:
+            self.st = None
+            self.flast = f0.copy()
+            self.C = y0 + scheme.c[0] * f0
+            return
+        st = scheme.startup(graded_startup)
+        self.st = st
+        K, M = scheme.K, scheme.M
+        self.z = np.zeros((M, self.dim))
+        self.win = np.zeros((K, self.dim))
+        self.pos = 0
+        self.z[0] = f0
+        self.c = np.array(scheme.c)
+        self.Ecol = np.array(scheme.E)[:, None]
+        self.Pcol = np.array(scheme.P)[:, None]
+        self.Qcol = np.array(scheme.Q)[:, None]
+        self.fine = [np.array(r)[:, None] for r in st.fine]
+        self.early = [np.array(r)[:, None] for r in st.early]
+        self.G = np.array(st.G)
+        self.C = self.y0 + st.fine[0][0] * f0
+
+    # -- queries -------------------------------------------------------
+    def _implicit_weight(self) -> float:
+        if self.st is not None and self.k < self.st.m:
+            return self.st.fine[self.k][self.k + 1]
+        return self.s.c[0]
+
+    def _flast(self) -> np.ndarray:
+        if self.st is None:
+            return self.flast
+        if self.k < self.st.m:
+            return self.z[self.k]
+        return self.win[self.pos]
+
+    def next_time(self) -> float:
+        s = self.s
+        if self.st is None:
+            return (self.k + 1) * s.h
+        if self.k + 1 <= self.st.m:
+            return self.st.tau[self.k + 1]
+        return (self.st.nb + (self.k + 1 - self.st.m)) * s.h
+
+    def step_index(self) -> int:
+        """p of the last committed node (its time is p h); -1 inside the block."""
+        if self.st is None:
+            return self.k
+        if self.k < self.st.m:
+            return -1
+        return self.st.nb + self.k - self.st.m
+
+    def beyond_horizon(self) -> bool:
+        return self.step_index() > self.s.horizon_steps
+
+    # -- the three calls -------------------------------------------------
+    def predict(self) -> np.ndarray:
+        return self.C + self._implicit_weight() * self._flast()
+
+    def correct(self, f_pred) -> np.ndarray:
+        return self.C + self._implicit_weight() * np.asarray(f_pred, dtype=float)
+
+    def commit(self, y_next, f_next) -> None:
+        f_next = np.asarray(f_next, dtype=float).ravel()
+        s = self.s
+        k = self.k + 1
+        self.k = k
+        if s.classical:
+            self.flast = f_next.copy()
+            self.C = np.asarray(y_next, dtype=float).ravel() + s.c[0] * f_next
+            return
+        st = self.st
+        m, K = st.m, s.K
+        y0 = self.y0
+        if k < m:                                  # inside the block
+            self.z[k] = f_next
+            row = self.fine[k]                     # target tau_{k+1}
+            self.C = y0 + _seqsum(row[:k + 1] * self.z[:k + 1])
+            return
+        j = k - m                                  # p - nb: slot in the window
+        if j < K:                                  # window filling
+            self.pos = j
+            self.win[j] = f_next
+            if j < K - 1:                          # target p + 1 still sees the block exactly
+                row = self.early[j]
+                acc = _seqsum(row[:m] * self.z[:m]) + row[m, 0] * self.win[0]
+                for i in range(1, j + 1):          # f at slot i has distance j + 1 - i
+                    acc = acc + self.c[j + 1 - i] * self.win[i]
+                self.C = y0 + acc
+                return
+            # j == K-1: the block leaves the window -> fold it into the modes
+            Fb = np.vstack([self.z[:m], self.win[0:1]])
+            self.z = _seqsum(self.G[:, :, None] * Fb[None, :, :], axis=1)
+        else:                                      # steady state
+            old = self.win[(self.pos + 1) % K]
+            new = self.win[(self.pos + 2) % K]
+            self.z = self.Ecol * self.z + self.Pcol * old + self.Qcol * new
+            self.pos = (self.pos + 1) % K
+            self.win[self.pos] = f_next
+        pos = self.pos
+        acc = _seqsum(self.z) + s.r_edge * self.win[(pos + 1) % K]
+        for d in range(1, K):
+            acc = acc + self.c[d] * self.win[(pos + 1 - d) % K]
+        self.C = y0 + acc
+
+
+def solve_fixed_memory(scheme: FixedMemoryScheme, f, y0, n_steps: int,
+                       graded_startup: bool = True):
+    """Run the Python fixed-memory integrator to t = n_steps h.
+    Returns (t, y, beyond) with y of shape (nodes, dim) (start-up substeps included)
+    and beyond[i] the beyond_horizon flag after node i."""
+    y0 = np.atleast_1d(np.asarray(y0, dtype=float))
+    it = FixedMemoryIntegrator(scheme, y0, f(0.0, y0), graded_startup)
+    ts, ys, flags = [0.0], [y0.copy()], [False]
+    while True:
+        t = it.next_time()
+        if t > n_steps * scheme.h * (1 + 1e-12):
+            break
+        yp = it.predict()
+        y = it.correct(f(t, yp))
+        it.commit(y, f(t, y))
+        ts.append(t)
+        ys.append(y)
+        flags.append(it.beyond_horizon())
+    return np.array(ts), np.array(ys), np.array(flags)

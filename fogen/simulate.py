@@ -1,0 +1,239 @@
+"""Stage 5: closed-loop simulation through the emitted C.
+
+Plant and controller form one commensurate system D^alpha X = F(t, X),
+X = [x; est] (NOTES.md, "Controller state"), integrated by the same
+fixed-memory fractional integrator the target uses, in C: `<name>_sim_*`
+calls `<name>_plant_rhs` and `<name>_control_law`, so what is simulated is
+what ships. Python only supplies r, D^alpha r and d at the integrator's node
+times, reads the state back and writes the CSV and the plots.
+"""
+
+from __future__ import annotations
+
+import csv
+import ctypes
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .cbuild import compile_shared, load
+from .derive import Controller
+from .emit import EmittedCode
+from .errors import FogenError
+from .reference import reference_signal, signal_function
+from .spec import SimulationSpec
+
+DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
+
+
+@dataclass
+class SimulationResult:
+    name: str
+    columns: list[str]             # CSV header
+    data: np.ndarray               # one row per accepted node
+    n: int
+    est_names: list[str]
+    stopped: str | None = None     # why the run ended early, if it did
+    wall_time: float = 0.0
+    dr_method: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.column("t")
+
+    def summary(self) -> str:
+        z1 = self.column("z1")
+        u = self.column("u")
+        msg = (f"{self.name}: t_end = {self.t[-1]:.6g}, final |z1| = {abs(z1[-1]):.3e}, "
+               f"sup |u| = {np.max(np.abs(u)):.4g}, wall time {self.wall_time:.2f} s")
+        return msg + (f" -- STOPPED: {self.stopped}" if self.stopped else "")
+
+
+class _Progress:
+    """A one-line progress bar on stderr for runs longer than a second."""
+
+    def __init__(self, total: float, enabled: bool):
+        self.total, self.enabled = total, enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.last = 0.0
+        self.shown = False
+
+    def update(self, t: float) -> None:
+        now = time.perf_counter()
+        if not self.enabled or now - self.t0 < 1.0 or now - self.last < 0.1:
+            return
+        self.last, self.shown = now, True
+        frac = min(t / self.total, 1.0)
+        bar = "#" * int(30 * frac)
+        print(f"\rsimulating [{bar:<30}] {100 * frac:5.1f}%  t = {t:.4g}", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.shown:
+            print(file=sys.stderr)
+
+
+def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end: float | None = None,
+             uncontrolled: bool = False, progress: bool = True) -> SimulationResult:
+    m = ctrl.model
+    n, n_est = m.n, m.n_est
+    t_end = float(t_end if t_end is not None else sim.t_end)
+    lib = load(compile_shared(code.files, f"{m.name}.c"))
+    real = ctypes.c_double if code.precision == "double" else ctypes.c_float
+    dtype = np.float64 if code.precision == "double" else np.float32
+    p = m.name
+    f_size = getattr(lib, f"{p}_sim_size")
+    f_size.argtypes, f_size.restype = [], ctypes.c_size_t
+    sim_struct = (ctypes.c_char * int(f_size()))()
+    f_init = getattr(lib, f"{p}_sim_init")
+    f_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                       real, real, real, ctypes.c_int]
+    f_init.restype = ctypes.c_int
+    f_next = getattr(lib, f"{p}_sim_next_time")
+    f_next.argtypes = [ctypes.c_void_p]
+    f_next.restype = real
+    f_step = getattr(lib, f"{p}_sim_step")
+    f_step.argtypes = [ctypes.c_void_p, real, real, real]
+    f_step.restype = ctypes.c_int
+    f_read = getattr(lib, f"{p}_sim_read")
+    f_read.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f_read.restype = None
+    errors = getattr(lib, f"{p}_errors")
+    errors.argtypes = [ctypes.c_void_p, real, real, ctypes.c_void_p, ctypes.c_void_p] + (
+        [ctypes.c_void_p] if n > 1 else []) + [ctypes.c_void_p]
+    errors.restype = None
+
+    ref = reference_signal(sim.r, m.alpha)
+    dist = signal_function(sim.d)
+    x0 = np.array([float(v) for v in sim.x0], dtype=dtype)
+    init = sim.initial_estimates
+    est0 = np.array([float(v) for vec in init.theta_v for v in vec] + [float(v) for v in init.rho]
+                    + [float(init.D)], dtype=dtype)
+    theta = np.array([float(v) for vec in sim.theta for v in vec], dtype=dtype)
+
+    def inputs(t: float) -> tuple[float, float, float]:
+        ta = np.array([t])
+        return float(ref.value(ta)[0]), float(ref.caputo(ta)[0]), float(dist(ta)[0])
+
+    r0, dr0, d0 = inputs(0.0)
+    status = f_init(sim_struct, x0.ctypes.data, est0.ctypes.data, theta.ctypes.data, r0, dr0, d0,
+                    0 if uncontrolled else 1)
+    if status != 0:
+        raise FogenError(f"{p}_sim_init failed with status {status}")
+
+    est_names = [s.name for s in m.estimates]
+    columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
+               + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
+    state = np.zeros(1 + n + n_est, dtype=dtype)        # [u, x, est] as sim_read writes them
+    z = np.zeros(n, dtype=dtype)
+    alpha = np.zeros(max(n - 1, 1), dtype=dtype)
+    work = np.zeros(code.sizes["WORK_SIZE"], dtype=dtype)
+    rows: list[np.ndarray] = []
+
+    def record(t: float, r: float, dr: float, d: float) -> None:
+        f_read(sim_struct, state.ctypes.data)
+        u, x, est = state[0], state[1:1 + n], state[1 + n:]
+        args = [x.ctypes.data, r, dr, est.ctypes.data, z.ctypes.data] + ([alpha.ctypes.data] if n > 1 else [])
+        errors(*args, work.ctypes.data)
+        rows.append(np.concatenate([[t], x, [u, r, dr, d], z, alpha[:n - 1], est]).astype(np.float64))
+
+    record(0.0, r0, dr0, d0)
+    bar = _Progress(t_end, progress)
+    stopped = None
+    t0 = time.perf_counter()
+    h_eps = 1e-9 * float(sim.h)
+    while True:
+        t = float(f_next(sim_struct))
+        if t > t_end + h_eps:
+            break
+        r, dr, d = inputs(t)
+        status = f_step(sim_struct, r, dr, d)
+        record(t, r, dr, d)
+        row = rows[-1]
+        if status != 0 or not np.all(np.isfinite(row)):
+            bad = [c for c, v in zip(columns, row) if not np.isfinite(v)]
+            stopped = f"non-finite {', '.join(bad) or 'value'} at t = {t:.6g}"
+            break
+        big = np.abs(row[1:1 + n]) > DIVERGENCE_BOUND
+        if np.any(big):
+            which = [f"x{i + 1}" for i in np.flatnonzero(big)]
+            stopped = f"{', '.join(which)} beyond {DIVERGENCE_BOUND:g} at t = {t:.6g} (diverged)"
+            break
+        bar.update(t)
+    bar.close()
+    result = SimulationResult(
+        name=p, columns=columns, data=np.array(rows), n=n, est_names=est_names, stopped=stopped,
+        wall_time=time.perf_counter() - t0,
+        dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""))
+    return result
+
+
+def write_csv(result: SimulationResult, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(result.columns)
+        for row in result.data:
+            w.writerow([repr(float(v)) for v in row])
+    return path
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array([[float(v) for v in r] for r in rows[1:]])
+
+
+def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path]:
+    """PNG plots: states and reference; z_i; u; estimates."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t = result.t
+    n = result.n
+    figs = []
+
+    def save(fig, name):
+        path = out_dir / f"{result.name}{suffix}_{name}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        figs.append(path)
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for i in range(1, n + 1):
+        ax.plot(t, result.column(f"x{i}"), label=f"$x_{i}$")
+    ax.plot(t, result.column("r"), "k--", lw=1, label="$r$")
+    ax.set(xlabel="t [s]", title=f"{result.name}: states and reference")
+    ax.legend(); ax.grid(alpha=0.3)
+    save(fig, "states")
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for i in range(1, n + 1):
+        ax.plot(t, result.column(f"z{i}"), label=f"$z_{i}$")
+    ax.set(xlabel="t [s]", title="virtual errors")
+    ax.legend(); ax.grid(alpha=0.3)
+    save(fig, "errors")
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.plot(t, result.column("u"), lw=1)
+    ax.set(xlabel="t [s]", ylabel="u", title="control input")
+    ax.grid(alpha=0.3)
+    save(fig, "control")
+
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for name in result.est_names:
+        ax.plot(t, result.column(name), label=name)
+    ax.set(xlabel="t [s]", title="estimates")
+    ax.legend(ncol=2, fontsize="small"); ax.grid(alpha=0.3)
+    save(fig, "estimates")
+    return figs
