@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml
 
-.PHONY: demo test regen bench clean
+.PHONY: demo test regen bench paper clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,7 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/fogen build examples/paper_second_order.yaml
 	$(BIN)/fogen verify examples/paper_second_order.yaml
+	$(BIN)/fogen simulate examples/paper_second_order_tracking.yaml -o out/demo
 
 ## test: the whole test suite
 test: $(STAMP)
@@ -26,6 +27,10 @@ test: $(STAMP)
 ## regen: refresh the golden generated/ folders on purpose
 regen: $(STAMP)
 	for spec in $(EXAMPLES); do $(BIN)/fogen build $$spec || exit 1; done
+
+## paper: the paper's simulation study, figures and claims table into docs/paper/
+paper: $(STAMP)
+	$(BIN)/fogen paper
 
 ## bench: benchmarks (timing lives here, never in tests)
 bench: $(STAMP)

@@ -3,6 +3,7 @@
     fogen build SPEC [-o DIR] [--precision double|float]
     fogen verify SPEC [--points N] [--seed S]
     fogen show SPEC [--latex]
+    fogen paper [-o DIR] [--quick]
     fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [-h H] [--robust sg|sign|atan10]
 
 Every user error is one line on stderr and exit status 2.
@@ -145,6 +146,14 @@ def cmd_simulate(args) -> int:
     return 3 if result.stopped else 0
 
 
+def cmd_paper(args) -> int:
+    from .paper import run_study
+
+    study = run_study(out_dir=Path(args.output), quick=args.quick)
+    print(f"wrote {Path(args.output) / 'README.md'}")
+    return 0 if study.ok else 1
+
+
 def cmd_show(args) -> int:
     from .show import render_latex, render_text
 
@@ -189,6 +198,11 @@ def make_parser() -> argparse.ArgumentParser:
     m.add_argument("--precision", choices=("double", "float"))
     m.add_argument("--no-plots", action="store_true", help="write the CSV only")
     m.set_defaults(func=cmd_simulate)
+
+    pp = sub.add_parser("paper", help="reproduce the paper's simulation study into docs/paper/")
+    pp.add_argument("-o", "--output", default="docs/paper", help="output folder (default docs/paper)")
+    pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
+    pp.set_defaults(func=cmd_paper)
 
     s = sub.add_parser("show", help="print the derived design")
     s.add_argument("spec")

@@ -181,12 +181,22 @@ def run_spec(run: Run, examples: Path = EXAMPLES):
         raise ValueError(f"{run.example} has no simulation section")
     if run.r is not None:
         sim = dataclasses.replace(sim, r=parse_expression(run.r, {"t": TIME}, allow_step=True))
+    integrator = getattr(spec, "integrator", None)
     if run.h is not None:
-        sim = dataclasses.replace(sim, h=_rational(run.h))
+        h = _rational(run.h)
+        sim = dataclasses.replace(sim, h=h)
+        if integrator is not None:       # the step of the emitted integrator is the sampling period
+            from .spec import DEFAULT_HORIZON_STEPS
+
+            default_horizon = integrator.horizon == integrator.h * DEFAULT_HORIZON_STEPS
+            integrator = dataclasses.replace(
+                integrator, h=h, horizon=h * DEFAULT_HORIZON_STEPS if default_horizon else max(integrator.horizon, h))
     if run.x0_shift is not None:
         sim = dataclasses.replace(sim, x0=tuple(x + _rational(s) for x, s in zip(sim.x0, run.x0_shift, strict=True)))
     if run.t_end is not None:
         sim = dataclasses.replace(sim, t_end=_rational(run.t_end))
+    if integrator is not None:
+        return dataclasses.replace(spec, design=design, simulation=sim, integrator=integrator)
     return dataclasses.replace(spec, design=design, simulation=sim)
 
 
@@ -637,8 +647,14 @@ def _draw_estimates(run_id, names):
     def draw(fig, tables, ctx):
         tab = tables[run_id]
         cols = [c for c in tab.est_names if any(c.startswith(p) for p in names)]
-        _time_plot(fig, tables, [(run_id, c, c, "-") for c in cols])
+        _time_plot(fig, tables, [(run_id, c, _est_label(c), "-") for c in cols])
     return draw
+
+
+def _est_label(name: str) -> str:
+    """theta_v2_1 -> $\\hat\\theta_{v,2}[1]$ (the estimate layout of fogen.model)."""
+    m = re.fullmatch(r"theta_v(\d+)_(\d+)", name)
+    return rf"$\hat\theta_{{v,{m.group(1)}}}[{m.group(2)}]$" if m else name
 
 
 def _draw_compare(column, variant, ylabel):

@@ -424,6 +424,11 @@ def test_the_runs_cover_the_study():
 def test_overrides_are_applied():
     s = paper.run_spec(paper.run_by_id("sweep_sg_a0p1_h0p005"))
     assert (float(s.design.a), float(s.simulation.h), s.design.robust) == (0.1, 0.005, "sg")
+    if getattr(s, "integrator", None) is not None:
+        assert float(s.integrator.h) == 0.005
+        from fogen.model import build_model
+
+        assert build_model(s).h == 0.005
     s = paper.run_spec(paper.run_by_id("chua_uncontrolled_perturbed"))
     assert float(s.simulation.x0[0]) == pytest.approx(0.8 + 1e-8, abs=1e-15)
     s = paper.run_spec(paper.Run("x", paper.EX1, r="sin(2*t)", robust="atan10", eps_min=1e-3))

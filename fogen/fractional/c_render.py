@@ -84,6 +84,8 @@ def render_integrator(scheme: FixedMemoryScheme, fi_prefix: str, dim: int, real:
         tol_text="%.1e" % s.tol,
         kernel_err_text="%.2e" % s.kernel_rel_err,
         valid_text=repr(s.valid_horizon),
+        fit_text=repr(s.fit_horizon),
+        horizon_text=repr(s.horizon),
         K=s.K,
         Mm=s.M,
         mem=s.memory_per_state,
