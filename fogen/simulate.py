@@ -23,6 +23,7 @@ from .cbuild import compile_shared, load
 from .derive import Controller
 from .emit import EmittedCode
 from .errors import FogenError
+from .fractional.fixed_memory import design_scheme
 from .reference import reference_signal, signal_function
 from .spec import SimulationSpec
 
@@ -117,11 +118,10 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
                     + [float(init.D)], dtype=dtype)
     theta = np.array([float(v) for vec in sim.theta for v in vec], dtype=dtype)
 
-    def inputs(t: float) -> tuple[float, float, float]:
-        ta = np.array([t])
-        return float(ref.value(ta)[0]), float(ref.caputo(ta)[0]), float(dist(ta)[0])
-
-    r0, dr0, d0 = inputs(0.0)
+    # r, D^alpha r and d at every node, evaluated once (vectorised)
+    times = node_times(ctrl, t_end)
+    r_all, dr_all, d_all = ref.value(times), ref.caputo(times), dist(times)
+    r0, dr0, d0 = float(r_all[0]), float(dr_all[0]), float(d_all[0])
     status = f_init(sim_struct, x0.ctypes.data, est0.ctypes.data, theta.ctypes.data, r0, dr0, d0,
                     0 if uncontrolled else 1)
     if status != 0:
@@ -147,12 +147,11 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
     bar = _Progress(t_end, progress)
     stopped = None
     t0 = time.perf_counter()
-    h_eps = 1e-9 * float(sim.h)
-    while True:
+    for k in range(1, len(times)):
         t = float(f_next(sim_struct))
-        if t > t_end + h_eps:
-            break
-        r, dr, d = inputs(t)
+        if abs(t - times[k]) > 1e-9 * max(1.0, abs(t)):
+            raise FogenError(f"internal: node {k} of the C integrator is at t = {t!r}, expected {times[k]!r}")
+        r, dr, d = float(r_all[k]), float(dr_all[k]), float(d_all[k])
         status = f_step(sim_struct, r, dr, d)
         record(t, r, dr, d)
         row = rows[-1]
@@ -172,6 +171,21 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
         wall_time=time.perf_counter() - t0,
         dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""))
     return result
+
+
+def node_times(ctrl: Controller, t_end: float) -> np.ndarray:
+    """The integrator's nodes in [0, t_end]: graded start-up substeps, then k h
+    (the same sequence as <name>_sim_next_time)."""
+    m = ctrl.model
+    scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
+    if scheme.classical:
+        return np.arange(0, int(np.floor(t_end / m.h * (1 + 1e-12))) + 1) * m.h
+    st = scheme.startup(True)
+    start = np.array(st.tau, dtype=float)
+    k_last = int(np.floor(t_end / m.h * (1 + 1e-12)))
+    rest = np.arange(st.nb + 1, k_last + 1) * m.h
+    times = np.concatenate([start, rest])
+    return times[times <= t_end * (1 + 1e-12)]
 
 
 def write_csv(result: SimulationResult, path: Path) -> Path:
