@@ -58,7 +58,7 @@ def cmd_build(args) -> int:
     precision = args.precision or spec.precision
     out_dir = Path(args.output) if args.output else Path("generated") / spec.name
     with _stage(f"emitting C ({precision})"):
-        code = emit(ctrl, precision)
+        code = emit(ctrl, precision, args.history)
     if ctrl.model.h is None:
         print(f"fogen: warning: {args.spec}: no sampling period (integrator.h or simulation.h): "
               "the controller step and the simulation driver are not emitted", file=sys.stderr)
@@ -175,6 +175,8 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("spec", help="plant spec (YAML)")
     b.add_argument("-o", "--output", help="output folder (default generated/<name>)")
     b.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's, else double)")
+    b.add_argument("--history", choices=("double", "float"),
+                   help="type of the integrator history (default: the scalar type; see docs/integrator.md)")
     b.add_argument("--report", action="store_true",
                    help="also print .text/.data/.bss, stack and memory for host and Cortex-M4F, double and float")
     b.set_defaults(func=cmd_build)

@@ -103,17 +103,22 @@ def _build_hash(ctrl: Controller, precision: str) -> str:
     return h.hexdigest()
 
 
-def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
+def emit(ctrl: Controller, precision: str | None = None, history: str | None = None) -> EmittedCode:
+    """Render the C of `ctrl`. precision: scalar type (default the spec's);
+    history: type of the integrator history (default = precision)."""
     m = ctrl.model
     precision = precision or m.precision
     prefix = m.name
     real = f"{prefix}_real"
     printer = CPrinter(precision, real)
     functions = controller_functions(ctrl, precision)
-    build_hash = _build_hash(ctrl, precision)
+    build_hash = _build_hash(ctrl, precision + "/" + (history or precision))
     sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
              "WORK_SIZE": max(f.work_size for f in functions)}
-    step = _step_context(m, printer, real, precision, sizes)
+    history = history or precision
+    if history not in ("double", "float"):
+        raise FogenError(f"history precision must be double or float, got {history!r}")
+    step = _step_context(m, printer, real, precision, history, sizes)
     env = _template_env()
     context = dict(
         step=step, **(step or {}),
@@ -128,19 +133,28 @@ def emit(ctrl: Controller, precision: str | None = None) -> EmittedCode:
     return EmittedCode(prefix, precision, build_hash, files, functions, sizes)
 
 
-def _step_context(m, printer: CPrinter, real: str, precision: str, sizes: dict) -> dict | None:
-    """The integrators and the step/simulation driver, when a sampling period is known."""
+def _step_context(m, printer: CPrinter, real: str, precision: str, history: str, sizes: dict) -> dict | None:
+    """The integrators and the step/simulation driver, when a sampling period is known.
+
+    The integrator history (window and mode states) has its own type,
+    `<name>_hist_real`: by default the scalar type. A float build with
+    history = "double" is 3e-8 from the all-double build instead of 9e-5
+    (docs/integrator.md) but needs double arithmetic (soft-float on a
+    Cortex-M4F)."""
     if m.h is None:
         return None
     scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
-    hist = real        # history in the scalar type (docs/integrator.md discusses float)
+    hist = f"{m.name}_hist_real"
+    hist_literal = CPrinter(history, hist).literal
     fi_ctrl_h, fi_ctrl_c = render_integrator(scheme, f"{m.name}_ctrl_fi", m.n_est, real, hist, printer.literal,
-                                             emit_constants=True, const_prefix=f"{m.name}_fi")
+                                             emit_constants=True, const_prefix=f"{m.name}_fi",
+                                             hist_literal=hist_literal)
     fi_sim_h, fi_sim_c = render_integrator(scheme, f"{m.name}_sim_fi", m.n + m.n_est, real, hist,
-                                           printer.literal, emit_constants=False, const_prefix=f"{m.name}_fi")
+                                           printer.literal, emit_constants=False, const_prefix=f"{m.name}_fi",
+                                           hist_literal=hist_literal)
     sizes.update(HIST_PER_STATE=scheme.memory_per_state)
     return dict(fi_ctrl_h=fi_ctrl_h, fi_ctrl_c=fi_ctrl_c, fi_sim_h=fi_sim_h, fi_sim_c=fi_sim_c, scheme=scheme,
-                h=m.h, g_min=G_MIN[precision], fabs=printer.libm("fabs"))
+                h=m.h, g_min=G_MIN[precision], fabs=printer.libm("fabs"), history=history)
 
 
 def _port_params(printer: CPrinter, f: GraphFunction, ins, outs, work_macro: str) -> list[str]:
