@@ -122,6 +122,9 @@ def _num(v: float) -> str:
     return f"{v:g}".replace(".", "p").replace("-", "m")
 
 
+EPS_MIN_MORE = (1e-2, 5e-2)     # further eps_min floors of the remedy study (1e-3 is the main one)
+REFINE_H = (2e-3, 1e-3)         # smaller steps for the proposed design (h = 0.01 is the example's)
+
 RUNS: tuple[Run, ...] = (
     Run("ex1_uncontrolled", EX1, uncontrolled=True, label="Example 1, no control (u = 0)"),
     Run("ex1_stab", EX1, label="Example 1, stabilisation r = 0, proposed sg(z2, eps)"),
@@ -144,6 +147,13 @@ RUNS: tuple[Run, ...] = (
       for h in SWEEP_H),
     Run("ex1_track_sg_epsmin", EX1_TRACK, robust="sg", eps_min=1e-3, group="remedy",
         label=f"Example 1, tracking, sg with eps = max(exp(-a t), 1e-3) ({OUTSIDE_THEOREM_1})"),
+    *(Run(f"ex1_track_sg_epsmin_{_num(e)}", EX1_TRACK, robust="sg", eps_min=e, group="remedy",
+          label=f"Example 1, tracking, sg with eps = max(exp(-a t), {e:g}) ({OUTSIDE_THEOREM_1})")
+      for e in EPS_MIN_MORE),
+    # the same design at smaller steps: does the chattering of sg move with h (a discretisation effect)?
+    *(Run(f"refine_sg_h{_num(h)}", EX1_TRACK, robust="sg", h=h, group="refine",
+          label=f"Example 1, tracking, proposed sg(z2, eps), h = {h:g} (step refinement)")
+      for h in REFINE_H),
 )
 
 RHO_RUNS = ("ex1_stab", "ex1_track_sg", "chua_controlled")   # runs whose rho_{i-1} is analysed
@@ -1305,17 +1315,26 @@ def render_readme(study: StudyResult) -> str:
                      _fmt(r["z2_lq"]), "smooth" if r["u_tv_lq"] <= SMOOTH_TV else "chatters",
                      "-> 0" if r["z1_lq"] <= ZERO_TOL else "not -> 0"]))
     add("")
-    m = study.metrics.get("ex1_track_sg_epsmin")
-    add(f"### The eps_min remedy ({OUTSIDE_THEOREM_1})")
+    add(f"### The eps_min remedy ({OUTSIDE_THEOREM_1}) and step refinement")
     add("")
-    add("eps = max(exp(-a t), eps_min) with eps_min = 1e-3 keeps sg smooth; it gives practical, not "
-        f"asymptotic, tracking and lies **{OUTSIDE_THEOREM_1}**.")
+    add("eps = max(exp(-a t), eps_min) bounds the gain of sg(z2, eps) near z2 = 0 by D_hat / eps_min; it "
+        f"gives practical, not asymptotic, tracking and lies **{OUTSIDE_THEOREM_1}**. The step-refinement "
+        "runs keep the paper's eps = exp(-a t) and only shrink h: if the chattering of the proposed "
+        "control is a discretisation effect (the fixed-step loop cannot follow a gain D_hat / eps that "
+        "grows without bound), it must start later, or not within the horizon, at smaller h.")
     add("")
-    if m:
-        add(f"Measured: TV(u)/s (LQ) = {_fmt(m['u_tv_lq'])}, max abs z1 (LQ) = {_fmt(m['z1_lq'])}, "
-            f"max abs z2 (LQ) = {_fmt(m['z2_lq'])}.")
-    else:
-        add("Not measured (run missing).")
+    add(_md_row(["run", "eps_min", "h", "TV(u)/s (LQ)", "max abs z1 (LQ)", "max abs z2 (LQ)", "u"]))
+    add(_md_row(["---"] * 7))
+    for run in study.runs:
+        if run.group not in ("remedy", "refine") and run.id != "ex1_track_sg":
+            continue
+        m = study.metrics.get(run.id)
+        if not m:
+            add(_md_row([run.id, "-", "-", "not measured (run missing)", "", "", ""]))
+            continue
+        add(_md_row([run.id, f"{run.eps_min:g}" if run.eps_min else "0 (the paper)",
+                     f"{run.h:g}" if run.h else "example's", _fmt(m["u_tv_lq"]), _fmt(m["z1_lq"]),
+                     _fmt(m["z2_lq"]), "smooth" if m["u_tv_lq"] <= SMOOTH_TV else "chatters"]))
     add("")
 
     add("## The approximation error rho")

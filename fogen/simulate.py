@@ -82,6 +82,7 @@ class _Progress:
 
 def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True) -> SimulationResult:
+    t0 = time.perf_counter()
     m = ctrl.model
     n, n_est = m.n, m.n_est
     t_end = float(t_end if t_end is not None else sim.t_end)
@@ -99,16 +100,12 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
     f_next = getattr(lib, f"{p}_sim_next_time")
     f_next.argtypes = [ctypes.c_void_p]
     f_next.restype = real
-    f_step = getattr(lib, f"{p}_sim_step")
-    f_step.argtypes = [ctypes.c_void_p, real, real, real]
-    f_step.restype = ctypes.c_int
     f_read = getattr(lib, f"{p}_sim_read")
     f_read.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     f_read.restype = None
-    errors = getattr(lib, f"{p}_errors")
-    errors.argtypes = [ctypes.c_void_p, real, real, ctypes.c_void_p, ctypes.c_void_p] + (
-        [ctypes.c_void_p] if n > 1 else []) + [ctypes.c_void_p]
-    errors.restype = None
+    f_run = getattr(lib, f"{p}_sim_run")
+    f_run.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, real]
+    f_run.restype = ctypes.c_long
 
     ref = reference_signal(sim.r, m.alpha)
     dist = signal_function(sim.d)
@@ -120,57 +117,62 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
 
     # r, D^alpha r and d at every node, evaluated once (vectorised)
     times = node_times(ctrl, t_end)
-    r_all, dr_all, d_all = ref.value(times), ref.caputo(times), dist(times)
-    r0, dr0, d0 = float(r_all[0]), float(dr_all[0]), float(d_all[0])
+    inputs = np.ascontiguousarray(np.column_stack([ref.value(times), ref.caputo(times), dist(times)]), dtype=dtype)
+    r0, dr0, d0 = (float(v) for v in inputs[0])
     status = f_init(sim_struct, x0.ctypes.data, est0.ctypes.data, theta.ctypes.data, r0, dr0, d0,
                     0 if uncontrolled else 1)
     if status != 0:
         raise FogenError(f"{p}_sim_init failed with status {status}")
+    if abs(float(f_next(sim_struct)) - times[min(1, len(times) - 1)]) > 1e-9 * max(1.0, times[-1]):
+        raise FogenError("internal: the C integrator's nodes differ from node_times()")
 
+    width = 1 + n + n_est
+    log = np.zeros((len(times), width), dtype=dtype)        # rows: [u, x, est] as sim_read writes them
+    f_read(sim_struct, log[0].ctypes.data)
+    bar = _Progress(t_end, progress)
+    stopped = None
+    done = 1
+    chunk = 2000
+    while done < len(times):
+        want = min(chunk, len(times) - done)
+        got = int(f_run(sim_struct, want, inputs[done].ctypes.data, log[done].ctypes.data, DIVERGENCE_BOUND))
+        done += got
+        last = log[done - 1]
+        if got < want or not np.all(np.isfinite(last)):
+            t = times[done - 1]
+            bad = [c for c, v in zip(["u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates)],
+                                     last) if not np.isfinite(v)]
+            if bad:
+                stopped = f"non-finite {', '.join(bad)} at t = {t:.6g}"
+            else:
+                which = [f"x{i + 1}" for i in np.flatnonzero(np.abs(last[1:1 + n]) > DIVERGENCE_BOUND)]
+                stopped = f"{', '.join(which)} beyond {DIVERGENCE_BOUND:g} at t = {t:.6g} (diverged)"
+            break
+        bar.update(times[done - 1])
+    bar.close()
+    wall = time.perf_counter() - t0
+    log, times, inputs = log[:done].astype(np.float64), times[:done], inputs[:done].astype(np.float64)
+    u, x, est = log[:, 0], log[:, 1:1 + n], log[:, 1 + n:]
+    zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n)
     est_names = [s.name for s in m.estimates]
     columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
-    state = np.zeros(1 + n + n_est, dtype=dtype)        # [u, x, est] as sim_read writes them
-    z = np.zeros(n, dtype=dtype)
-    alpha = np.zeros(max(n - 1, 1), dtype=dtype)
-    work = np.zeros(code.sizes["WORK_SIZE"], dtype=dtype)
-    rows: list[np.ndarray] = []
-
-    def record(t: float, r: float, dr: float, d: float) -> None:
-        f_read(sim_struct, state.ctypes.data)
-        u, x, est = state[0], state[1:1 + n], state[1 + n:]
-        args = [x.ctypes.data, r, dr, est.ctypes.data, z.ctypes.data] + ([alpha.ctypes.data] if n > 1 else [])
-        errors(*args, work.ctypes.data)
-        rows.append(np.concatenate([[t], x, [u, r, dr, d], z, alpha[:n - 1], est]).astype(np.float64))
-
-    record(0.0, r0, dr0, d0)
-    bar = _Progress(t_end, progress)
-    stopped = None
-    t0 = time.perf_counter()
-    for k in range(1, len(times)):
-        t = float(f_next(sim_struct))
-        if abs(t - times[k]) > 1e-9 * max(1.0, abs(t)):
-            raise FogenError(f"internal: node {k} of the C integrator is at t = {t!r}, expected {times[k]!r}")
-        r, dr, d = float(r_all[k]), float(dr_all[k]), float(d_all[k])
-        status = f_step(sim_struct, r, dr, d)
-        record(t, r, dr, d)
-        row = rows[-1]
-        if status != 0 or not np.all(np.isfinite(row)):
-            bad = [c for c, v in zip(columns, row) if not np.isfinite(v)]
-            stopped = f"non-finite {', '.join(bad) or 'value'} at t = {t:.6g}"
-            break
-        big = np.abs(row[1:1 + n]) > DIVERGENCE_BOUND
-        if np.any(big):
-            which = [f"x{i + 1}" for i in np.flatnonzero(big)]
-            stopped = f"{', '.join(which)} beyond {DIVERGENCE_BOUND:g} at t = {t:.6g} (diverged)"
-            break
-        bar.update(t)
-    bar.close()
+    data = np.column_stack([times, x, u, inputs, zs, alphas, est])
     result = SimulationResult(
-        name=p, columns=columns, data=np.array(rows), n=n, est_names=est_names, stopped=stopped,
-        wall_time=time.perf_counter() - t0,
+        name=p, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
         dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""))
     return result
+
+
+def _errors(code: EmittedCode, x, r, dr, est, n: int):
+    """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
+    fn = next(f for f in code.functions if f.name == "errors").function
+    rows = x.shape[0]
+    out = fn.map(rows)(x.T, r[None, :], dr[None, :], est.T)
+    out = out if isinstance(out, (list, tuple)) else [out]
+    zs = np.array(out[0]).T
+    alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
+    return zs, alphas
 
 
 def node_times(ctrl: Controller, t_end: float) -> np.ndarray:

@@ -94,6 +94,9 @@ def scenario(out: Path, kind: str) -> Path:
     write_run(runs / "ex1_track_sg.csv", 2, x1=np.sin, z1=z_track, z2=z_track, u=smooth_u if good else chatter_u,
               r=np.sin, alpha1=np.cos)
     write_run(runs / "ex1_track_sg_epsmin.csv", 2, z1=band, z2=band, u=smooth_u)
+    for run in paper.RUNS:
+        if run.group in ("remedy", "refine") and run.id != "ex1_track_sg_epsmin":
+            write_run(runs / f"{run.id}.csv", 2, z1=band, z2=band, u=smooth_u)
     # (3) sweep sg: mixed -> a = 0.1 smooth, others chatter
     for run in paper.RUNS:
         if run.group == "sweep" and run.robust == "sg":
@@ -411,7 +414,10 @@ def test_the_runs_cover_the_study():
     sweep = {(r.a, r.h) for r in paper.RUNS if r.group == "sweep" and r.robust == "sg"}
     assert sweep == {(a, h) for a in (0.1, 0.5, 1.0, 2.0) for h in (0.01, 0.005)}
     remedy = [r for r in paper.RUNS if r.eps_min]
-    assert [r.eps_min for r in remedy] == [1e-3] and all(paper.OUTSIDE_THEOREM_1 in r.label for r in remedy)
+    assert [r.eps_min for r in remedy] == [1e-3, *paper.EPS_MIN_MORE]
+    assert all(paper.OUTSIDE_THEOREM_1 in r.label for r in remedy)
+    refine = [r for r in paper.RUNS if r.group == "refine"]
+    assert [r.h for r in refine] == list(paper.REFINE_H) and all(r.robust == "sg" and not r.eps_min for r in refine)
     for run in paper.RUNS:
         assert "liu" not in run.label.lower()
         spec = paper.run_spec(run)
