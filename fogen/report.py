@@ -22,7 +22,15 @@ reads back
     work        `<NAME>_WORK_SIZE * sizeof(real)`: the scratch memory the
                 caller passes to every function (one buffer serves all);
     ops         floating-point operations emitted per function
-                (GraphFunction.ops; a wrapper counts the graph it runs).
+                (GraphFunction.ops; a wrapper counts the graph it runs; the
+                integrator and step functions: counted from their templates,
+                see `integrator_ops` and `StepOps`);
+    state       `sizeof(<name>_ctrl)` and `sizeof(<name>_sim)` per build, read
+                back from a probe object (`char p[sizeof(<name>_ctrl)];` at file
+                scope, so also a check that the size is a compile-time constant);
+    step        ops per controller step = input_gain + 2 x control_law
+                (prediction and correction evaluation, PECE) + integrator
+                (predict + correct + commit, steady state).
 
 `format_report` renders it as text tables; `fogen build --report` prints it.
 A missing cross compiler drops the Cortex-M4 rows (see `SizeReport.skipped`)
@@ -89,6 +97,27 @@ class Build:
     static_code: int                      # machine code of static functions (parts not inlined) [bytes]
     object: Path
     command: tuple[str, ...] = field(default=(), repr=False)
+    state_bytes: dict[str, int] = field(default_factory=dict)   # "ctrl"/"sim" -> sizeof(<name>_ctrl/_sim)
+
+
+@dataclass(frozen=True)
+class StepOps:
+    """Floating-point operations of one controller step (steady state, i.e. every
+    sample after the integrator window has filled; the first samples do less)."""
+
+    control_law: int        # one evaluation of <name>_control_law
+    input_gain: int         # <name>_input_gain (the |g| >= G_MIN check)
+    predict: int            # <name>_ctrl_fi_predict
+    correct: int            # <name>_ctrl_fi_correct
+    commit: int             # <name>_ctrl_fi_commit (steady state)
+
+    @property
+    def integrator(self) -> int:
+        return self.predict + self.correct + self.commit
+
+    @property
+    def total(self) -> int:
+        return self.input_gain + 2 * self.control_law + self.integrator
 
 
 @dataclass(frozen=True)
@@ -100,6 +129,7 @@ class SizeReport:
     work_bytes: dict[str, int]              # precision -> work_size * sizeof(real)
     builds: dict[tuple[str, str], Build]    # (target, precision) -> build
     skipped: tuple[str, ...] = ()           # targets that could not be built, with the reason
+    step_ops: StepOps | None = None         # None: no controller step emitted (no sampling period)
 
     @property
     def precisions(self) -> tuple[str, ...]:
@@ -118,12 +148,16 @@ class SizeReport:
 # the emitted C: its functions and who calls whom
 
 
-_DEF = re.compile(r"^(static\s+)?void\s+(\w+)\s*\([^)]*\)\s*\{", re.M)
+# a definition at the start of a line: [static] [const] <void|int|unsigned long|float|double|*_real> [*]name(...) {
+_DEF = re.compile(r"^(static\s+)?(?:const\s+)?(?:void|int|unsigned\s+long|float|double|\w+_real)"
+                  r"\s*\*?\s*(\w+)\s*\([^)]*\)\s*\{", re.M)
 
 
 def source_functions(c_text: str, prefix: str) -> dict[str, tuple[bool, tuple[str, ...]]]:
     """Functions defined in emitted C: name -> (is_static, emitted functions it calls),
-    in source order. Bodies end at the next line that is just `}`."""
+    in source order. Bodies end at the next line that is just `}`. Every return
+    type the templates use is recognised (void, int, unsigned long, the real types
+    and pointers to them)."""
     out: dict[str, tuple[bool, tuple[str, ...]]] = {}
     call = re.compile(rf"\b({re.escape(prefix)}_\w+)\s*\(")
     for m in _DEF.finditer(c_text):
@@ -222,6 +256,7 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
     prefix = first.name
     defs = source_functions(first.files[f"{prefix}.c"], prefix)
     graph_ops = {f"{prefix}_{f.name}": f.ops for f in first.functions}
+    graph_ops.update({f"{prefix}_{f}": n for f, n in driver_ops(first).items()})
     external = [f for f, (is_static, _) in defs.items() if not is_static]
     return SizeReport(
         name=prefix,
@@ -231,6 +266,7 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
         work_bytes={p: codes[p].sizes["WORK_SIZE"] * REAL_BYTES[p] for p in precisions},
         builds=builds,
         skipped=tuple(skipped),
+        step_ops=step_ops(first),
     )
 
 
@@ -239,6 +275,71 @@ def _ops(f: str, defs, graph_ops: dict[str, int], seen: frozenset = frozenset())
     if f in graph_ops:
         return graph_ops[f]
     return sum(_ops(g, defs, graph_ops, seen | {f}) for g in defs.get(f, (False, ()))[1] if g not in seen)
+
+
+# --------------------------------------------------------------------------
+# operations of the integrator and of the step / simulation drivers
+
+_INT_MACRO = re.compile(r"^#define\s+(\w+)\s+(\d+)(?:UL|U|L)?\b", re.M)
+
+
+def header_macros(h_text: str) -> dict[str, int]:
+    """The integer-valued #defines of a header (NX, NEST, *_WINDOW, *_MODES ...)."""
+    return {m.group(1): int(m.group(2)) for m in _INT_MACRO.finditer(h_text)}
+
+
+def integrator_ops(dim: int, window: int, modes: int, classical: bool = False) -> dict[str, int]:
+    """Floating-point operations (+ - * /) per call of each function of one
+    fixed-memory integrator instance (templates/fracint.c.j2); commit: steady
+    state, the step every sample takes once the window has filled (per state:
+    modes 5 M, their sum M, window 2 (K - 1) + 2, corrector constant 1)."""
+    if classical:      # alpha = 1, trapezoidal PECE
+        return {"init": 2 * dim, "next_time": 2, "predict": 2 * dim, "correct": 2 * dim,
+                "commit": 2 * dim, "beyond_horizon": 0}
+    return {"init": 2 * dim, "next_time": 1, "predict": 2 * dim, "correct": 2 * dim,
+            "commit": dim * (6 * modes + 2 * window + 1), "beyond_horizon": 0}
+
+
+def _instance_ops(code: EmittedCode, instance: str) -> dict[str, int] | None:
+    prefix = code.name
+    U = f"{prefix}_{instance}".upper()
+    macros = header_macros(code.files[f"{prefix}.h"])
+    if f"{U}_DIM" not in macros:
+        return None
+    classical = f"{U}_HALF_H" in code.files[f"{prefix}.c"]
+    return integrator_ops(macros[f"{U}_DIM"], macros.get(f"{U}_WINDOW", 0), macros.get(f"{U}_MODES", 0),
+                          classical)
+
+
+def step_ops(code: EmittedCode) -> StepOps | None:
+    """Operations of one <name>_step (steady state), or None without a step function."""
+    fi = _instance_ops(code, "ctrl_fi")
+    if fi is None:
+        return None
+    graphs = {f.name: f.ops for f in code.functions}
+    return StepOps(control_law=graphs["control_law"], input_gain=graphs.get("input_gain", 0),
+                   predict=fi["predict"], correct=fi["correct"], commit=fi["commit"])
+
+
+def driver_ops(code: EmittedCode) -> dict[str, int]:
+    """Unprefixed name -> operations per call of the integrator functions and of the
+    step / simulation drivers (steady state); {} when they were not emitted."""
+    out: dict[str, int] = {}
+    graphs = {f.name: f.ops for f in code.functions}
+    for instance in ("ctrl_fi", "sim_fi"):
+        if (fi := _instance_ops(code, instance)) is not None:
+            out.update({f"{instance}_{k}": v for k, v in fi.items()})
+    st = step_ops(code)
+    if st is not None:
+        out.update(step=st.total, init=0, ctrl_size=0)
+    if "sim_fi_commit" in out:
+        rhs = graphs["control_law"] + graphs["plant_rhs"]
+        out.update(
+            sim_step=(out["sim_fi_next_time"] + out["sim_fi_predict"] + out["sim_fi_correct"]
+                      + out["sim_fi_commit"] + 2 * rhs),
+            sim_init=rhs + out["sim_fi_init"], sim_next_time=out["sim_fi_next_time"],
+            sim_read=0, sim_size=0)
+    return out
 
 
 def _build(code: EmittedCode, target: str, d: Path) -> Build:
@@ -298,7 +399,32 @@ def _build(code: EmittedCode, target: str, d: Path) -> Build:
                       if is_static and symbols.get(f, ("?",))[0] in ("t", "T"))
     undefined = tuple(sorted(n for n, (kind, _) in symbols.items() if kind == "U"))
     return Build(target, code.precision, berkeley_size(size, obj), functions, undefined,
-                 calls, static_code, obj, tuple(cmd))
+                 calls, static_code, obj, tuple(cmd), state_sizes(code, target, d))
+
+
+def state_sizes(code: EmittedCode, target: str, d: Path) -> dict[str, int]:
+    """sizeof(<name>_ctrl) and sizeof(<name>_sim) in bytes for `target`, from a probe
+    object holding `char <name>_probe_ctrl[sizeof(<name>_ctrl)];` at file scope
+    (compiled with -Wvla -Werror: it only builds when the size is a compile-time
+    constant); the symbol sizes come from nm. {} without the step code."""
+    prefix = code.name
+    header = code.files[f"{prefix}.h"]
+    kinds = [k for k in ("ctrl", "sim") if re.search(rf"\}}\s*{prefix}_{k}\s*;", header)]
+    if not kinds:
+        return {}
+    src = d / f"{prefix}_state_probe.c"
+    obj = src.with_suffix(".o")
+    src.write_text(f'#include "{prefix}.h"\n' + "".join(
+        f"char {prefix}_probe_{k}[sizeof({prefix}_{k})];\n" for k in kinds))
+    flags = ["-Wvla", "-Werror", "-fno-common"]
+    if target == "host":
+        _run([find_cc(), "-std=c99", *flags, f"-I{d}", "-c", str(src), "-o", str(obj)])
+        nm = "nm"
+    else:
+        tgt.compile_object(src, obj, include_dirs=[d], extra_cflags=flags)
+        nm = tgt.CROSS_NM
+    symbols = _nm(nm, obj)
+    return {k: symbols[f"{prefix}_probe_{k}"][1] for k in kinds}
 
 
 def _run(cmd: Sequence[str]) -> str:
@@ -386,6 +512,30 @@ def format_report(report: SizeReport) -> str:
         row += "         " + " ".join(f"{report.builds[k].static_code:>7}" for k in keys)
         lines.append(row)
     lines.append("")
+
+    states = [k for k in keys if report.builds[k].state_bytes]
+    if states:
+        kinds = list(report.builds[states[0]].state_bytes)
+        lines.append("controller state [bytes]  (sizeof: integrator history, estimates, last u, work;"
+                     " all of the controller's memory)")
+        lines.append(f"  {'build':<18} " + " ".join(f"{f'{prefix}_{k}':>{len(prefix) + 6}}" for k in kinds))
+        for k in states:
+            sb = report.builds[k].state_bytes
+            lines.append(f"  {k[0] + ' ' + k[1]:<18} "
+                         + " ".join(f"{sb.get(kind, 0):>{len(prefix) + 6}}" for kind in kinds))
+        lines.append("")
+    if report.step_ops is not None:
+        s = report.step_ops
+        lines.append(f"{prefix}_step: {s.total} floating-point operations per sample (steady state) ="
+                     f" input_gain {s.input_gain} + 2 x control_law {s.control_law}"
+                     f" + integrator {s.integrator} (predict {s.predict}, correct {s.correct},"
+                     f" commit {s.commit})")
+        if keys and "step" in report.functions:
+            lines.append(f"  worst-case stack of {prefix}_step [bytes]: "
+                         + ", ".join(f"{_SHORT[k]} {_stack_cell(report.builds[k].functions['step'])}"
+                                     for k in keys)
+                         + " (libm/libgcc not included)")
+        lines.append("")
 
     if keys:
         lines.append("external references")
