@@ -28,9 +28,11 @@ reads back
     state       `sizeof(<name>_ctrl)` and `sizeof(<name>_sim)` per build, read
                 back from a probe object (`char p[sizeof(<name>_ctrl)];` at file
                 scope, so also a check that the size is a compile-time constant);
-    step        ops per controller step = input_gain + 2 x control_law
+    step        ops per controller step = input_gain + 1 (|g|) + 2 x control_law
                 (prediction and correction evaluation, PECE) + integrator
-                (predict + correct + commit, steady state).
+                (predict + correct + commit), steady state: the most any sample
+                costs (the first samples, before the window has filled, do less;
+                <name>_sim_step's one-off fold of the graded start-up costs more).
 
 `format_report` renders it as text tables; `fogen build --report` prints it.
 A missing cross compiler drops the Cortex-M4 rows (see `SizeReport.skipped`)
@@ -110,6 +112,7 @@ class StepOps:
     predict: int            # <name>_ctrl_fi_predict
     correct: int            # <name>_ctrl_fi_correct
     commit: int             # <name>_ctrl_fi_commit (steady state)
+    gain_check: int = 1     # fabs(g) of the |g| >= G_MIN test
 
     @property
     def integrator(self) -> int:
@@ -117,7 +120,7 @@ class StepOps:
 
     @property
     def total(self) -> int:
-        return self.input_gain + 2 * self.control_law + self.integrator
+        return self.input_gain + self.gain_check + 2 * self.control_law + self.integrator
 
 
 @dataclass(frozen=True)
@@ -527,7 +530,7 @@ def format_report(report: SizeReport) -> str:
     if report.step_ops is not None:
         s = report.step_ops
         lines.append(f"{prefix}_step: {s.total} floating-point operations per sample (steady state) ="
-                     f" input_gain {s.input_gain} + 2 x control_law {s.control_law}"
+                     f" input_gain {s.input_gain} + |g| {s.gain_check} + 2 x control_law {s.control_law}"
                      f" + integrator {s.integrator} (predict {s.predict}, correct {s.correct},"
                      f" commit {s.commit})")
         if keys and "step" in report.functions:
