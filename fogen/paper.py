@@ -311,6 +311,26 @@ def total_variation_rate(t: np.ndarray, u: np.ndarray) -> float:
     return float(np.sum(np.abs(np.diff(u))) / (t[-1] - t[0]))
 
 
+RIPPLE_WINDOW = 0.1     # s: the centred moving average that separates a signal's slow part from its ripple
+
+
+def ripple(t: np.ndarray, y: np.ndarray, window: float = RIPPLE_WINDOW) -> float:
+    """Amplitude of the fast part of y: max |y_k - mean of y over the `window` seconds
+    centred on t_k|, over the samples whose whole window lies inside the data (uniform t).
+    Unlike the total variation per second, it does not grow as the step shrinks."""
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.size < 3:
+        return math.nan
+    h = float(t[-1] - t[-2])
+    half = max(int(round(0.5 * window / h)), 1)
+    w = 2 * half + 1
+    if y.size <= w:
+        return math.nan
+    mean = np.convolve(y, np.ones(w) / w, mode="valid")
+    return float(np.max(np.abs(y[half:-half] - mean)))
+
+
 def state_norm(X: np.ndarray) -> np.ndarray:
     """Euclidean norm |x(t_k)| of every row of X (samples x states)."""
     return np.sqrt(np.sum(np.asarray(X, dtype=float) ** 2, axis=1))
@@ -379,6 +399,7 @@ def run_metrics(table: Table, planned_t_end: float | None = None) -> dict[str, f
         z1_trend                    max |z1| last quarter / max |z1| third quarter
         u_sup                       sup |u|                      (whole run)
         u_tv_lq                     total variation of u per second (last quarter)
+        u_ripple_lq, zn_ripple_lq   ripple(): amplitude of the fast part of u and z_n (last quarter)
         est_sup_<name>, est_sup     sup |estimate|, and the largest of them (whole run)
         D_final                     D_hat(t_last)
         growth, t_div               divergence(): max |x|/|x(0)| and the time it passed UNSTABLE_GROWTH
@@ -399,6 +420,8 @@ def run_metrics(table: Table, planned_t_end: float | None = None) -> dict[str, f
     u = table.col("u")
     m["u_sup"] = max_abs(u)
     m["u_tv_lq"] = total_variation_rate(t[lq], u[lq])
+    m["u_ripple_lq"] = ripple(t[lq], u[lq])
+    m["zn_ripple_lq"] = ripple(t[lq], table.col(f"z{table.n}")[lq])
     sups = []
     for name in table.est_names:
         m[f"est_sup_{name}"] = max_abs(table.col(name))
@@ -1324,18 +1347,23 @@ def render_readme(study: StudyResult) -> str:
         "control is a discretisation effect (the fixed-step loop cannot follow a gain D_hat / eps that "
         "grows without bound), it must start later, or not within the horizon, at smaller h.")
     add("")
-    add(_md_row(["run", "eps_min", "h", "TV(u)/s (LQ)", "max abs z1 (LQ)", "max abs z2 (LQ)", "u"]))
-    add(_md_row(["---"] * 7))
+    add(f"Ripple: max abs(y - its centred {RIPPLE_WINDOW:g} s moving average) over the last quarter, the "
+        "amplitude of the fast part, which (unlike TV per second) does not grow as h shrinks.")
+    add("")
+    add(_md_row(["run", "eps_min", "h", "TV(u)/s (LQ)", "u ripple (LQ)", "z2 ripple (LQ)", "max abs z1 (LQ)",
+                 "max abs z2 (LQ)", "final D_hat", "u"]))
+    add(_md_row(["---"] * 10))
     for run in study.runs:
         if run.group not in ("remedy", "refine") and run.id != "ex1_track_sg":
             continue
         m = study.metrics.get(run.id)
         if not m:
-            add(_md_row([run.id, "-", "-", "not measured (run missing)", "", "", ""]))
+            add(_md_row([run.id, "-", "-", "not measured (run missing)", "", "", "", "", "", ""]))
             continue
         add(_md_row([run.id, f"{run.eps_min:g}" if run.eps_min else "0 (the paper)",
-                     f"{run.h:g}" if run.h else "example's", _fmt(m["u_tv_lq"]), _fmt(m["z1_lq"]),
-                     _fmt(m["z2_lq"]), "smooth" if m["u_tv_lq"] <= SMOOTH_TV else "chatters"]))
+                     f"{run.h:g}" if run.h else "example's", _fmt(m["u_tv_lq"]), _fmt(m["u_ripple_lq"]),
+                     _fmt(m["zn_ripple_lq"]), _fmt(m["z1_lq"]), _fmt(m["z2_lq"]), _fmt(m["D_final"]),
+                     "smooth" if m["u_tv_lq"] <= SMOOTH_TV else "chatters"]))
     add("")
 
     add("## The approximation error rho")

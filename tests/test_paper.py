@@ -178,6 +178,11 @@ def _loop_metrics(path: Path) -> dict:
     for a, b in zip(lq[:-1], lq[1:]):
         tv += abs(col["u"][b] - col["u"][a])
     out["u_tv_lq"] = tv / (t[lq[-1]] - t[lq[0]])
+    half = max(int(round(0.5 * paper.RIPPLE_WINDOW / (t[-1] - t[-2]))), 1)
+    for key, name in (("u_ripple_lq", "u"), ("zn_ripple_lq", f"z{n}")):
+        y = [col[name][k] for k in lq]
+        out[key] = max(abs(y[k] - sum(y[k - half:k + half + 1]) / (2 * half + 1))
+                       for k in range(half, len(y) - half))
     first = head.index(f"alpha{n - 1}") + 1
     for name in head[first:]:
         out[f"est_sup_{name}"] = max(abs(v) for v in col[name])
@@ -202,6 +207,26 @@ def test_every_metric_matches_an_independent_loop(tmp_path, n):
     norm = np.sqrt(sum(series[f"x{i}"] ** 2 for i in range(1, n + 1)))
     hit = [tk for tk, v in zip(t, norm) if v >= paper.UNSTABLE_GROWTH * norm[0]]
     assert got["t_div"] == (hit[0] if hit else None)
+
+
+def test_ripple_known_answers():
+    t = np.arange(0, 10.0 + 1e-9, 0.01)
+    alternating = np.where(np.arange(t.size) % 2 == 0, 1.0, -1.0)
+    # slow sine plus an alternating +-A: the ripple is A (1 - (-1)^half / w), w = 2 half + 1
+    # (the window holds half or half + 1 samples of the centre's sign), up to the sine's curvature
+    half = round(0.5 * paper.RIPPLE_WINDOW / 0.01)
+    w = 2 * half + 1
+    got = paper.ripple(t, np.sin(0.5 * t) + 0.3 * alternating)
+    assert got == pytest.approx(0.3 * (1 - (-1) ** half / w), rel=1e-3)
+    # smooth: only the moving average's curvature term max|y''| h^2 (w^2 - 1) / 24
+    assert paper.ripple(t, np.sin(0.5 * t)) == pytest.approx(0.25 * 0.01**2 * (w * w - 1) / 24, rel=1e-3)
+    # halving the step keeps the ripple of the same chattering amplitude (TV per second doubles)
+    t2 = np.arange(0, 10.0 + 1e-9, 0.005)
+    alt2 = np.where(np.arange(t2.size) % 2 == 0, 1.0, -1.0)
+    half2 = round(0.5 * paper.RIPPLE_WINDOW / 0.005)
+    assert paper.ripple(t2, 0.3 * alt2) == pytest.approx(0.3 * (1 - (-1) ** half2 / (2 * half2 + 1)), rel=1e-12)
+    assert total_variation_rate(t2, 0.3 * alt2) == pytest.approx(2 * total_variation_rate(t, 0.3 * alternating),
+                                                                rel=0.01)
 
 
 def test_stopped_early_and_chaos_check():
