@@ -12,6 +12,9 @@ The recursion of Li, Wen, Zou, section 3, with the open points of NOTES.md:
     D^a th_{v,i} = Gamma_i z_i phi_{v,i},  D^a rho_{i-1} = lambda_{i-1} z_i,
     D^a D = eta z_n s(z_n)                                                       (eq:eqAL_1, eq:eqALi, eq:eqALn)
 
+With chain_rule = "extended" (an option, not the paper's design), zeta_i also
+subtracts (d alpha_{i-1}/d rho_hat_j) D^a rho_hat_j and (d alpha_{i-1}/d r) D^a r.
+
 s(z) is the robust term: sg(z, eps) = z / sqrt(z^2 + eps^2) with
 eps(t) = exp(-a t) (floored at eps_min when given) for the paper's design, or
 one of the robust-term variants sign(z), atan(10 z). Every quantity is a
@@ -140,6 +143,12 @@ def derive(model: PlantModel) -> Controller:
             phi_v.append(named_vector(f"phiv{i}", sp.ImmutableMatrix.vstack(*blocks)))
             zeta_i = -sum((dalpha_dx[(i, j - 1)] * m.x[j - 1] for j in range(2, i + 1)), sp.Integer(0))
             zeta_i -= sum(((dalpha_dtheta[(i, j)].T * theta_law[j - 1])[0] for j in range(1, i)), sp.Integer(0))
+            if m.chain_rule == "extended":
+                # the known terms the paper leaves to rho_{i-1}: D^a rho_hat_j = lambda_j z_{j+1}
+                # and D^a r (D^a D^a r is not known: d alpha/d D^a r stays in rho)
+                zeta_i -= sum((dag.diff(a_prev, m.rho_hat[j - 1]) * m.lam[j - 1] * z[j] for j in range(1, i - 1)),
+                              sp.Integer(0))
+                zeta_i -= dag.diff(a_prev, m.r) * m.dr
             zeta.append(dag.define(f"zeta{i}", zeta_i))                        # eq:eqzder_vars
             core = (-z[i - 2] - m.c[i - 1] * z[i - 1] - (phi_v[i - 1].T * th)[0]
                     - zeta[i - 2] - m.rho_hat[i - 2])                          # eq:eqai

@@ -64,6 +64,7 @@ class PlantModel:
     a: sp.Rational
     eps_min: sp.Rational
     robust: str
+    chain_rule: str                            # "paper" | "extended" (terms of zeta_i)
     precision: str
     spec_hash: str
     # fixed-memory integrator (NOTES.md, "Controller state")
@@ -121,7 +122,7 @@ def build_model(spec: PlantSpec) -> PlantModel:
         theta=theta, theta_slots=theta_slots,
         d=sp.Symbol("d", real=True), u=sp.Symbol("u", real=True),
         c=design.c, Gamma=design.Gamma, lam=design.lam, eta=design.eta, a=design.a,
-        eps_min=design.eps_min, robust=design.robust,
+        eps_min=design.eps_min, robust=design.robust, chain_rule=design.chain_rule,
         precision=spec.precision, spec_hash=spec.spec_hash,
         **_integrator_fields(spec),
     )

@@ -27,6 +27,7 @@ from fogen.expr import ExprError, UnknownNameError, parse_expression, parse_numb
 from fogen.symbols import TIME, states
 
 ROBUST_TERMS = ("sg", "sign", "atan10")
+CHAIN_RULES = ("paper", "extended")     # terms of zeta_i; see DesignSpec.chain_rule
 PRECISIONS = ("double", "float")
 
 
@@ -39,6 +40,9 @@ class DesignSpec:
     a: sp.Rational                             # epsilon(t) = exp(-a t), a > 0
     eps_min: sp.Rational = sp.Integer(0)       # floor on epsilon (NOTES.md; outside Theorem 1 if > 0)
     robust: str = "sg"                         # robust-term variant: sg | sign | atan10
+    # zeta_i: "paper" = eq:eqzder_vars to the letter; "extended" also subtracts the known
+    # chain-rule terms (d alpha/d rho_hat) D^a rho_hat and (d alpha/d r) D^a r (NOTES.md)
+    chain_rule: str = "paper"
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,7 @@ _MAX_ROOT_DEGREE = 30         # exact real-root search on univariate g up to thi
 _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
 _TOP_OPTIONAL = ("precision", "simulation", "integrator")
 _DESIGN_KEYS = ("c", "Gamma", "eta", "a")
-_DESIGN_OPTIONAL = ("lambda", "eps_min", "robust")
+_DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule")
 _SIM_KEYS = ("theta", "x0", "t_end", "h")
 _SIM_OPTIONAL = ("d", "r", "initial_estimates")
 _INIT_OPTIONAL = ("theta_v", "rho", "D")
@@ -472,6 +476,7 @@ class _Reader:
             a=self.positive(design["a"], "design.a", "a (epsilon = exp(-a t))"),
             eps_min=eps_min,
             robust=self.option(design, "robust", "design.robust", ROBUST_TERMS),
+            chain_rule=self.option(design, "chain_rule", "design.chain_rule", CHAIN_RULES),
         )
 
     def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:

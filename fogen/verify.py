@@ -218,6 +218,8 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     rhs = [e.xreplace({u_sym: ctrl.u}) for e in ctrl.plant_rhs]          # closed loop D^a x
     est_syms = [s.symbol for s in m.estimates]
     theta_hat = {s for vec in m.theta_hat_v for s in vec}
+    rho_hat = set(m.rho_hat)
+    extended = m.chain_rule == "extended"
     phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i + 1) - m.theta_hat_v[i]))[0]) for i in range(n)]
     probe_exprs = (list(ctrl.z) + list(ctrl.virtual_control) + rhs + phi_v_th_tilde
                    + list(ctrl.adaptive_law) + [ctrl.robust])
@@ -242,13 +244,16 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         dest = vals[ofs + 2 * n:ofs + 2 * n + len(est_syms)]
         s_n = vals[-1]
         # the paper's chain rule: alpha_{i-1} moves along D^a x and D^a theta_hat_{v,j} only;
-        # the rho_hat, r and D^a r terms belong to the approximation error rho (NOTES.md)
+        # the rho_hat, r and D^a r terms belong to the approximation error rho (NOTES.md).
+        # The "extended" design also moves it along D^a rho_hat and D^a r.
         direction = np.zeros(len(base))
         for k, x in enumerate(m.x):
             direction[index[x]] = dx[k]
         for k, s in enumerate(est_syms):
-            if s in theta_hat:
+            if s in theta_hat or (extended and s in rho_hat):
                 direction[index[s]] = dest[k]
+        if extended:
+            direction[index[m.r]] = v[index[m.dr]]
         for i in range(1, n + 1):
             if i == 1:
                 chain = v[index[m.dr]]

@@ -27,7 +27,7 @@ def update_golden(request) -> bool:
 
 
 def make_spec(phi, g=1, c=None, Gamma=None, lam=None, eta=1, a=1, name="plant",
-              robust="sg", eps_min=0, alpha=sp.Rational(9, 10)) -> PlantSpec:
+              robust="sg", eps_min=0, alpha=sp.Rational(9, 10), chain_rule="paper") -> PlantSpec:
     """A PlantSpec from python values (phi: list of lists of sympy expressions)."""
     n = len(phi)
     q = [sum(len(f) for f in phi[:i + 1]) for i in range(n)]
@@ -39,7 +39,7 @@ def make_spec(phi, g=1, c=None, Gamma=None, lam=None, eta=1, a=1, name="plant",
             c=tuple(R(v) for v in (c or [2] * n)),
             Gamma=tuple(sp.ImmutableMatrix(sp.eye(qi) * R(s)) for qi, s in zip(q, Gamma or [1] * n)),
             lam=tuple(R(v) for v in (lam or [1] * (n - 1))), eta=R(eta), a=R(a),
-            eps_min=R(eps_min), robust=robust),
+            eps_min=R(eps_min), robust=robust, chain_rule=chain_rule),
         integrator=IntegratorSpec(R(1, 100), R(100), R(1, 10**9)),
         spec_hash="0" * 64,
     )

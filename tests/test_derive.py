@@ -118,3 +118,26 @@ def test_smooth_sign_is_finite_and_odd():
     assert SmoothSign(0, e) == 0
     assert sp.simplify(SmoothSign(z, e).as_explicit() + SmoothSign(-z, e).as_explicit()) == 0
     assert sp.simplify(sp.diff(SmoothSign(z, e), z) - sp.diff(SmoothSign(z, e).as_explicit(), z)) == 0
+
+
+def test_extended_chain_rule_adds_exactly_the_known_terms(controller_of):
+    """chain_rule = extended: zeta_i also subtracts (d alpha/d rho_hat_j) lambda_j z_{j+1}
+    and (d alpha/d r) D^a r (NOTES.md, "Which partials")."""
+    paper = controller_of(chain_spec(3))
+    ext = controller_of(chain_spec(3, chain_rule="extended"))
+    m = paper.model
+    pt = _values(paper, 11)
+    a2 = paper.dag.expand(paper.virtual_control[1])
+    a1 = paper.dag.expand(paper.virtual_control[0])
+    # zeta_2: alpha_1 has no rho_hat; only the r term
+    assert _close(ext.dag.expand(ext.zeta[0]), paper.dag.expand(paper.zeta[0]) - sp.diff(a1, m.r) * m.dr, pt)
+    # alpha_2 of the extended design differs from the paper's, so compare zeta_3 structurally:
+    a2e = ext.dag.expand(ext.virtual_control[1])
+    z2e = ext.dag.expand(ext.z[1])
+    extra = -sp.diff(a2e, m.rho_hat[0]) * m.lam[0] * z2e - sp.diff(a2e, m.r) * m.dr
+    assert _close(ext.dag.expand(ext.zeta[1]) - extra,
+                  -sum(sp.diff(a2e, m.x[j - 1]) * m.x[j] for j in (1, 2))
+                  - sum(sp.diff(a2e, s) * law for s, law in zip(
+                      [*m.theta_hat_v[0], *m.theta_hat_v[1]], [ext.dag.expand(e) for e in ext.adaptive_law[:3]])),
+                  pt)
+    assert not _close(a2e, a2, pt)

@@ -17,6 +17,7 @@ PLANTS = {
     "n1_vector": lambda: make_spec([[x[0] ** 3, sp.sin(x[0])]], g=2 + x[0] ** 2, name="n1"),
     "n2_gain": lambda: make_spec([[x[0] ** 2], [x[0] * x[1], sp.sin(x[1])]], g=1 + x[0] ** 2, name="n2"),
     "n3_chain": lambda: chain_spec(3),
+    "n4_chain_extended": lambda: chain_spec(4, chain_rule="extended"),
     "n4_vector": lambda: make_spec(
         [[x[0], sp.sin(x[0])], [x[0] * x[1], sp.cos(x[1]) - 1], [x[2] ** 2 / (1 + x[0] ** 2)],
          [x[3] * x[0], sp.tanh(x[2]), sp.Integer(1)]], g=2 + sp.cos(x[0]), name="n4"),
