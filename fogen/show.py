@@ -61,7 +61,7 @@ def _heading(name: str) -> str | None:
 def render_text(ctrl: Controller) -> str:
     m = ctrl.model
     out = [f"# {m.name}: n = {m.n}, alpha = {m.alpha}, p = {list(m.p)}, q = {list(m.q)}, "
-           f"{m.n_est} estimates, robust term {m.robust}",
+           f"{m.n_est} estimates, robust term {m.robust}, chain rule {m.chain_rule}",
            f"# g(x) = {sp.sstr(m.g)}"]
     out += [f"# phi_{i} = {sp.sstr(list(f))}" for i, f in enumerate(m.phi, start=1)]
     for sym, expr in ctrl.dag.defs.items():
