@@ -52,11 +52,23 @@ def load_and_derive(spec_path: str, quiet: bool = False):
 
 
 def cmd_build(args) -> int:
-    from .emit import emit, write
+    from .derive import derive
+    from .emit import build_hash, emit, stamp_matches, write
+    from .model import build_model
+    from .spec import load_spec
 
-    spec, ctrl = load_and_derive(args.spec)
+    spec = load_spec(args.spec)
+    for w in spec.warnings:
+        print(f"fogen: warning: {w}", file=sys.stderr)
     precision = args.precision or spec.precision
     out_dir = Path(args.output) if args.output else Path("generated") / spec.name
+    model = build_model(spec)
+    stamp = build_hash(model, precision, args.history or precision)
+    if stamp_matches(out_dir, spec.name, stamp) and not args.report:
+        print(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
+        return 0
+    with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
+        ctrl = derive(model)
     with _stage(f"emitting C ({precision})"):
         code = emit(ctrl, precision, args.history)
     if ctrl.model.h is None:

@@ -21,11 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import jinja2
+import sympy as sp
 
 from . import __version__
 from .casadi_graph import GraphFunction, Port, compile_function
 from .cprinter import CPrinter
 from .derive import Controller
+from .model import PlantModel
 from .errors import FogenError
 from .fractional.c_render import render_integrator
 from .fractional.fixed_memory import design_scheme
@@ -93,14 +95,36 @@ def _template_env() -> jinja2.Environment:
     )
 
 
-def _build_hash(ctrl: Controller, precision: str) -> str:
+def build_hash(m: PlantModel, precision: str, history: str) -> str:
+    """Hash of everything the emitted files depend on: the model (not just the
+    spec text: a caller may override design values), the options, fogen's
+    version and the templates. Computable before the (slow) derivation."""
     h = hashlib.sha256()
-    h.update(f"fogen {__version__}\n{ctrl.model.spec_hash}\n{precision}\n".encode())
-    m = ctrl.model
-    h.update(f"{m.h!r} {m.horizon!r} {m.tol!r}\n".encode())    # the CLI can override the spec's
+    h.update(f"fogen {__version__}\n{precision}/{history}\n".encode())
+    fields = (m.name, m.alpha, m.phi, m.g, m.c, m.Gamma, m.lam, m.eta, m.a, m.eps_min, m.robust,
+              m.chain_rule, m.h, m.horizon, m.tol)
+    h.update(repr([sp.srepr(f) if isinstance(f, sp.Basic) else repr(f) for f in _flatten(fields)]).encode())
     for src in sorted(TEMPLATE_DIR.glob("*.j2")):
         h.update(src.name.encode() + b"\n" + src.read_bytes())
     return h.hexdigest()
+
+
+def _flatten(items):
+    for it in items:
+        if isinstance(it, (tuple, list)):
+            yield from _flatten(it)
+        else:
+            yield it
+
+
+def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
+    """True when out_dir holds a complete build with this build hash (its header banner)."""
+    try:
+        head = (Path(out_dir) / f"{name}.h").read_text().splitlines()[:4]
+    except OSError:
+        return False
+    files_present = all((Path(out_dir) / f).exists() for f in (f"{name}.c", "Makefile"))
+    return files_present and any(line.strip() == f"* Build {build}" for line in head)
 
 
 def emit(ctrl: Controller, precision: str | None = None, history: str | None = None) -> EmittedCode:
@@ -112,10 +136,10 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     real = f"{prefix}_real"
     printer = CPrinter(precision, real)
     functions = controller_functions(ctrl, precision)
-    build_hash = _build_hash(ctrl, precision + "/" + (history or precision))
+    history = history or precision
+    bh = build_hash(m, precision, history)
     sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
              "WORK_SIZE": max(f.work_size for f in functions)}
-    history = history or precision
     if history not in ("double", "float"):
         raise FogenError(f"history precision must be double or float, got {history!r}")
     step = _step_context(m, printer, real, precision, history, sizes)
@@ -123,14 +147,14 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     context = dict(
         step=step, **(step or {}),
         prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, model=m,
-        version=__version__, spec_hash=m.spec_hash, build_hash=build_hash, sizes=sizes,
+        version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
         functions=[_render_data(printer, f, f"{prefix.upper()}_WORK_SIZE") for f in functions],
         literal=printer.literal,
     )
     files = {}
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
         files[out] = env.get_template(tpl).render(template=tpl, **context)
-    return EmittedCode(prefix, precision, build_hash, files, functions, sizes)
+    return EmittedCode(prefix, precision, bh, files, functions, sizes)
 
 
 def _step_context(m, printer: CPrinter, real: str, precision: str, history: str, sizes: dict) -> dict | None:

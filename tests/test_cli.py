@@ -25,7 +25,8 @@ def test_build_writes_then_is_up_to_date(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["Makefile", "paper_second_order.c", "paper_second_order.h"]
     assert "wrote" in first.stdout and "control_law" in first.stdout
     second = fogen("build", GOOD, cwd=tmp_path)
-    assert second.returncode == 0 and "up to date" in second.stdout
+    assert second.returncode == 0 and "up to date" in second.stdout and "nothing derived" in second.stdout
+    assert "deriving" not in second.stderr
 
 
 def test_generated_makefile_builds(tmp_path):
