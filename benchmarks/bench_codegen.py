@@ -1,7 +1,8 @@
 """Code generation cost and size for strict-feedback chains of order n = 2..7.
 
-For each n: wall time of derive (sympy), emit (CasADi graph + C printer),
-gcc -O2 of the emitted file, and operation counts of the controller's two
+For each n: wall time of derive (sympy), emit (CasADi graph + C printer,
+integrator design), gcc -O2 of the whole emitted file (expression functions,
+integrator, step and simulation driver), and operation counts of the controller's two
 run-time function (control_law: u and every adaptive law):
 
   tree   the formulas written out without any sharing (what printing the
@@ -33,7 +34,7 @@ from fogen.cbuild import find_cc  # noqa: E402
 from fogen.derive import derive  # noqa: E402
 from fogen.emit import emit  # noqa: E402
 from fogen.model import build_model  # noqa: E402
-from fogen.spec import DesignSpec, PlantSpec  # noqa: E402
+from fogen.spec import DesignSpec, IntegratorSpec, PlantSpec  # noqa: E402
 from fogen.symbols import states  # noqa: E402
 
 
@@ -45,6 +46,7 @@ def chain(n: int) -> PlantSpec:
         name=f"chain{n}", alpha=sp.Rational(9, 10), phi=phi, g=sp.Integer(1),
         design=DesignSpec(c=(sp.Integer(2),) * n, Gamma=tuple(sp.ImmutableMatrix(sp.eye(k)) for k in q),
                           lam=(sp.Integer(1),) * (n - 1), eta=sp.Integer(1), a=sp.Integer(1)),
+        integrator=IntegratorSpec(sp.Rational(1, 100), sp.Integer(10**4), sp.Rational(1, 10**9)),
         spec_hash="bench")
 
 
