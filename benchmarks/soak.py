@@ -15,11 +15,11 @@ shared pages, read with open/read: no stdio allocation in between) and
 getrusage (max RSS). The controller state is a static object; nothing is
 allocated, so the process's own (anonymous: heap, stack, .bss, sanitizer
 shadow) resident pages must not change. The file-backed part may grow once
-when a libm path runs for the first time after step 10^3: in float, expf(-t)
-of eps(t) = exp(-a t) starts to underflow at t ~ 104 s (step ~10^4) and the
-kernel faults in 16 pages (64 KiB fault-around) of libm's code; in double the
-exp underflow at t ~ 708 s pages in nothing new. The soak passes on equal
-anonymous pages and prints both.
+when a libm path runs for the first time after step 10^3: exp/expf of
+eps(t) = exp(-a t) starts to underflow at t ~ 708 s / ~104 s, and the kernel
+faults in 16 pages (64 KiB fault-around) of libm.so.6's text (diffing
+/proc/self/smaps shows no other mapping growing). It happens in some runs
+only: fault-around maps only pages already in the page cache. The soak passes on equal anonymous pages and prints both.
 
 Open loop: the plant does not respond to u, so the adaptive laws integrate a
 non-vanishing error and the estimates drift (D_hat ~ t^alpha); they stay

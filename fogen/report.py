@@ -14,7 +14,8 @@ reads back
                 compilers: from the C source), qualifier "static" unless some
                 frame allocates at run time. Callees outside the object (libm;
                 on the Cortex-M4 the soft-double helpers `__aeabi_d*`) are not
-                included: the QEMU test measures them (tests/test_embedded.py);
+                included: the QEMU tests measure them (tests/test_embedded.py; <name>_init
+                and <name>_step: tests/test_embedded_step.py);
     code        each external function's machine code in bytes (`nm -S`);
                 static parts gcc did not inline are summed apart
                 (`Build.static_code`: several functions may share them);
@@ -151,9 +152,10 @@ class SizeReport:
 # the emitted C: its functions and who calls whom
 
 
-# a definition at the start of a line: [static] [const] <void|int|unsigned long|float|double|*_real> [*]name(...) {
-_DEF = re.compile(r"^(static\s+)?(?:const\s+)?(?:void|int|unsigned\s+long|float|double|\w+_real)"
-                  r"\s*\*?\s*(\w+)\s*\([^)]*\)\s*\{", re.M)
+# a definition at the start of a line:
+#   [static] [const] <void|[unsigned] int|long|float|double|size_t|*_real> [*]name(...) {
+_DEF = re.compile(r"^(static\s+)?(?:const\s+)?(?:void|(?:unsigned\s+)?(?:int|long)|unsigned|float|double"
+                  r"|size_t|\w+_real)\s*\*?\s*(\w+)\s*\([^)]*\)\s*\{", re.M)
 
 
 def source_functions(c_text: str, prefix: str) -> dict[str, tuple[bool, tuple[str, ...]]]:
@@ -326,7 +328,8 @@ def step_ops(code: EmittedCode) -> StepOps | None:
 
 def driver_ops(code: EmittedCode) -> dict[str, int]:
     """Unprefixed name -> operations per call of the integrator functions and of the
-    step / simulation drivers (steady state); {} when they were not emitted."""
+    step / simulation drivers (steady state; sim_run: per node); {} when they were
+    not emitted."""
     out: dict[str, int] = {}
     graphs = {f.name: f.ops for f in code.functions}
     for instance in ("ctrl_fi", "sim_fi"):
@@ -342,6 +345,8 @@ def driver_ops(code: EmittedCode) -> dict[str, int]:
                       + out["sim_fi_commit"] + 2 * rhs),
             sim_init=rhs + out["sim_fi_init"], sim_next_time=out["sim_fi_next_time"],
             sim_read=0, sim_size=0)
+        # sim_run loops over sim_step: per node, plus fabs(x_i) of its divergence check
+        out["sim_run"] = out["sim_step"] + code.sizes.get("NX", 0)
     return out
 
 

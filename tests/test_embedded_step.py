@@ -15,7 +15,8 @@ controller step (<name>_init/<name>_step) + simulation driver (<name>_sim_*).
    mps2-an386 and on the host, same C, same hex-exact inputs; the step is
    compared with the sim driver's u at the same instants (reported, not equal);
 4. soak: 10^7 steps under ASan + UBSan (benchmarks/soak.py), no sanitizer
-   report, no NaN/Inf, no growth of the process's own resident memory;
+   report, no NaN/Inf, no growth of the process's own (anonymous) resident
+   memory; total resident grows only by file-backed libm code, if at all;
 5. bad runtime input on the target as on the host: non-finite input ->
    <NAME>_ERR_INPUT, |g(x)| < <NAME>_G_MIN -> <NAME>_ERR_GAIN, u = last valid u,
    never NaN;
@@ -30,11 +31,10 @@ from __future__ import annotations
 
 import ctypes
 import importlib.util
+import inspect
 import math
 import os
-import re
 import shutil
-import struct
 import subprocess
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -55,7 +55,7 @@ from fogen.spec import load_spec
 from fogen.symbols import states
 
 from conftest import EXAMPLES, ROOT, make_spec
-from test_embedded import COMPILERS, memory_violations
+from test_embedded import COMPILERS, memory_violations, nm_symbols
 from test_target import require_toolchain
 
 PRECISIONS = ("double", "float")
@@ -111,7 +111,8 @@ def emitted(controllers, tmp_path_factory):
             (d / fname).write_text(text)
         return item, (d, code)
 
-    return dict(parallel(one, [(k, p) for k in controllers for p in PRECISIONS]))
+    # sequential: emission is Python/CasADi work (~1.5 s for all eight), threads gain nothing
+    return dict(one(item) for item in [(k, p) for k in controllers for p in PRECISIONS])
 
 
 def _whole_file(code) -> str:
@@ -227,6 +228,9 @@ def _check_whole_object(objects, nm: str, size_tool: str):
         fns = [f for f, (is_static, _) in source_functions(_whole_file(code), code.name).items()
                if not is_static]
         assert f"{code.name}_step" in fns and f"{code.name}_sim_step" in fns
+        # the source scan (fogen.report.source_functions) sees every function the object exports
+        exported = {n for t, n in nm_symbols(nm, obj, "--defined-only") if t == "T"}
+        assert exported == set(fns), (key, prec, sorted(exported ^ set(fns)))
         if v := memory_violations(obj, code.name, nm, fns):
             bad[(key, prec)] = v
         text, data, bss = run([size_tool, "-B", "-d", obj]).stdout.splitlines()[1].split()[:3]
@@ -250,13 +254,23 @@ def test_whole_object_memory_cm4(cm4_objects):
 
 
 @pytest.mark.target
-def test_cm4_float_whole_file_has_no_double_helpers(cm4_objects):
+def test_cm4_float_whole_file_has_no_double_helpers(cm4_objects, emitted, tmp_path):
     for (key, prec), (obj, _) in sorted(cm4_objects.items()):
         helpers = target.undefined_double_helpers(obj)
         if prec == "float":
             assert helpers == [], (key, helpers)
         else:
             assert {"__aeabi_dmul", "__aeabi_dadd"} <= set(helpers), (key, helpers)
+    # the same through the CLI: `fogen build --precision float`
+    from fogen.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["build", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--precision", "float"]) == 0
+    code = emitted[("paper_second_order", "float")][1]
+    assert (out / "paper_second_order.c").read_text() == _whole_file(code)
+    obj = target.compile_object(out / "paper_second_order.c", tmp_path / "cli.o",
+                                extra_cflags=["-Werror", "-Wdouble-promotion", "-Wconversion"])
+    assert target.undefined_double_helpers(obj) == []
 
 
 # --------------------------------------------------------------------------
@@ -264,10 +278,11 @@ def test_cm4_float_whole_file_has_no_double_helpers(cm4_objects):
 
 
 def sim_run(ctrl, code, sim, t_end: float, x0=None) -> tuple[np.ndarray, np.ndarray]:
-    """The C sim driver <name>_sim_* over [0, t_end] in the precision of `code`;
-    returns the node times and rows [u, x, est]. (fogen.simulate.simulate is the
-    same loop, but its node-time check is double-only: see the report.) Inputs
-    r, D^alpha r, d are evaluated in double at the exact node times."""
+    """The C sim driver over [0, t_end] in the precision of `code`, one
+    <name>_sim_step per node (fogen.simulate.simulate batches the same steps in
+    <name>_sim_run); here every node time is checked and x0 can be perturbed.
+    Returns the node times and rows [u, x, est]. Inputs r, D^alpha r, d are
+    evaluated in double at the exact node times."""
     m = ctrl.model
     p, n, ne = m.name, m.n, m.n_est
     lib = load(compile_shared(code.files, f"{p}.c"))
@@ -326,6 +341,13 @@ SIM_CHUA_FLOAT_DU = 5.0         # measured 0.48
 SIM_CHUA_FLOAT_DEST = 5e-3      # measured 5.1e-4
 
 
+# emit(..., history="double"): a float build that keeps the integrator history in double
+# (soft-double on the Cortex-M4F). Measured next to the all-float build: paper_second_order
+# t <= 3 s |du| 4.3e-6, |dest| 7.3e-7 (all-float: 6.0e-4, 8.4e-4); chua_hartley t <= 10 s
+# |dest| 3.0e-5 (5.1e-4), |du| 0.37 (0.48: the sg spikes stay, they come from z in float).
+HAS_HISTORY = "history" in inspect.signature(emit).parameters
+
+
 @pytest.fixture(scope="module")
 def closed_loops(controllers, specs):
     """(spec, variant) -> (times, rows [u, x, est]) over t <= 10 s."""
@@ -333,6 +355,8 @@ def closed_loops(controllers, specs):
     for key in ("paper_second_order", "chua_hartley"):
         sim = specs[key].simulation
         jobs += [(key, "double", None), (key, "float", None)]
+        if HAS_HISTORY:
+            jobs.append((key, "float/history-double", None))
         x0 = list(sim.x0)
         x0[0] = sp.Rational(float(np.nextafter(float(x0[0]), 2.0)))
         jobs.append((key, "double+1ulp", x0))
@@ -340,7 +364,10 @@ def closed_loops(controllers, specs):
     def one(job):
         key, variant, x0 = job
         ctrl = controllers[key]
-        code = emit(ctrl, variant.split("+")[0])
+        if variant == "float/history-double":
+            code = emit(ctrl, "float", history="double")
+        else:
+            code = emit(ctrl, variant.split("+")[0])
         return (key, variant), sim_run(ctrl, code, specs[key].simulation, 10.0, x0)
 
     return dict(parallel(one, jobs))
@@ -367,6 +394,12 @@ def test_float_closed_loop_vs_double(closed_loops, controllers):
         lines.append(f"{key}: float vs double, t <= {SIM_T_CALM:g} s: |du| {fc[0]:.3g} |dx| {fc[1]:.3g} "
                      f"|dest| {fc[2]:.3g}; t <= 10 s: |du| {fa[0]:.3g} |dx| {fa[1]:.3g} |dest| {fa[2]:.3g} "
                      f"(max |u| {np.max(np.abs(d[:, 0])):.3g}, max |est| {np.max(np.abs(d[:, 1 + n:])):.3g})")
+        if HAS_HISTORY:
+            _, hd = closed_loops[(key, "float/history-double")]
+            hc, ha = _devs(hd, d, n, calm), _devs(hd, d, n, every)
+            lines.append(f"{key}: float with double history vs double, t <= {SIM_T_CALM:g} s: |du| {hc[0]:.3g} "
+                         f"|dest| {hc[2]:.3g}; t <= 10 s: |du| {ha[0]:.3g} |dest| {ha[2]:.3g}")
+            assert hc[2] <= fc[2] and ha[2] <= 2 * fa[2] + 1e-12, (hc, fc, ha, fa)
         lines.append(f"{key}: double, x1(0) + 1 ulp: t <= {SIM_T_CALM:g} s |du| {pc[0]:.3g}; "
                      f"t <= 10 s |du| {pa[0]:.3g} |dest| {pa[2]:.3g}")
         if key == "paper_second_order":
@@ -569,13 +602,20 @@ def norm_dev(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
 
-# Measured (x86-64 gcc 12.2 + glibc vs arm-none-eabi-gcc 12.2.1 + newlib-nano, QEMU 7.2):
-#   double: paper_second_order_tracking u normwise 0 ... , chua_hartley ...  -> 1e-12 (brief)
-#   float:  see the constants below
-DOUBLE_TARGET_HOST = 1e-12
-FLOAT_TARGET_HOST = 1e-4
-# float step vs double step, both on the host, same trace (float-rounded):
-FLOAT_STEP_VS_DOUBLE = 1e-2
+# Target (arm-none-eabi-gcc 12.2.1 -Os + newlib-nano libm, QEMU) vs host (gcc 12.2 -O2 + glibc),
+# same C, same trace, normwise max |a - b| / max |b| over the 500 u and over the final estimates.
+# Measured: double  paper_second_order_tracking u 9.1e-16, est 7.7e-16 (75/505 values bit-identical:
+#                   a few-ulp libm difference in exp/hypot enters the estimates and every later u;
+#                   elementwise max 6.7e-13 = 4096 ulp, on a u near a zero crossing);
+#                   chua_hartley u 6.5e-17, est 1.6e-17 (501/509 bit-identical, max 4 ulp)
+#           float   paper_second_order_tracking u 1.4e-7, est 0 (450/505 bit-identical);
+#                   chua_hartley u 8.7e-9, est 0 (507/509 bit-identical)
+DOUBLE_TARGET_HOST = 1e-12        # the brief's bound
+FLOAT_TARGET_HOST = 2e-6          # ~14x the measured 1.4e-7
+# Float step vs double step, both on the host, same trace (rounded to float for the float build):
+# measured u 7.8e-5 / 3.0e-4 normwise (max |du| 2.1e-3 / 1.6e-2), final est 6.2e-5 / 6.4e-4
+# for paper_second_order_tracking / chua_hartley.
+FLOAT_STEP_VS_DOUBLE = 5e-3
 
 
 @pytest.mark.target
@@ -591,10 +631,13 @@ def test_step_on_target_matches_host(target_replays, host_replays, emitted, trac
         uh, eh = _replay_arrays(hv, nest)
         assert np.all(np.isfinite(ut)) and np.all(np.isfinite(et))
         du, de = norm_dev(ut, uh), norm_dev(et, eh)
+        both = np.concatenate([ut, et]), np.concatenate([uh, eh])
+        elem = float(np.max(np.abs(both[0] - both[1]) / np.maximum(np.abs(both[1]), 1e-300)))
         keys = [k for k in tv if k.startswith(("u.", "est."))]
         ulps = max(target.ulp_distance(tv[k], hv[k]) for k in keys)
         same = sum(tv[k].bits == hv[k].bits for k in keys)
-        lines.append(f"{key} {prec}: target vs host u {du:.3g}, est {de:.3g} (normwise), max {ulps} ulp, "
+        lines.append(f"{key} {prec}: target vs host u {du:.3g}, est {de:.3g} (normwise), elementwise {elem:.3g}, "
+                     f"max {ulps} ulp, "
                      f"{same}/{len(keys)} bit-identical; stack incl. libm/libgcc: init {tv['stack.init'].value} B, "
                      f"step {tv['stack.step'].value} B (own frame {frames[f'{code.name}_step']} B); "
                      f"sizeof ctrl {tv['ctrl_size'].value} B")
@@ -738,43 +781,37 @@ def _check_bad_run(values, label: str):
     assert values["steps"].value == sum(c[5] == OK for c in BAD_CASES)
 
 
-@pytest.mark.parametrize("where", ["host", pytest.param("target", marks=pytest.mark.target)])
-def test_bad_input(where, emitted, tmp_path):
-    if where == "target":
-        require_toolchain()
-
+def _bad_runs(emitted, root: Path, on_target: bool) -> dict:
     def one(prec):
         d, code = emitted[("gainx1", prec)]
-        w = tmp_path / prec
+        w = root / f"{prec}-{'target' if on_target else 'host'}"
         w.mkdir()
         src = w / "bad.c"
         src.write_text(bad_source(code))
-        return prec, _build_and_run(src, d, code, w, on_target=where == "target")[0]
+        return prec, _build_and_run(src, d, code, w, on_target)[0]
 
-    runs = dict(parallel(one, PRECISIONS))
-    for prec, values in runs.items():
-        _check_bad_run(values, f"{where} {prec}")
-    if where == "target":
-        pytest.bad_input_target = runs   # noqa: the host comparison below reads it
+    return dict(parallel(one, PRECISIONS))
+
+
+@pytest.fixture(scope="module")
+def bad_host_runs(emitted, tmp_path_factory):
+    return _bad_runs(emitted, tmp_path_factory.mktemp("bad-host"), on_target=False)
+
+
+def test_bad_input_host(bad_host_runs):
+    for prec, values in bad_host_runs.items():
+        _check_bad_run(values, f"host {prec}")
 
 
 @pytest.mark.target
-def test_bad_input_target_equals_host(emitted, tmp_path):
-    """Same statuses and the same u (double: <= 1e-12 relative; float: <= 1e-4) on both."""
+def test_bad_input_target(bad_host_runs, emitted, tmp_path):
+    """The same rules on QEMU, and the same statuses and u as on the host
+    (double: <= 1e-12 relative; float: <= FLOAT_TARGET_HOST)."""
     require_toolchain()
-
-    def one(item):
-        prec, on_target = item
-        d, code = emitted[("gainx1", prec)]
-        w = tmp_path / f"{prec}-{on_target}"
-        w.mkdir()
-        src = w / "bad.c"
-        src.write_text(bad_source(code))
-        return item, _build_and_run(src, d, code, w, on_target)[0]
-
-    runs = dict(parallel(one, [(p, t) for p in PRECISIONS for t in (False, True)]))
-    for prec in PRECISIONS:
-        host, tgt = runs[(prec, False)], runs[(prec, True)]
+    runs = _bad_runs(emitted, tmp_path, on_target=True)
+    for prec, tgt in runs.items():
+        _check_bad_run(tgt, f"target {prec}")
+        host = bad_host_runs[prec]
         assert host.keys() == tgt.keys()
         bound = DOUBLE_TARGET_HOST if prec == "double" else FLOAT_TARGET_HOST
         for k in host:
@@ -787,7 +824,12 @@ def test_bad_input_target_equals_host(emitted, tmp_path):
 # --------------------------------------------------------------------------
 # 4. soak under ASan + UBSan (benchmarks/soak.py)
 
-SOAK_STEPS = 10 ** 7     # ~12 s under ASan + UBSan on the 2-core CI machine (1.2 us/step)
+# double: 10^7 steps, ~12.5 s under ASan + UBSan on this 2-core machine (1.2 us/step), so the
+# whole 10^7 runs here; float: 10^6 (1.3 s), the float build's own paths under the sanitizers.
+# (benchmarks/soak.py runs either for longer.) Measured, double 10^7: 0 bad steps, anonymous
+# resident pages 697 -> 697, total 1817 -> 1817 (or 1816 -> 1832 when libm's text faults in
+# late, see below), max RSS unchanged.
+SOAK_STEPS = {"double": 10 ** 7, "float": 10 ** 6}
 
 
 def _soak_module():
@@ -797,30 +839,41 @@ def _soak_module():
     return mod
 
 
-def test_soak_under_sanitizers(emitted, tmp_path):
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_soak_under_sanitizers(precision, emitted, tmp_path):
     cc = os.environ.get("CC") or "gcc"
     if shutil.which(cc) is None:
         pytest.skip(f"{cc} not installed")
     soak = _soak_module()
-    code = emitted[("paper_second_order", "double")][1]
+    code = emitted[("paper_second_order", precision)][1]
+    steps = SOAK_STEPS[precision]
     try:
         exe = soak.build_soak(code, tmp_path, sanitize=True, cc=cc)
     except RuntimeError as exc:
         if "sanitize" in str(exc) and "cannot find" in str(exc):
             pytest.skip(f"{cc}: no sanitizer runtime")
         raise
-    res = soak.run_soak(exe, SOAK_STEPS, timeout=300)
-    print(f"\nsoak {code.name} double, ASan+UBSan: {SOAK_STEPS} steps in {res['seconds']:.1f} s; "
+    res = soak.run_soak(exe, steps, timeout=300)
+    print(f"\nsoak {code.name} {precision}, ASan+UBSan: {steps} steps in {res['seconds']:.1f} s; "
           f"resident pages after 10^3 steps {res['resident_pages_1000']}, at the end {res['resident_pages_end']} "
           f"(anonymous {res['anon_pages_1000']} -> {res['anon_pages_end']}); max RSS "
           f"{res['maxrss_kib_1000']} -> {res['maxrss_kib_end']} KiB; max |u| {res['umax']:.3g}, "
           f"max |est| {res['estmax']:.3g}, beyond horizon {res['beyond_horizon']}")
     assert res["exit_status"] == 0 and not res["stderr"].strip(), res["stderr"][-4000:]
-    assert res["steps"] == res["accepted"] == SOAK_STEPS
+    assert res["steps"] == res["accepted"] == steps
     assert res["bad"] == 0 and res["nonfinite"] == 0
+    # The process's own memory (anonymous pages: heap, stack, .bss, sanitizer shadow) is the
+    # same after 10^3 steps and at the end: nothing allocated, no stack growth.
     assert res["anon_pages_end"] == res["anon_pages_1000"]
-    assert res["resident_pages_end"] == res["resident_pages_1000"]
     assert res["maxrss_kib_end"] == res["maxrss_kib_1000"]
+    # The total may gain file-backed pages of libm.so.6's code when a libm path first runs
+    # after step 10^3 (exp/expf of eps(t) = exp(-a t) underflows from t ~ 708 s / ~104 s):
+    # +16 pages (the kernel's 64 KiB fault-around), in some runs only (fault-around maps only
+    # pages already in the page cache, which depends on what else uses libm). Measured by diffing /proc/self/smaps: the only
+    # mapping that grows is libm.so.6's text. So: any growth must be file-backed.
+    assert res["resident_pages_end"] - res["resident_pages_1000"] == (
+        res["shared_pages_end"] - res["shared_pages_1000"])
+    assert res["shared_pages_end"] - res["shared_pages_1000"] <= 16
     assert res["beyond_horizon"] == 0
 
 
