@@ -36,20 +36,17 @@ def cache_dir() -> Path:
     return base
 
 
-def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2",
-                   extra_sources: dict[str, str] | None = None) -> Path:
+def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") -> Path:
     """Compile `main_source` (a key of files) to a shared library, cached by content."""
-    all_files = dict(files, **(extra_sources or {}))
-    key = hashlib.sha256(repr(sorted(all_files.items())).encode() + main_source.encode() + opt.encode()).hexdigest()[:20]
+    key = hashlib.sha256(repr(sorted(files.items())).encode() + main_source.encode() + opt.encode()).hexdigest()[:20]
     out_dir = cache_dir() / key
     lib = out_dir / "lib.so"
     if lib.exists():
         return lib
     tmp = Path(tempfile.mkdtemp(dir=cache_dir()))
-    for name, text in all_files.items():
+    for name, text in files.items():
         (tmp / name).write_text(text)
-    sources = [main_source] + [n for n in (extra_sources or {}) if n.endswith(".c")]
-    cmd = [find_cc(), *STRICT_FLAGS, opt, "-fPIC", "-shared", *sources, "-o", "lib.so", "-lm"]
+    cmd = [find_cc(), *STRICT_FLAGS, opt, "-fPIC", "-shared", main_source, "-o", "lib.so", "-lm"]
     proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
     if proc.returncode != 0:
         shutil.rmtree(tmp, ignore_errors=True)

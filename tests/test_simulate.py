@@ -104,3 +104,19 @@ def test_uncontrolled_divergence_stops_with_a_message():
     assert np.all(res.column("u") == 0.0)
     assert res.t[-1] < 40.0 and len(res.data) > 10
     assert np.all(np.isfinite(res.data[:-1]))
+
+
+def test_uncontrolled_chua_hartley_is_chaotic():
+    """Two uncontrolled runs from initial states 1e-8 apart separate by more
+    than 1 within 100 s while both stay bounded (a property of the plant the
+    integrator must reproduce)."""
+    spec, ctrl, code = _setup("chua_hartley.yaml", 100.0)
+    sim = spec.simulation
+    shifted = dataclasses.replace(sim, x0=(sim.x0[0] + type(sim.x0[0])(1, 10**8), *sim.x0[1:]))
+    a = simulate(ctrl, code, sim, t_end=100.0, uncontrolled=True, progress=False)
+    b = simulate(ctrl, code, shifted, t_end=100.0, uncontrolled=True, progress=False)
+    xa, xb = a.data[:, 1:4], b.data[:, 1:4]
+    assert a.stopped is None and b.stopped is None
+    assert np.max(np.abs(xa)) < 100 and np.max(np.abs(xb)) < 100
+    assert np.max(np.abs(xa[0] - xb[0])) == pytest.approx(1e-8, rel=1e-6)
+    assert np.max(np.linalg.norm(xa - xb, axis=1)) > 1.0

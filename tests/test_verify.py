@@ -71,3 +71,46 @@ def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
     monkeypatch.setattr(ExprDAG, "define", sabotage)
     broken = controller_of(chain_spec(3))
     assert not check_identity(broken, points=20, seed=0).passed
+
+
+@pytest.mark.parametrize("example", ["paper_second_order", "chua_hartley", "first_order",
+                                     "fourth_order_vector", "nonconstant_gain"])
+def test_verify_passes_on_the_bundled_examples(example):
+    from fogen.derive import derive
+    from fogen.model import build_model
+    from fogen.spec import load_spec
+
+    from conftest import EXAMPLES
+
+    ctrl = derive(build_model(load_spec(str(EXAMPLES / f"{example}.yaml"))))
+    report = verify(ctrl, emit(ctrl), points=100)
+    assert report.passed, [c.line() for c in report.checks]
+
+
+def test_robust_variants_differ_only_in_the_robust_term_in_c(controller_of):
+    """At the same state and time, the emitted u and D_hat law of the three
+    variants differ exactly by the robust term s(z_n) (sg / sign / atan(10 z))."""
+    import numpy as np
+
+    from fogen.cbuild import CFunctions, compile_shared, load
+
+    spec = lambda robust: make_spec([[x[0] ** 2], [x[0] * x[1]]], eta=2, robust=robust, name=f"v_{robust}")
+    built = {}
+    for robust in ("sg", "sign", "atan10"):
+        ctrl = controller_of(spec(robust))
+        code = emit(ctrl)
+        assert verify(ctrl, code, points=100).passed
+        built[robust] = CFunctions(load(compile_shared(code.files, f"{code.name}.c")), code.name,
+                                   code.functions, "double", code.sizes["WORK_SIZE"])
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        t, xs, r, dr = rng.uniform(0, 3), rng.uniform(-1, 1, 2), rng.uniform(-1, 1), rng.uniform(-1, 1)
+        est = rng.uniform(-1, 1, 5)
+        out = {k: cf("control_law", t, xs, r, dr, est) for k, cf in built.items()}
+        z = built["sg"]("errors", xs, r, dr, est)[0][1]          # z_2 (the same in every variant)
+        D_hat, eps = est[-1], np.exp(-t)
+        s = {"sg": z / np.hypot(z, eps), "sign": np.sign(z), "atan10": np.arctan(10 * z)}
+        for k in ("sign", "atan10"):
+            np.testing.assert_allclose(out[k][0] - out["sg"][0], (s["sg"] - s[k]) * D_hat, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(out[k][1][-1], 2 * z * s[k], rtol=1e-12, atol=1e-14)
+            np.testing.assert_array_equal(out[k][1][:-1], out["sg"][1][:-1])
