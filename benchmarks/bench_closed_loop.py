@@ -77,7 +77,7 @@ def main() -> None:
     print(f"{'Python: sympy lambdify + full-memory ABM':<44} {t_py:8.2f} {1e6 * t_py / args.steps:9.1f} {1.0:7.1f}")
     print(f"{'fogen simulate (emitted C, fixed memory)':<44} {t_c:8.2f} {1e6 * t_c / args.steps:9.1f} "
           f"{t_py / t_c:7.1f}")
-    print(f"(fogen simulate includes evaluating r, D^a r, d at every node and reading the state back)")
+    print("(fogen simulate includes evaluating r, D^a r, d at every node and reading the state back)")
     print(f"final |x| fogen {np.linalg.norm(res.data[-1, 1:1 + m.n]):.3e}, Python ABM {np.linalg.norm(Y[-1, :m.n]):.3e}")
 
 

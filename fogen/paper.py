@@ -217,21 +217,10 @@ def horizon(run: Run, spec, quick: bool) -> float:
 
 # --- CSV tables ---------------------------------------------------------------------------
 
-def _read_csv_fallback(path: Path) -> tuple[list[str], np.ndarray]:
-    import csv
-
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    return rows[0], np.array([[float(v) for v in r] for r in rows[1:]])
-
-
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    """`fogen.simulate.read_csv` (the simulator's own reader). The fallback, the same
-    format read the same way, is used only while fogen.simulate cannot be imported."""
-    try:
-        from .simulate import read_csv as reader
-    except ImportError:
-        reader = _read_csv_fallback
+    """The simulator's own reader (`fogen.simulate.read_csv`)."""
+    from .simulate import read_csv as reader
+
     return reader(Path(path))
 
 

@@ -23,7 +23,7 @@ import sympy as sp
 
 from .casadi_graph import SympyToCasadi
 from .cbuild import CFunctions, compile_shared, load
-from .derive import Controller, SmoothSign
+from .derive import Controller
 from .emit import EmittedCode
 
 REL_TOL_PARTIALS = 1e-6

@@ -5,7 +5,6 @@ import subprocess
 
 import numpy as np
 import pytest
-import sympy as sp
 
 from fogen.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
 from fogen.emit import emit, write

@@ -157,7 +157,7 @@ def test_import_is_rejected_without_side_effect(tmp_path, monkeypatch) -> None:
         raise AssertionError("the parser executed code")
 
     monkeypatch.setattr(os, "system", forbidden)
-    for text in (f"__import__('os').system('touch {marker}')", f"__import__('os')", "eval('1')", "exec('1')"):
+    for text in (f"__import__('os').system('touch {marker}')", "__import__('os')", "eval('1')", "exec('1')"):
         message = rejected(text)
         assert "attribute access" in message or "unknown function" in message
     assert not marker.exists()

@@ -467,16 +467,10 @@ def test_overrides_are_applied():
 
 
 def test_quick_study_through_the_simulator(tmp_path):
-    """End to end through fogen.simulate, once its C driver exists (skipped before)."""
-    try:
-        import fogen.simulate  # noqa: F401
-    except ImportError as exc:
-        pytest.skip(f"fogen.simulate not importable yet: {exc}")
+    """End to end through fogen.simulate and the emitted C driver."""
     runs = [paper.run_by_id("ex1_stab"), paper.run_by_id("ex1_uncontrolled")]
     study = paper.run_study(tmp_path, quick=True, runs=runs, progress=False)
     errors = [o.error for o in study.outcomes.values() if o.error]
-    if errors and any("_sim_" in e for e in errors):
-        pytest.skip(f"the simulation driver is not emitted yet: {errors[0]}")
     assert not errors, errors
     assert study.metrics["ex1_stab"]["t_last"] == pytest.approx(paper.QUICK_T_END, abs=0.02)
     assert "Quick mode" in study.readme.read_text()
