@@ -151,6 +151,8 @@ def cmd_simulate(args) -> int:
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
     print(f"wrote {csv_path} ({len(result.data)} rows; {result.dr_method})")
+    for note in result.notes:
+        print(f"fogen: note: {note}", file=sys.stderr)
     if not args.no_plots:
         for path in plot(result, out_dir, suffix=tag):
             print(f"wrote {path}")

@@ -5,7 +5,8 @@ X = [x; est] (NOTES.md, "Controller state"), integrated by the same
 fixed-memory fractional integrator the target uses, in C: `<name>_sim_*`
 calls `<name>_plant_rhs` and `<name>_control_law`, so what is simulated is
 what ships. Python only supplies r, D^alpha r and d at the integrator's node
-times, reads the state back and writes the CSV and the plots.
+times, reads the state back and writes the CSV and the plots; z_i and alpha_i
+for the log come from the same CasADi graph `<name>_errors` is printed from.
 """
 
 from __future__ import annotations
@@ -91,7 +92,7 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
     dtype = np.float64 if code.precision == "double" else np.float32
     p = m.name
     f_size = getattr(lib, f"{p}_sim_size")
-    f_size.argtypes, f_size.restype = [], ctypes.c_size_t
+    f_size.argtypes, f_size.restype = [], ctypes.c_ulong
     sim_struct = (ctypes.c_char * int(f_size()))()
     f_init = getattr(lib, f"{p}_sim_init")
     f_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
@@ -158,10 +159,14 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
     columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
     data = np.column_stack([times, x, u, inputs, zs, alphas, est])
-    result = SimulationResult(
+    notes = []
+    if abs(float(sim.h) - m.h) > 1e-12 * m.h:
+        notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
+                     f"not simulation.h = {float(sim.h):g}")
+    return SimulationResult(
         name=p, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
-        dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""))
-    return result
+        dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""),
+        notes=notes)
 
 
 def _errors(code: EmittedCode, x, r, dr, est, n: int):

@@ -75,3 +75,22 @@ def test_bad_spec_one_line_exit_2_nothing_written(tmp_path, case):
 def test_missing_file(tmp_path):
     res = fogen("build", tmp_path / "nope.yaml", cwd=tmp_path)
     assert res.returncode == 2 and "nope.yaml" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_simulate_writes_csv_plots_and_summary(tmp_path):
+    res = fogen("simulate", GOOD, "--t-end", 2, "-o", tmp_path / "run", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    names = sorted(p.name for p in (tmp_path / "run").iterdir())
+    assert "paper_second_order.csv" in names
+    assert {f"paper_second_order_{k}.png" for k in ("states", "errors", "control", "estimates")} <= set(names)
+    for png in (tmp_path / "run").glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "final |z1|" in res.stdout and "sup |u|" in res.stdout and "wall time" in res.stdout
+
+
+def test_simulate_uncontrolled_divergence_exit_3(tmp_path):
+    res = fogen("simulate", GOOD, "--uncontrolled", "--no-plots", "-o", tmp_path / "run", cwd=tmp_path)
+    assert res.returncode == 3, res.stderr
+    assert "STOPPED" in res.stdout and "diverged" in res.stdout and "at t = " in res.stdout
+    header = (tmp_path / "run" / "paper_second_order_uncontrolled.csv").read_text().splitlines()
+    assert header[0].startswith("t,x1,x2,u,r,dr,d,z1,z2,alpha1,") and len(header) > 100
