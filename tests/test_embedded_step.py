@@ -556,10 +556,8 @@ def traces(controllers, emitted, specs):
             for key in TRACE}
 
 
-@pytest.fixture(scope="module")
-def host_replays(traces, emitted, tmp_path_factory):
-    """(spec, precision) -> FGT values of the host replay."""
-    root = tmp_path_factory.mktemp("replay-host")
+def _replays(traces, emitted, root, on_target: bool) -> dict:
+    """(spec, precision) -> what _build_and_run gives for the replay of its trace."""
 
     def one(item):
         key, prec = item
@@ -568,27 +566,23 @@ def host_replays(traces, emitted, tmp_path_factory):
         w.mkdir()
         src = w / "replay.c"
         src.write_text(replay_source(code, traces[key]))
-        return item, _build_and_run(src, d, code, w, on_target=False)[0]
+        return item, _build_and_run(src, d, code, w, on_target=on_target)
 
     return dict(parallel(one, [(k, p) for k in TRACE for p in PRECISIONS]))
+
+
+@pytest.fixture(scope="module")
+def host_replays(traces, emitted, tmp_path_factory):
+    """(spec, precision) -> FGT values of the host replay."""
+    replays = _replays(traces, emitted, tmp_path_factory.mktemp("replay-host"), on_target=False)
+    return {item: result[0] for item, result in replays.items()}
 
 
 @pytest.fixture(scope="module")
 def target_replays(traces, emitted, tmp_path_factory):
     """(spec, precision) -> (FGT values of the QEMU replay, .su frames)."""
     require_toolchain()
-    root = tmp_path_factory.mktemp("replay-target")
-
-    def one(item):
-        key, prec = item
-        d, code = emitted[(key, prec)]
-        w = root / f"{key}-{prec}"
-        w.mkdir()
-        src = w / "replay.c"
-        src.write_text(replay_source(code, traces[key]))
-        return item, _build_and_run(src, d, code, w, on_target=True)
-
-    return dict(parallel(one, [(k, p) for k in TRACE for p in PRECISIONS]))
+    return _replays(traces, emitted, tmp_path_factory.mktemp("replay-target"), on_target=True)
 
 
 def _replay_arrays(values, nest: int):
