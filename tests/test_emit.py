@@ -120,3 +120,22 @@ def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatc
     monkeypatch.setattr(emit_mod.os, "replace", real_replace)
     assert all((out / n).read_text() == t for n, t in code.files.items())
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_no_sim_macro_leaves_the_simulation_driver_out(ctrl2, tmp_path):
+    """Firmware builds with -D<NAME>_NO_SIM: the controller step stays, the
+    simulation driver and its integrator instance go."""
+    code = emit(ctrl2)
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    symbols = {}
+    for flag in ("", "-DCHAIN2_NO_SIM"):
+        obj = tmp_path / f"o{len(symbols)}.o"
+        cmd = [find_cc(), *STRICT_FLAGS, "-O2", *([flag] if flag else []), "-c", "chain2.c", "-o", str(obj)]
+        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
+        assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+        nm = subprocess.run(["nm", "-g", "--defined-only", str(obj)], capture_output=True, text=True, check=True)
+        symbols[flag] = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
+    assert {"chain2_sim_step", "chain2_sim_fi_commit", "chain2_step"} <= symbols[""]
+    assert "chain2_step" in symbols["-DCHAIN2_NO_SIM"] and "chain2_ctrl_fi_commit" in symbols["-DCHAIN2_NO_SIM"]
+    assert not [s for s in symbols["-DCHAIN2_NO_SIM"] if "_sim_" in s]
