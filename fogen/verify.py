@@ -62,6 +62,22 @@ class VerifyReport:
         return all(c.passed for c in self.checks)
 
 
+class _Worst:
+    """The worst relative error seen by a check, where it was, and how many comparisons."""
+
+    def __init__(self):
+        self.worst, self.where, self.count = 0.0, "", 0
+
+    def add(self, err: float, where) -> None:
+        """where: a callable giving the description (only built for a new worst case)."""
+        self.count += 1
+        if not err <= self.worst:          # NaN counts as worst
+            self.worst, self.where = err, where()
+
+    def result(self, name: str, tol: float, note: str = "") -> CheckResult:
+        return CheckResult(name, self.count, self.worst, tol, self.where, note)
+
+
 def _rel(err: float, ref: float, scale: float) -> float:
     return abs(err) / max(abs(ref), scale)
 
@@ -109,11 +125,12 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
     fd_derived, _ = _numeric(ctrl, [c[2] for c in cases])
     index = {b: k for k, b in enumerate(base)}
     sampler = _Sampler(ctrl, seed)
-    worst, where, count = 0.0, "", 0
+    acc = _Worst()
     for _ in range(points):
         pt = sampler.point()
         v = np.array([pt[b] for b in base])
         derived = np.array(fd_derived(v)).ravel()
+        alpha_at_v = np.array(fa(v)).ravel()
         for (i, var, _e, label), d in zip(cases, derived):
             k = index[var]
             h = 1e-3 * max(1.0, abs(v[k]))
@@ -125,13 +142,10 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
                 return (float(fa(vp)[i - 2]) - float(fa(vm)[i - 2])) / (2 * step)
 
             fd = (4 * central(h / 2) - central(h)) / 3      # Richardson: O(h^4)
-            scale = 1e-6 * max(1.0, abs(float(fa(v)[i - 2])))
-            err = _rel(fd - d, d, scale)
-            count += 1
-            if not err <= worst:
-                worst, where = err, f"{label} (derived {d:.12g}, finite difference {fd:.12g})"
-    return CheckResult("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
-                       count, worst, REL_TOL_PARTIALS, where)
+            scale = 1e-6 * max(1.0, abs(alpha_at_v[i - 2]))
+            acc.add(_rel(fd - d, d, scale), lambda: f"{label} (derived {d:.12g}, finite difference {fd:.12g})")
+    return acc.result("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
+                      REL_TOL_PARTIALS)
 
 
 class _MpEvaluator:
@@ -181,7 +195,7 @@ def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> Chec
     per_fn = [(f, _MpEvaluator(ctrl, _function_exprs(ctrl, f.name)), _condition_scales(f))
               for f in code.functions]
     sampler = _Sampler(ctrl, seed)
-    worst, where, count, worst_plain = 0.0, "", 0, 0.0
+    acc, worst_plain = _Worst(), 0.0
     for _ in range(points):
         pt = sampler.point()
         # C receives the sample rounded to its precision; the reference uses the same values
@@ -195,11 +209,10 @@ def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> Chec
                 diff = abs(mpmath.mpf(float(g)) - r)
                 err = float(diff / max(abs(r), mpmath.mpf(scales[k]), mpmath.mpf(1e-300)))
                 worst_plain = max(worst_plain, float(diff / max(abs(r), mpmath.mpf(1e-300))))
-                count += 1
-                if not err <= worst:
-                    worst, where = err, f"{code.name}_{f.name} output {k} (C {float(g):.17g}, exact {mpmath.nstr(r, 20)})"
-    return CheckResult(f"emitted C ({code.precision}) vs sympy in 40-digit arithmetic", count, worst, tol, where,
-                       note=f"plain relative error {worst_plain:.1e}")
+                acc.add(err, lambda: f"{code.name}_{f.name} output {k} (C {float(g):.17g}, "
+                                     f"exact {mpmath.nstr(r, 20)})")
+    return acc.result(f"emitted C ({code.precision}) vs sympy in 40-digit arithmetic", tol,
+                      note=f"plain relative error {worst_plain:.1e}")
 
 
 def _function_exprs(ctrl: Controller, name: str) -> list[sp.Expr]:
@@ -232,7 +245,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     alpha_sx = fprobe(b_sym)[n:2 * n - 1]
     fjvp = ca.Function("jvp", [b_sym, dirn], [ca.jtimes(alpha_sx, b_sym, dirn)])
     sampler = _Sampler(ctrl, seed)
-    worst, where, count = 0.0, "", 0
+    acc = _Worst()
     for _ in range(points):
         pt = sampler.point()
         v = np.array([pt[b] for b in base])
@@ -266,11 +279,9 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
             if i == n:
                 rhs_i += -s_n * v[index[m.D_hat]] + v[index[m.d]]
             err = _rel(lhs - rhs_i, rhs_i, max(1.0, abs(dx[i - 1]), abs(chain)))   # vs the largest term
-            count += 1
-            if not err <= worst:
-                worst, where = err, f"i = {i} (D^a z_i = {lhs:.12g}, identity gives {rhs_i:.12g})"
-    return CheckResult("design identity D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_v' theta_tilde - rho_hat (NOTES.md)",
-                       count, worst, REL_TOL_IDENTITY, where)
+            acc.add(err, lambda: f"i = {i} (D^a z_i = {lhs:.12g}, identity gives {rhs_i:.12g})")
+    return acc.result("design identity D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_v' theta_tilde - rho_hat (NOTES.md)",
+                      REL_TOL_IDENTITY)
 
 
 def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
