@@ -204,37 +204,38 @@ def _render_data(printer: CPrinter, f: GraphFunction, work_macro: str) -> dict:
                 unused=[f.inputs[k].name for k in all_in if k not in used_in])
 
 
-def up_to_date(code: EmittedCode, out_dir: Path) -> bool:
-    """True when out_dir already holds exactly this build (same build hash, same bytes)."""
-    try:
-        return all((out_dir / n).read_text() == t for n, t in code.files.items())
-    except OSError:
-        return False
+def _changed(code: EmittedCode, out_dir: Path) -> list[str]:
+    """Names of the files whose bytes differ from (or are missing in) out_dir."""
+    def differs(name: str, text: str) -> bool:
+        try:
+            return (out_dir / name).read_text() != text
+        except OSError:
+            return True
+
+    return [name for name, text in code.files.items() if differs(name, text)]
 
 
 def write(code: EmittedCode, out_dir: Path) -> list[Path]:
-    """Write all files or none: render into a temporary sibling folder, then
-    swap it into place. Returns the files that changed (empty: up to date)."""
+    """Write the files that changed, all or none: each is written into a
+    temporary sibling folder first, then moved into place. Unchanged files are
+    not touched. Returns the files written (empty: up to date)."""
     out_dir = Path(out_dir)
-    if up_to_date(code, out_dir):
+    changed = _changed(code, out_dir)
+    if not changed:
         return []
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
-        changed = []
-        for name, text in code.files.items():
-            (tmp / name).write_text(text)
-            old = out_dir / name
-            if not old.exists() or old.read_text() != text:
-                changed.append(out_dir / name)
+        for name in changed:
+            (tmp / name).write_text(code.files[name])
         if out_dir.exists():
             # keep files the user put there (e.g. build products) but replace ours
-            for name in code.files:
+            for name in changed:
                 os.replace(tmp / name, out_dir / name)
             shutil.rmtree(tmp)
         else:
             os.replace(tmp, out_dir)
-        return changed
+        return [out_dir / name for name in changed]
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise FogenError(f"cannot write {out_dir}: {exc.strerror or exc}") from exc
