@@ -38,14 +38,21 @@ def _stage(msg: str, quiet: bool = False):
     return _Timer()
 
 
-def load_and_derive(spec_path: str, quiet: bool = False):
-    from .derive import derive
-    from .model import build_model
+def _load(spec_path: str):
+    """The validated spec; its warnings go to stderr."""
     from .spec import load_spec
 
     spec = load_spec(spec_path)
     for w in spec.warnings:
         print(f"fogen: warning: {w}", file=sys.stderr)
+    return spec
+
+
+def load_and_derive(spec_path: str, quiet: bool = False):
+    from .derive import derive
+    from .model import build_model
+
+    spec = _load(spec_path)
     with _stage(f"deriving the controller for {spec.name} (n = {spec.n})", quiet):
         ctrl = derive(build_model(spec))
     return spec, ctrl
@@ -55,11 +62,8 @@ def cmd_build(args) -> int:
     from .derive import derive
     from .emit import build_hash, emit, stamp_matches, write
     from .model import build_model
-    from .spec import load_spec
 
-    spec = load_spec(args.spec)
-    for w in spec.warnings:
-        print(f"fogen: warning: {w}", file=sys.stderr)
+    spec = _load(args.spec)
     precision = args.precision or spec.precision
     out_dir = Path(args.output) if args.output else Path("generated") / spec.name
     model = build_model(spec)
@@ -121,11 +125,8 @@ def cmd_simulate(args) -> int:
     from .emit import emit
     from .model import build_model
     from .simulate import plot, simulate, write_csv
-    from .spec import load_spec
 
-    spec = load_spec(args.spec)
-    for w in spec.warnings:
-        print(f"fogen: warning: {w}", file=sys.stderr)
+    spec = _load(args.spec)
     if spec.simulation is None:
         raise FogenError(f"{args.spec}: no `simulation` section: fogen simulate needs theta, x0, t_end and h")
     sim = spec.simulation
