@@ -856,18 +856,15 @@ def test_soak_under_sanitizers(precision, emitted, tmp_path):
     assert res["exit_status"] == 0 and not res["stderr"].strip(), res["stderr"][-4000:]
     assert res["steps"] == res["accepted"] == steps
     assert res["bad"] == 0 and res["nonfinite"] == 0
-    # The process's own memory (anonymous pages: heap, stack, .bss, sanitizer shadow) is the
-    # same after 10^3 steps and at the end: nothing allocated, no stack growth.
+    # The promise is "no allocation, no stack growth": the process's own memory (anonymous
+    # pages: heap, stack, .bss, sanitizer shadow) is the same after 10^3 steps and at the end.
     assert res["anon_pages_end"] == res["anon_pages_1000"]
-    assert res["maxrss_kib_end"] == res["maxrss_kib_1000"]
-    # The total may gain file-backed pages of libm.so.6's code when a libm path first runs
-    # after step 10^3 (exp/expf of eps(t) = exp(-a t) underflows from t ~ 708 s / ~104 s):
-    # +16 pages (the kernel's 64 KiB fault-around), in some runs only (fault-around maps only
-    # pages already in the page cache, which depends on what else uses libm). Measured by diffing /proc/self/smaps: the only
-    # mapping that grows is libm.so.6's text. So: any growth must be file-backed.
-    assert res["resident_pages_end"] - res["resident_pages_1000"] == (
-        res["shared_pages_end"] - res["shared_pages_1000"])
-    assert res["shared_pages_end"] - res["shared_pages_1000"] <= 16
+    # File-backed pages (libm's text faulting in when a libm path first runs late, e.g. exp of
+    # eps(t) = exp(-a t) underflowing; the kernel's fault-around depends on the page cache) are
+    # machine state, not a property of the code: reported above, never asserted. The peak RSS
+    # may grow only by what the file-backed pages explain.
+    file_growth_kib = (res["shared_pages_end"] - res["shared_pages_1000"]) * res["page_bytes"] // 1024
+    assert res["maxrss_kib_end"] - res["maxrss_kib_1000"] <= max(file_growth_kib, 0)
     assert res["beyond_horizon"] == 0
 
 

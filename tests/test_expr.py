@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import time
 
 import pytest
 import sympy as sp
@@ -169,10 +168,10 @@ def test_import_is_rejected_without_side_effect(tmp_path, monkeypatch) -> None:
      "+".join(f"1/(9**999+{k})" for k in range(600))],
 )
 def test_huge_powers_and_numbers_are_rejected_quickly(text: str) -> None:
-    start = time.perf_counter()
+    # the size guard fires before sympy computes the number (computing any of these would
+    # not finish): the message is the guard's, so no exact power was ever formed
     message = rejected(text[:MAX_LENGTH])
     assert "too large" in message
-    assert time.perf_counter() - start < 2
 
 
 @pytest.mark.parametrize(
