@@ -1,5 +1,5 @@
 """Closed loop of the paper's Chua-Hartley example (3 plant states + 9
-estimates = 12 fractional states): wall time of `fogen.simulate` (emitted C,
+estimates = 12 fractional states): wall time of `fogen.simulation.simulate` (emitted C,
 fixed-memory integrator) against the same loop driven from Python (sympy
 lambdify of the derived expressions + the Python full-memory ABM of
 fogen.fractional.abm), measured in the same run.
@@ -20,13 +20,13 @@ import sympy as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fogen.derive import derive  # noqa: E402
-from fogen.emit import emit  # noqa: E402
+from fogen.design.derive import derive  # noqa: E402
+from fogen.codegen.emit import emit  # noqa: E402
 from fogen.fractional.abm import solve_abm  # noqa: E402
-from fogen.model import build_model  # noqa: E402
-from fogen.reference import reference_signal, signal_function  # noqa: E402
-from fogen.simulate import simulate  # noqa: E402
-from fogen.spec import load_spec  # noqa: E402
+from fogen.design.model import build_model  # noqa: E402
+from fogen.fractional.caputo import reference_signal, signal_function  # noqa: E402
+from fogen.simulation.simulate import simulate  # noqa: E402
+from fogen.frontend.spec import load_spec  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 

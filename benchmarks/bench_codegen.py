@@ -29,13 +29,13 @@ import sympy as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fogen.casadi_graph import SympyToCasadi, count_ops  # noqa: E402
-from fogen.cbuild import find_cc  # noqa: E402
-from fogen.derive import derive  # noqa: E402
-from fogen.emit import emit  # noqa: E402
-from fogen.model import build_model  # noqa: E402
-from fogen.spec import DesignSpec, IntegratorSpec, PlantSpec  # noqa: E402
-from fogen.symbols import states  # noqa: E402
+from fogen.codegen.casadi_graph import SympyToCasadi, count_ops  # noqa: E402
+from fogen.toolchain.cbuild import find_cc  # noqa: E402
+from fogen.design.derive import derive  # noqa: E402
+from fogen.codegen.emit import emit  # noqa: E402
+from fogen.design.model import build_model  # noqa: E402
+from fogen.frontend.spec import DesignSpec, IntegratorSpec, PlantSpec  # noqa: E402
+from fogen.core.symbols import states  # noqa: E402
 
 
 def chain(n: int) -> PlantSpec:

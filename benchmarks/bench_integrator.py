@@ -34,7 +34,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 from pymittagleffler import mittag_leffler  # noqa: E402
 
 from fogen.fractional.abm import solve_abm  # noqa: E402
-from fogen.fractional.c_harness import CIntegrator  # noqa: E402
+from support.c_integrator import CIntegrator  # noqa: E402
 from fogen.fractional.fixed_memory import design_scheme  # noqa: E402
 from fogen.fractional.grunwald import solve_gl  # noqa: E402
 from fogen.fractional.product_integration import solve_full_memory  # noqa: E402

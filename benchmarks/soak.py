@@ -199,10 +199,10 @@ def main() -> int:
     ap.add_argument("--no-sanitize", action="store_true")
     args = ap.parse_args()
 
-    from fogen.derive import derive
-    from fogen.emit import emit
-    from fogen.model import build_model
-    from fogen.spec import load_spec
+    from fogen.design.derive import derive
+    from fogen.codegen.emit import emit
+    from fogen.design.model import build_model
+    from fogen.frontend.spec import load_spec
 
     ctrl = derive(build_model(load_spec(args.spec)))
     code = emit(ctrl, args.precision)

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import FogenError
+from fogen.core.errors import FogenError
 
 
 def _stage(msg: str, quiet: bool = False):
@@ -40,7 +40,7 @@ def _stage(msg: str, quiet: bool = False):
 
 def _load(spec_path: str):
     """The validated spec; its warnings go to stderr."""
-    from .spec import load_spec
+    from fogen.frontend.spec import load_spec
 
     spec = load_spec(spec_path)
     for w in spec.warnings:
@@ -49,8 +49,8 @@ def _load(spec_path: str):
 
 
 def load_and_derive(spec_path: str, quiet: bool = False):
-    from .derive import derive
-    from .model import build_model
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
 
     spec = _load(spec_path)
     with _stage(f"deriving the controller for {spec.name} (n = {spec.n})", quiet):
@@ -59,9 +59,9 @@ def load_and_derive(spec_path: str, quiet: bool = False):
 
 
 def cmd_build(args) -> int:
-    from .derive import derive
-    from .emit import build_hash, emit, stamp_matches, write
-    from .model import build_model
+    from fogen.design.derive import derive
+    from fogen.codegen.emit import build_hash, emit, stamp_matches, write
+    from fogen.design.model import build_model
 
     spec = _load(args.spec)
     precision = args.precision or spec.precision
@@ -91,7 +91,7 @@ def cmd_build(args) -> int:
     if args.report:
         import tempfile
 
-        from .report import build_report, format_report
+        from fogen.checks.report import build_report, format_report
 
         with _stage("compiling for the size report (host and Cortex-M4F, double and float)"):
             with tempfile.TemporaryDirectory(prefix="fogen-report-") as tmp:
@@ -105,8 +105,8 @@ def _other(precision: str) -> str:
 
 
 def cmd_verify(args) -> int:
-    from .emit import emit
-    from .verify import verify
+    from fogen.codegen.emit import emit
+    from fogen.checks.verify import verify
 
     spec, ctrl = load_and_derive(args.spec)
     code = emit(ctrl, args.precision or spec.precision)
@@ -121,10 +121,10 @@ def cmd_verify(args) -> int:
 def cmd_simulate(args) -> int:
     import dataclasses
 
-    from .derive import derive
-    from .emit import emit
-    from .model import build_model
-    from .simulate import plot, simulate, write_csv
+    from fogen.design.derive import derive
+    from fogen.codegen.emit import emit
+    from fogen.design.model import build_model
+    from fogen.simulation.simulate import plot, simulate, write_csv
 
     spec = _load(args.spec)
     if spec.simulation is None:
@@ -162,7 +162,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_paper(args) -> int:
-    from .paper import run_study
+    from fogen.study.paper import run_study
 
     study = run_study(out_dir=Path(args.output), quick=args.quick)
     print(f"wrote {Path(args.output) / 'README.md'}")
@@ -170,7 +170,7 @@ def cmd_paper(args) -> int:
 
 
 def cmd_show(args) -> int:
-    from .show import render_latex, render_text
+    from fogen.design.show import render_latex, render_text
 
     _spec, ctrl = load_and_derive(args.spec, quiet=True)
     sys.stdout.write(render_latex(ctrl) if args.latex else render_text(ctrl))
@@ -178,7 +178,7 @@ def cmd_show(args) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from fogen import __version__
 
     p = argparse.ArgumentParser(prog="fogen", description=(
         "Adaptive backstepping controllers for fractional-order strict-feedback "

@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 import sympy as sp
 
-from fogen.derive import derive
-from fogen.model import build_model
-from fogen.spec import DesignSpec, IntegratorSpec, PlantSpec
-from fogen.symbols import states
+from fogen.design.derive import derive
+from fogen.design.model import build_model
+from fogen.frontend.spec import DesignSpec, IntegratorSpec, PlantSpec
+from fogen.core.symbols import states
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"

@@ -4,7 +4,7 @@ import random
 
 import sympy as sp
 
-from fogen.dag import ExprDAG
+from fogen.design.dag import ExprDAG
 
 x, y, w = sp.symbols("x y w", real=True)
 

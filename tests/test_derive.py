@@ -5,8 +5,8 @@ import random
 import pytest
 import sympy as sp
 
-from fogen.derive import SmoothSign
-from fogen.symbols import states
+from fogen.design.derive import SmoothSign
+from fogen.core.symbols import states
 
 from conftest import chain_spec, make_spec
 

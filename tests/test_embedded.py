@@ -9,7 +9,7 @@
    external symbol carries the spec prefix;
 4. target = host: Cortex-M4F on QEMU agrees with the host build at fixed
    input points; float vs double deviation measured;
-5. fogen.report.build_report / format_report.
+5. fogen.checks.report.build_report / format_report.
 
 Tests marked ``target`` need arm-none-eabi-gcc and qemu-system-arm; they skip
 without them unless FOGEN_REQUIRE_TARGET=1 (see test_target.py).
@@ -30,13 +30,13 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fogen import target
-from fogen.cbuild import CFunctions, compile_shared, load
-from fogen.derive import derive
-from fogen.emit import emit
-from fogen.model import build_model
-from fogen.report import build_report, callgraph_info, find_cycle, format_report, source_functions
-from fogen.symbols import states
+from fogen.toolchain import target
+from fogen.toolchain.cbuild import CFunctions, compile_shared, load
+from fogen.design.derive import derive
+from fogen.codegen.emit import emit
+from fogen.design.model import build_model
+from fogen.checks.report import build_report, callgraph_info, find_cycle, format_report, source_functions
+from fogen.core.symbols import states
 
 from conftest import chain_spec, make_spec
 from test_target import require_toolchain
@@ -699,7 +699,7 @@ def test_report_host(controllers, sources, tmp_path):
 
 def test_report_without_cross_toolchain(controllers, tmp_path, monkeypatch):
     """No arm-none-eabi-gcc: host rows only, and the report says what was skipped."""
-    import fogen.report as report
+    import fogen.checks.report as report
 
     real_which = shutil.which
     monkeypatch.setattr(report.shutil, "which",

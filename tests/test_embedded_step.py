@@ -43,16 +43,16 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fogen import target
-from fogen.cbuild import compile_shared, load
-from fogen.derive import derive
-from fogen.emit import emit
-from fogen.model import build_model
-from fogen.reference import reference_signal, signal_function
-from fogen.report import build_report, format_report, source_functions
-from fogen.simulate import node_times, simulate
-from fogen.spec import load_spec
-from fogen.symbols import states
+from fogen.toolchain import target
+from fogen.toolchain.cbuild import compile_shared, load
+from fogen.design.derive import derive
+from fogen.codegen.emit import emit
+from fogen.design.model import build_model
+from fogen.fractional.caputo import reference_signal, signal_function
+from fogen.checks.report import build_report, format_report, source_functions
+from fogen.simulation.simulate import node_times, simulate
+from fogen.frontend.spec import load_spec
+from fogen.core.symbols import states
 
 from conftest import EXAMPLES, ROOT, make_spec
 from test_embedded import COMPILERS, memory_violations, nm_symbols
@@ -228,7 +228,7 @@ def _check_whole_object(objects, nm: str, size_tool: str):
         fns = [f for f, (is_static, _) in source_functions(_whole_file(code), code.name).items()
                if not is_static]
         assert f"{code.name}_step" in fns and f"{code.name}_sim_step" in fns
-        # the source scan (fogen.report.source_functions) sees every function the object exports
+        # the source scan (fogen.checks.report.source_functions) sees every function the object exports
         exported = {n for t, n in nm_symbols(nm, obj, "--defined-only") if t == "T"}
         assert exported == set(fns), (key, prec, sorted(exported ^ set(fns)))
         if v := memory_violations(obj, code.name, nm, fns):
@@ -279,7 +279,7 @@ def test_cm4_float_whole_file_has_no_double_helpers(cm4_objects, emitted, tmp_pa
 
 def sim_run(ctrl, code, sim, t_end: float, x0=None) -> tuple[np.ndarray, np.ndarray]:
     """The C sim driver over [0, t_end] in the precision of `code`, one
-    <name>_sim_step per node (fogen.simulate.simulate batches the same steps in
+    <name>_sim_step per node (fogen.simulation.simulate.simulate batches the same steps in
     <name>_sim_run); here every node time is checked and x0 can be perturbed.
     Returns the node times and rows [u, x, est]. Inputs r, D^alpha r, d are
     evaluated in double at the exact node times."""
@@ -419,7 +419,7 @@ def test_float_closed_loop_vs_double(closed_loops, controllers):
 
 def record_trace(ctrl, code, sim, n: int = N_TRACE) -> dict[str, np.ndarray]:
     """(t_k, x_k, r_k, dr_k) at t_k = k h, k < n, from the double sim driver
-    (fogen.simulate.simulate). The graded start-up puts no node at k h for
+    (fogen.simulation.simulate.simulate). The graded start-up puts no node at k h for
     0 < k < NB (= 4 here): x is interpolated linearly between the (dense)
     substep nodes there; every other x_k is a node value. u_sim: the sim's u at
     the same instants (NaN where there is no node)."""
@@ -933,7 +933,7 @@ def test_ops_per_step_counted(controllers, emitted, tmp_path):
     and no sample costs more; a C++ build with a counting scalar type agrees."""
     if shutil.which("g++") is None:
         pytest.skip("g++ not installed")
-    from fogen.report import driver_ops, step_ops
+    from fogen.checks.report import driver_ops, step_ops
 
     def one(key):
         d, code = emitted[(key, "double")]

@@ -6,9 +6,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from fogen.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
-from fogen.emit import emit, write
-from fogen.symbols import states
+from fogen.toolchain.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
+from fogen.codegen.emit import emit, write
+from fogen.core.symbols import states
 
 from conftest import chain_spec, make_spec
 
@@ -17,8 +17,8 @@ x1, x2 = states(2)
 
 @pytest.fixture(scope="module")
 def ctrl2():
-    from fogen.derive import derive
-    from fogen.model import build_model
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
     return derive(build_model(chain_spec(2)))
 
 
@@ -107,7 +107,7 @@ def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatc
     assert write(code, out) == []
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamp
     # a failure while writing leaves the previous files untouched
-    import fogen.emit as emit_mod
+    import fogen.codegen.emit as emit_mod
     changed = emit(ctrl2, "float")
     real_replace = emit_mod.os.replace
 

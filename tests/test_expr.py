@@ -9,7 +9,7 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fogen.expr import (
+from fogen.frontend.expr import (
     MAX_DEPTH,
     MAX_LENGTH,
     ExprError,
@@ -17,7 +17,7 @@ from fogen.expr import (
     parse_expression,
     parse_number,
 )
-from fogen.symbols import TIME, state, unit_step
+from fogen.core.symbols import TIME, state, unit_step
 
 X1, X2 = state(1), state(2)
 STATES = {"x1": X1, "x2": X2}

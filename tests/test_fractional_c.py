@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fogen.fractional.c_harness import STRICT_FLAGS, CIntegrator, compile_check, translation_unit
+from support.c_integrator import STRICT_FLAGS, CIntegrator, compile_check, translation_unit
 from fogen.fractional.c_render import double_literal, render_integrator
 from fogen.fractional.fixed_memory import design_scheme, solve_fixed_memory
 

@@ -14,7 +14,7 @@ import pytest
 from pymittagleffler import mittag_leffler
 
 from fogen.fractional.abm import solve_abm
-from fogen.fractional.c_harness import CIntegrator
+from support.c_integrator import CIntegrator
 from fogen.fractional.fixed_memory import design_scheme
 from fogen.fractional.product_integration import graded_substeps, solve_full_memory
 

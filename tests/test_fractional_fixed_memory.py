@@ -4,7 +4,7 @@ grid, exact weights over the whole history)."""
 import numpy as np
 import pytest
 
-from fogen.fractional.c_harness import CIntegrator
+from support.c_integrator import CIntegrator
 from fogen.fractional.fixed_memory import design_scheme, solve_fixed_memory
 from fogen.fractional.product_integration import solve_full_memory
 

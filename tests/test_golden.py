@@ -4,10 +4,10 @@ regenerating must reproduce it byte for byte. Refresh on purpose with
 
 import pytest
 
-from fogen.derive import derive
-from fogen.emit import emit, write
-from fogen.model import build_model
-from fogen.spec import load_spec
+from fogen.design.derive import derive
+from fogen.codegen.emit import emit, write
+from fogen.design.model import build_model
+from fogen.frontend.spec import load_spec
 
 from conftest import EXAMPLES, ROOT
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from scipy.special import gamma
 
-from fogen import paper
-from fogen.paper import (
+from fogen.study import paper
+from fogen.study.paper import (
     FAILS, HOLDS, NOT_MEASURED, SOME, Table, caputo_l1, caputo_l1_direct, chaos_check, claims_table,
     draw_figure, png_text, parse_source, run_metrics, total_variation_rate, uniform_start,
 )
@@ -158,7 +158,7 @@ def test_total_variation_of_a_square_wave_and_a_constant():
 # --- metrics against independent loops ------------------------------------------------
 
 def _loop_metrics(path: Path) -> dict:
-    """The metrics from the CSV by straightforward loops (independent of fogen.paper)."""
+    """The metrics from the CSV by straightforward loops (independent of fogen.study.paper)."""
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
     head, body = rows[0], [[float(v) for v in r] for r in rows[1:]]
@@ -457,7 +457,7 @@ def test_overrides_are_applied():
     assert (float(s.design.a), float(s.simulation.h), s.design.robust) == (0.1, 0.005, "sg")
     if getattr(s, "integrator", None) is not None:
         assert float(s.integrator.h) == 0.005
-        from fogen.model import build_model
+        from fogen.design.model import build_model
 
         assert build_model(s).h == 0.005
     s = paper.run_spec(paper.run_by_id("chua_uncontrolled_perturbed"))
@@ -467,7 +467,7 @@ def test_overrides_are_applied():
 
 
 def test_quick_study_through_the_simulator(tmp_path):
-    """End to end through fogen.simulate and the emitted C driver."""
+    """End to end through fogen.simulation.simulate and the emitted C driver."""
     runs = [paper.run_by_id("ex1_stab"), paper.run_by_id("ex1_uncontrolled")]
     study = paper.run_study(tmp_path, quick=True, runs=runs, progress=False)
     errors = [o.error for o in study.outcomes.values() if o.error]

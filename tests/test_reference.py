@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fogen.errors import FogenError
-from fogen.reference import mittag_leffler, reference_signal, signal_function
-from fogen.symbols import TIME as t
-from fogen.symbols import unit_step as U
+from fogen.core.errors import FogenError
+from fogen.fractional.caputo import mittag_leffler, reference_signal, signal_function
+from fogen.core.symbols import TIME as t
+from fogen.core.symbols import unit_step as U
 
 R = sp.Rational
 ALPHAS = [R(3, 10), R(1, 2), R(19, 20)]
@@ -262,7 +262,7 @@ def test_bad_inputs():
 
 
 def test_without_pymittagleffler_closed_forms_go_numerical(monkeypatch):
-    import fogen.reference as ref_mod
+    import fogen.fractional.caputo as ref_mod
     monkeypatch.setattr(ref_mod, "_HAVE_ML", False)
     ts = np.linspace(0, 20, 201)
     num = reference_signal(sp.sin(t / 2) + t**2, R(1, 2))

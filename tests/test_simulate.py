@@ -7,14 +7,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fogen.derive import derive
-from fogen.emit import emit
+from fogen.design.derive import derive
+from fogen.codegen.emit import emit
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
 from fogen.fractional.product_integration import solve_full_memory
-from fogen.model import build_model
-from fogen.reference import reference_signal, signal_function
-from fogen.simulate import read_csv, simulate, write_csv
-from fogen.spec import load_spec
+from fogen.design.model import build_model
+from fogen.fractional.caputo import reference_signal, signal_function
+from fogen.simulation.simulate import read_csv, simulate, write_csv
+from fogen.frontend.spec import load_spec
 
 from conftest import EXAMPLES
 

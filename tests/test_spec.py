@@ -11,10 +11,10 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fogen.errors import SpecError
-from fogen.expr import FUNCTIONS
-from fogen.spec import ROBUST_TERMS, PlantSpec, load_spec, parse_spec
-from fogen.symbols import TIME, state, unit_step
+from fogen.core.errors import SpecError
+from fogen.frontend.expr import FUNCTIONS
+from fogen.frontend.spec import ROBUST_TERMS, PlantSpec, load_spec, parse_spec
+from fogen.core.symbols import TIME, state, unit_step
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 X1, X2, X3 = state(1), state(2), state(3)

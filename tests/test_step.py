@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from fogen.cbuild import CFunctions, compile_shared, load
-from fogen.emit import emit
+from fogen.toolchain.cbuild import CFunctions, compile_shared, load
+from fogen.codegen.emit import emit
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
-from fogen.symbols import states
+from fogen.core.symbols import states
 
 from conftest import chain_spec, make_spec
 

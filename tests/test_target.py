@@ -1,4 +1,4 @@
-"""The Cortex-M4F cross build and QEMU harness (fogen.target).
+"""The Cortex-M4F cross build and QEMU harness (fogen.toolchain.target).
 
 Tests marked ``target`` need arm-none-eabi-gcc and qemu-system-arm; they
 skip without them, unless FOGEN_REQUIRE_TARGET=1 (CI), where a missing
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from fogen import target
+from fogen.toolchain import target
 
 SKIP_REASON = "arm-none-eabi-gcc/qemu-system-arm not installed: run scripts/install-ci-deps.sh"
 

@@ -5,9 +5,9 @@ import dataclasses
 import pytest
 import sympy as sp
 
-from fogen.emit import emit
-from fogen.symbols import states
-from fogen.verify import check_c, check_identity, check_partials, verify
+from fogen.codegen.emit import emit
+from fogen.core.symbols import states
+from fogen.checks.verify import check_c, check_identity, check_partials, verify
 
 from conftest import chain_spec, make_spec
 
@@ -58,7 +58,7 @@ def test_wrong_c_is_caught(controller_of):
 
 def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
     """Drop the theta_hat_{v,1} term of zeta_3: the identity must fail."""
-    from fogen.dag import ExprDAG
+    from fogen.design.dag import ExprDAG
 
     assert check_identity(controller_of(chain_spec(3)), points=20, seed=0).passed
     original = ExprDAG.define
@@ -76,9 +76,9 @@ def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
 @pytest.mark.parametrize("example", ["paper_second_order", "chua_hartley", "first_order",
                                      "fourth_order_vector", "nonconstant_gain"])
 def test_verify_passes_on_the_bundled_examples(example):
-    from fogen.derive import derive
-    from fogen.model import build_model
-    from fogen.spec import load_spec
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
+    from fogen.frontend.spec import load_spec
 
     from conftest import EXAMPLES
 
@@ -92,7 +92,7 @@ def test_robust_variants_differ_only_in_the_robust_term_in_c(controller_of):
     variants differ exactly by the robust term s(z_n) (sg / sign / atan(10 z))."""
     import numpy as np
 
-    from fogen.cbuild import CFunctions, compile_shared, load
+    from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 
     spec = lambda robust: make_spec([[x[0] ** 2], [x[0] * x[1]]], eta=2, robust=robust, name=f"v_{robust}")
     built = {}

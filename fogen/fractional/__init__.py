@@ -11,16 +11,16 @@
 See docs/integrator.md.
 """
 
-from .c_render import double_literal, render_integrator
-from .fixed_memory import (
+from fogen.fractional.c_render import double_literal, render_integrator
+from fogen.fractional.fixed_memory import (
     FixedMemoryIntegrator,
     FixedMemoryScheme,
     Startup,
     design_scheme,
     solve_fixed_memory,
 )
-from .kernel import SOE, design_soe
-from .product_integration import solve_full_memory
+from fogen.fractional.kernel import SOE, design_soe
+from fogen.fractional.product_integration import solve_full_memory
 
 __all__ = [
     "SOE",

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from .product_integration import RHS, online_convolution, uniform_weights
+from fogen.fractional.product_integration import RHS, online_convolution, uniform_weights
 
 
 def rectangle_weights(alpha: float, h: float, n: int) -> np.ndarray:

@@ -22,16 +22,16 @@ Output is deterministic: the same inputs give byte-identical text.
 from __future__ import annotations
 
 import re
-from pathlib import Path
 from typing import Callable
 
 import jinja2
 
-from .fixed_memory import FixedMemoryScheme, design_scheme
+from fogen.fractional.fixed_memory import FixedMemoryScheme, design_scheme
+from fogen.core.resources import templates_dir
 
 __all__ = ["design_scheme", "render_integrator", "FixedMemoryScheme", "double_literal"]
 
-_TEMPLATES = Path(__file__).resolve().parents[2] / "templates"
+_TEMPLATES = templates_dir()
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 

@@ -36,8 +36,8 @@ from functools import lru_cache
 import mpmath
 import numpy as np
 
-from .kernel import SOE, design_soe
-from .product_integration import (
+from fogen.fractional.kernel import SOE, design_soe
+from fogen.fractional.product_integration import (
     block_weights,
     fine_weights,
     graded_substeps,

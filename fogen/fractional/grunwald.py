@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .product_integration import RHS
+from fogen.fractional.product_integration import RHS
 
 
 def gl_coefficients(alpha: float, n: int) -> np.ndarray:

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from .dag import ExprDAG
-from .model import PlantModel
+from fogen.design.dag import ExprDAG
+from fogen.design.model import PlantModel
 
 
 class SmoothSign(sp.Function):

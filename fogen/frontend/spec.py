@@ -1,7 +1,7 @@
 """Stage 1: YAML plant spec -> validated PlantSpec.
 
 The spec is untrusted data. Expressions go through the whitelist parser in
-`fogen.expr` (Python `ast`, closed namespace); nothing is eval'd or
+`fogen.frontend.expr` (Python `ast`, closed namespace); nothing is eval'd or
 sympify'd. Numbers are kept exact (sympy Rational from their decimal text).
 Every error is a SpecError naming file, key and YAML line.
 """
@@ -22,9 +22,9 @@ from typing import Any, NoReturn
 import sympy as sp
 import yaml
 
-from fogen.errors import SpecError
-from fogen.expr import ExprError, UnknownNameError, parse_expression, parse_number
-from fogen.symbols import TIME, states
+from fogen.core.errors import SpecError
+from fogen.frontend.expr import ExprError, UnknownNameError, parse_expression, parse_number
+from fogen.core.symbols import TIME, states
 
 ROBUST_TERMS = ("sg", "sign", "atan10")
 CHAIN_RULES = ("paper", "extended")     # terms of zeta_i; see DesignSpec.chain_rule

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
-from .dag import ExprDAG
-from .derive import SmoothSign
+from fogen.design.dag import ExprDAG
+from fogen.design.derive import SmoothSign
 
 # Smallest positive normal number per precision: the floor on epsilon inside
 # sg(z, eps) = z / hypot(z, eps). exp(-a t) underflows past t ~ 708/a in double
@@ -107,7 +107,7 @@ class SympyToCasadi:
             for a in args[1:]:
                 acc = op(acc, a)
             return acc
-        if f is sp.Heaviside:   # U(s) = 1 for s >= 0 (fogen.symbols.unit_step)
+        if f is sp.Heaviside:   # U(s) = 1 for s >= 0 (fogen.core.symbols.unit_step)
             return args[0] >= 0
         if f is SmoothSign:
             z, eps = args

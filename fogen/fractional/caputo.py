@@ -51,8 +51,8 @@ import numpy as np
 import sympy as sp
 from scipy import special
 
-from .errors import FogenError
-from .symbols import TIME
+from fogen.core.errors import FogenError
+from fogen.core.symbols import TIME
 
 __all__ = ["ReferenceSignal", "reference_signal", "signal_function", "mittag_leffler"]
 
@@ -69,7 +69,7 @@ def _np_step(x, h0):
 
 def _as_expr(expr: Any) -> sp.Expr:
     if isinstance(expr, str):
-        raise TypeError("fogen.reference takes sympy expressions, not strings")
+        raise TypeError("fogen.fractional.caputo takes sympy expressions, not strings")
     if isinstance(expr, (int, float, Fraction)):
         return sp.Rational(expr.numerator, expr.denominator) if isinstance(expr, Fraction) else sp.sympify(expr)
     if not isinstance(expr, sp.Basic):
@@ -77,7 +77,7 @@ def _as_expr(expr: Any) -> sp.Expr:
     bad = expr.free_symbols - {TIME}
     if bad:
         names = ", ".join(sorted(str(s) for s in bad))
-        hint = " (use fogen.symbols.TIME, the real symbol t)" if any(str(s) == "t" for s in bad) else ""
+        hint = " (use fogen.core.symbols.TIME, the real symbol t)" if any(str(s) == "t" for s in bad) else ""
         raise FogenError(f"a signal may depend on the time t only; it uses {names}{hint}")
     return expr
 
@@ -703,7 +703,7 @@ class ReferenceSignal:
 
 
 def reference_signal(expr: sp.Expr, alpha, tol: float = 1e-10, *, _force_numerical: bool = False) -> ReferenceSignal:
-    """r(t) = expr (a sympy expression in fogen.symbols.TIME) and its Caputo derivative of
+    """r(t) = expr (a sympy expression in fogen.core.symbols.TIME) and its Caputo derivative of
     order alpha from 0: exact where every term has a closed form, else numerical to the
     absolute tolerance tol."""
     expr = _as_expr(expr)

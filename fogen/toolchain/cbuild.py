@@ -14,7 +14,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from .errors import FogenError
+from fogen.core.errors import FogenError
 
 STRICT_FLAGS = (
     "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",

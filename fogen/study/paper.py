@@ -8,7 +8,7 @@ Data flows one way:
     all of it    -------------> docs/paper/README.md   (generated, never typed)
 
 Everything after the simulations is computed from the CSV files on disk, read
-back with `fogen.simulate.read_csv`, never from in-memory arrays, so no figure
+back with `fogen.simulation.simulate.read_csv`, never from in-memory arrays, so no figure
 and no number can come from stale data. Every PNG records the names and
 sha256 of the CSV files it was drawn from (PNG text chunk "Source").
 
@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from fogen.core.resources import examples_dir
 
 # --- verdict thresholds -----------------------------------------------------------------
 # Fixed once from what the paper's words mean, for the scales of its examples; never tuned
@@ -79,8 +80,7 @@ FAILS = "does not hold"
 SOME = "holds only for some settings"
 NOT_MEASURED = "not measured"
 
-ROOT = Path(__file__).resolve().parent.parent
-EXAMPLES = ROOT / "examples"
+EXAMPLES = examples_dir()
 QUICK_T_END = 2.0          # quick mode: every run is cut to this horizon (tests; verdicts not meaningful)
 OUTSIDE_THEOREM_1 = "outside Theorem 1"
 
@@ -174,9 +174,9 @@ def _rational(v: float):
 
 def run_spec(run: Run, examples: Path = EXAMPLES):
     """The example's PlantSpec with the run's overrides applied (dataclasses.replace)."""
-    from .expr import parse_expression
-    from .spec import load_spec
-    from .symbols import TIME
+    from fogen.frontend.expr import parse_expression
+    from fogen.frontend.spec import load_spec
+    from fogen.core.symbols import TIME
 
     spec = load_spec(examples / run.example)
     design = spec.design
@@ -196,7 +196,7 @@ def run_spec(run: Run, examples: Path = EXAMPLES):
         h = _rational(run.h)
         sim = dataclasses.replace(sim, h=h)
         if integrator is not None:       # the step of the emitted integrator is the sampling period
-            from .spec import DEFAULT_HORIZON_STEPS
+            from fogen.frontend.spec import DEFAULT_HORIZON_STEPS
 
             default_horizon = integrator.horizon == integrator.h * DEFAULT_HORIZON_STEPS
             integrator = dataclasses.replace(
@@ -218,8 +218,8 @@ def horizon(run: Run, spec, quick: bool) -> float:
 # --- CSV tables ---------------------------------------------------------------------------
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    """The simulator's own reader (`fogen.simulate.read_csv`)."""
-    from .simulate import read_csv as reader
+    """The simulator's own reader (`fogen.simulation.simulate.read_csv`)."""
+    from fogen.simulation.simulate import read_csv as reader
 
     return reader(Path(path))
 
@@ -584,7 +584,7 @@ def rho_analysis(ctrl, theta: dict[str, float], table: Table) -> list[RhoSeries]
     """rho_{i-1}(t), i = 2..n, along the run in `table`: CR_{i-1} from CasADi functions of
     the derived expressions evaluated at the CSV columns (true theta, the run's u and d),
     D^a alpha_{i-1} by caputo_l1 of the alpha_{i-1} column."""
-    from .verify import _numeric
+    from fogen.checks.verify import _numeric
 
     m = ctrl.model
     if m.n < 2:
@@ -674,7 +674,7 @@ def _draw_estimates(run_id, names):
 
 
 def _est_label(name: str) -> str:
-    """theta_v2_1 -> $\\hat\\theta_{v,2}[1]$ (the estimate layout of fogen.model)."""
+    """theta_v2_1 -> $\\hat\\theta_{v,2}[1]$ (the estimate layout of fogen.design.model)."""
     m = re.fullmatch(r"theta_v(\d+)_(\d+)", name)
     return rf"$\hat\theta_{{v,{m.group(1)}}}[{m.group(2)}]$" if m else name
 
@@ -1071,8 +1071,8 @@ class StudyResult:
 
 def _prepare(run: Run):
     """(spec with overrides, derived controller)."""
-    from .derive import derive
-    from .model import build_model
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
 
     spec = run_spec(run)
     return spec, derive(build_model(spec))
@@ -1080,12 +1080,12 @@ def _prepare(run: Run):
 
 def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Sequence[Run] | None = None,
               progress: bool = True) -> StudyResult:
-    """Simulate every run (fogen.simulate.simulate on the emitted C), write one CSV per run
+    """Simulate every run (fogen.simulation.simulate.simulate on the emitted C), write one CSV per run
     under out_dir/runs, then analyse(): metrics, figures, claims, README.md. quick cuts
     every horizon to QUICK_T_END (for tests: the verdicts are then not meaningful).
     A run that fails is recorded (README and StudyResult.problems); the others go on."""
-    from .emit import emit
-    from .simulate import simulate, write_csv
+    from fogen.codegen.emit import emit
+    from fogen.simulation.simulate import simulate, write_csv
 
     out_dir = Path(out_dir)
     runs = tuple(RUNS if runs is None else runs)
@@ -1097,8 +1097,8 @@ def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Seq
         try:
             spec = run_spec(run)
             if spec not in builds:
-                from .derive import derive
-                from .model import build_model
+                from fogen.design.derive import derive
+                from fogen.design.model import build_model
 
                 ctrl = derive(build_model(spec))
                 builds[spec] = (ctrl, emit(ctrl))
@@ -1410,7 +1410,7 @@ def render_readme(study: StudyResult) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     import argparse
 
-    p = argparse.ArgumentParser(prog="python -m fogen.paper", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m fogen.study.paper", description=__doc__.splitlines()[0])
     p.add_argument("-o", "--output", default="docs/paper")
     p.add_argument("--quick", action="store_true", help=f"cut every horizon to {QUICK_T_END:g} s")
     args = p.parse_args(argv)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from . import symbols
-from .spec import PlantSpec
+from fogen.core import symbols
+from fogen.frontend.spec import PlantSpec
 
 
 @dataclass(frozen=True)

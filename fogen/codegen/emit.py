@@ -23,16 +23,17 @@ from pathlib import Path
 import jinja2
 import sympy as sp
 
-from . import __version__
-from .casadi_graph import GraphFunction, Port, compile_function
-from .cprinter import CPrinter
-from .derive import Controller
-from .model import PlantModel
-from .errors import FogenError
-from .fractional.c_render import render_integrator
-from .fractional.fixed_memory import design_scheme
+from fogen import __version__
+from fogen.codegen.casadi_graph import GraphFunction, Port, compile_function
+from fogen.codegen.cprinter import CPrinter
+from fogen.design.derive import Controller
+from fogen.design.model import PlantModel
+from fogen.core.errors import FogenError
+from fogen.fractional.c_render import render_integrator
+from fogen.fractional.fixed_memory import design_scheme
+from fogen.core.resources import templates_dir
 
-TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
+TEMPLATE_DIR = templates_dir()
 TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
 G_MIN = {"double": 1e-9, "float": 1e-6}      # default <NAME>_G_MIN
 

@@ -11,7 +11,7 @@ import re
 
 import sympy as sp
 
-from .derive import Controller
+from fogen.design.derive import Controller
 
 def _latex_name(name: str) -> str:
     """LaTeX for a base or intermediate symbol name."""

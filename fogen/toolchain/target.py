@@ -71,9 +71,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .errors import FogenError
+from fogen.core.errors import FogenError
+from fogen.core.resources import templates_dir
 
-HARNESS_DIR = Path(__file__).resolve().parent.parent / "templates" / "target"
+HARNESS_DIR = templates_dir() / "target"
 LINKER_SCRIPT = HARNESS_DIR / "mps2_an386.ld"
 HARNESS_SOURCES = ("startup.S", "syscalls.c", "harness.c")
 

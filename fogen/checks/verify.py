@@ -21,10 +21,10 @@ import mpmath
 import numpy as np
 import sympy as sp
 
-from .casadi_graph import SympyToCasadi
-from .cbuild import CFunctions, compile_shared, load
-from .derive import Controller
-from .emit import EmittedCode
+from fogen.codegen.casadi_graph import SympyToCasadi
+from fogen.toolchain.cbuild import CFunctions, compile_shared, load
+from fogen.design.derive import Controller
+from fogen.codegen.emit import EmittedCode
 
 REL_TOL_PARTIALS = 1e-6
 REL_TOL_C = {"double": 1e-12, "float": 1e-4}

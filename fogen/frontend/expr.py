@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping
 
 import sympy as sp
 
-from fogen.symbols import unit_step
+from fogen.core.symbols import unit_step
 
 MAX_LENGTH = 10_000          # characters of expression text
 MAX_DEPTH = 60               # nesting of parentheses, calls, unary ops and powers

@@ -49,18 +49,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from . import target as tgt
-from .cbuild import find_cc
-from .derive import Controller
-from .emit import EmittedCode, emit
-from .errors import FogenError
+from fogen.toolchain import target as tgt
+from fogen.toolchain.cbuild import find_cc
+from fogen.design.derive import Controller
+from fogen.codegen.emit import EmittedCode, emit
+from fogen.core.errors import FogenError
 
 TARGETS = ("host", "cortex-m4")
 PRECISIONS = ("double", "float")
 REAL_BYTES = {"double": 8, "float": 4}
 
 HOST_FLAGS = ("-std=c99", "-O2", "-fstack-usage")
-# fogen.target.compile_object adds CPU_FLAGS + OPT_FLAGS (-Os -ffp-contract=off
+# fogen.toolchain.target.compile_object adds CPU_FLAGS + OPT_FLAGS (-Os -ffp-contract=off
 # -ffunction-sections -fdata-sections -g -fstack-usage); -g adds no allocated bytes.
 CM4_FLAGS = (*tgt.CPU_FLAGS, *tgt.OPT_FLAGS)
 CALLGRAPH_FLAG = "-fcallgraph-info=su"   # gcc >= 10: the call graph, next to the .su

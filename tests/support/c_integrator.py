@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .c_render import double_literal, render_integrator
-from .fixed_memory import FixedMemoryScheme
+from fogen.fractional.c_render import double_literal, render_integrator
+from fogen.fractional.fixed_memory import FixedMemoryScheme
 
 STRICT_FLAGS = [
     "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",

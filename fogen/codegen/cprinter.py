@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .casadi_graph import GraphFunction, Port
+from fogen.codegen.casadi_graph import GraphFunction, Port
 
 _BINARY = {
     ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",

@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .cbuild import compile_shared, load
-from .derive import Controller
-from .emit import EmittedCode
-from .errors import FogenError
-from .fractional.fixed_memory import design_scheme
-from .reference import reference_signal, signal_function
-from .spec import SimulationSpec
+from fogen.toolchain.cbuild import compile_shared, load
+from fogen.design.derive import Controller
+from fogen.codegen.emit import EmittedCode
+from fogen.core.errors import FogenError
+from fogen.fractional.fixed_memory import design_scheme
+from fogen.fractional.caputo import reference_signal, signal_function
+from fogen.frontend.spec import SimulationSpec
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 

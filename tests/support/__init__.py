@@ -1,0 +1,1 @@
+"""Test-only harnesses and helpers (not part of the fogen package)."""
