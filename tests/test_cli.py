@@ -5,8 +5,8 @@ import subprocess
 import sys
 
 import pytest
+from support.helpers import EXAMPLES, ROOT
 
-from conftest import EXAMPLES, ROOT
 
 GOOD = EXAMPLES / "paper_second_order.yaml"
 

@@ -5,10 +5,10 @@ import random
 import pytest
 import sympy as sp
 
+from support.helpers import chain_spec, make_spec
 from fogen.design.derive import SmoothSign
 from fogen.core.symbols import states
 
-from conftest import chain_spec, make_spec
 
 x1, x2 = states(2)
 

@@ -22,24 +22,22 @@ import math
 import os
 import re
 import shutil
-import subprocess
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from fogen.toolchain import target
+from support import qemu as target
+from support.helpers import COMPILERS, MATH_FUNCTIONS, chain_spec, make_spec, memory_violations, parallel, require_toolchain, run
+from fogen.toolchain.compilers import CXX_WARNINGS, WARNINGS
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.design.model import build_model
-from fogen.checks.report import build_report, callgraph_info, find_cycle, format_report, source_functions
+from fogen.checks.report import build_report, find_cycle, format_report, source_functions
 from fogen.core.symbols import states
 
-from conftest import chain_spec, make_spec
-from test_target import require_toolchain
 
 PRECISIONS = ("double", "float")
 JOBS = max(2, os.cpu_count() or 2)
@@ -89,31 +87,18 @@ def sources(controllers, tmp_path_factory):
     return out
 
 
-def run(cmd, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([str(c) for c in cmd], cwd=cwd, capture_output=True, text=True,
-                          stdin=subprocess.DEVNULL)
 
 
-def parallel(fn, items):
-    with ThreadPoolExecutor(JOBS) as pool:
-        return list(pool.map(fn, items))
+
+
 
 
 # --------------------------------------------------------------------------
 # 1. warning-clean
 
-WARN = ("-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion", "-Wdouble-promotion",
-        "-Wshadow", "-Wundef", "-Wcast-qual")
-C_ONLY = ("-Wmissing-prototypes", "-Wstrict-prototypes")
-CXX_ONLY = ("-Wmissing-declarations",)
-CM4 = (*target.CPU_FLAGS, "-Os", "-ffp-contract=off")
 
-COMPILERS = {
-    "gcc": ("gcc", "-std=c99", "-O2", *WARN, *C_ONLY),
-    "clang": ("clang", "-std=c99", "-O2", *WARN, *C_ONLY),
-    "g++": ("g++", "-x", "c++", "-std=c++11", "-O2", *WARN, *CXX_ONLY),
-    "arm-none-eabi-gcc": (target.CROSS_CC, *CM4, "-std=c99", *WARN, *C_ONLY),
-}
+
+
 
 
 def _need_compiler(name: str) -> None:
@@ -183,7 +168,7 @@ def test_header_works_from_cpp(precision, sources, tmp_path):
                                                          else "0.5f, -0.25f"))
     steps = [
         [*COMPILERS["gcc"], "-c", d / f"{name}.c", "-o", tmp_path / "ctrl.o"],
-        ["g++", "-std=c++11", "-O2", *WARN, *CXX_ONLY, f"-I{d}", "-c", tmp_path / "main.cpp",
+        ["g++", "-std=c++11", "-O2", *WARNINGS, *CXX_WARNINGS, f"-I{d}", "-c", tmp_path / "main.cpp",
          "-o", tmp_path / "main.o"],
         ["g++", tmp_path / "main.o", tmp_path / "ctrl.o", "-lm", "-o", tmp_path / "main"],
         [tmp_path / "main"],
@@ -212,12 +197,6 @@ _COMMENTS = re.compile(r"/\*.*?\*/|//[^\n]*", re.S)
 _DEC_FLOAT = re.compile(
     r"(?<![\w.])((?:\d+\.\d*|\.\d+)(?:[eE][+-]?\d+)?|\d+[eE][+-]?\d+)([fFlL]?)(?![\w.])")
 _HEX_FLOAT = re.compile(r"(?<![\w.])(0[xX][0-9a-fA-F]*\.?[0-9a-fA-F]*[pP][+-]?\d+)([fFlL]?)(?![\w.])")
-# <math.h> of C99 (double names; float adds f, long double l)
-MATH_FUNCTIONS = (
-    "acos asin atan atan2 cos sin tan acosh asinh atanh cosh sinh tanh exp exp2 expm1 frexp "
-    "ldexp ilogb log log10 log1p log2 logb modf scalbn scalbln cbrt fabs hypot pow sqrt erf "
-    "erfc lgamma tgamma ceil floor nearbyint rint lrint llrint round lround llround trunc fmod "
-    "remainder remquo copysign nan nextafter nexttoward fdim fmax fmin fma").split()
 _LIBM = {suffix: re.compile(r"\b(" + "|".join(f + suffix for f in MATH_FUNCTIONS) + r")\s*\(")
          for suffix in ("", "f", "l")}
 
@@ -315,50 +294,6 @@ def test_cm4_float_object_has_no_double_helpers(cm4_objects):
 
 # --------------------------------------------------------------------------
 # 3. memory: no heap, no VLA, no mutable statics, no recursion, prefixed symbols
-
-HEAP = {"malloc", "calloc", "realloc", "free", "alloca", "__alloca", "aligned_alloc",
-        "posix_memalign", "memalign", "valloc", "pvalloc", "_malloc_r", "_calloc_r",
-        "_realloc_r", "_free_r", "sbrk", "_sbrk", "brk"}
-MUTABLE_TYPES = set("bBcCdDgGsSvV")   # nm: data, bss, common, small data, weak objects
-# memcpy/memset: gcc lowers the integrator's array copies and clears to them even
-# freestanding (it requires every C environment to provide them); no heap involved.
-_ALLOWED_EXTERNAL = re.compile(
-    r"^(?:(?:" + "|".join(MATH_FUNCTIONS) + r"|sincos)f?|__aeabi_\w+|__stack_chk_(?:fail|guard)"
-    r"|memcpy|memset|memmove)$")
-
-
-def nm_symbols(nm: str, obj: Path, *args: str) -> list[tuple[str, str]]:
-    """[(type letter, name)] from nm."""
-    p = run([nm, *args, obj])
-    assert p.returncode == 0, p.stderr
-    out = []
-    for line in p.stdout.splitlines():
-        parts = line.split()
-        if len(parts) >= 2:
-            out.append((parts[-2], parts[-1]))
-    return out
-
-
-def memory_violations(obj: Path, prefix: str, nm: str, functions: list[str]) -> list[str]:
-    bad = []
-    symbols = nm_symbols(nm, obj)
-    undefined = {n for t, n in symbols if t == "U"}
-    bad += [f"heap/alloca reference {n}" for n in sorted(undefined & HEAP)]
-    bad += [f"external reference {n} (not libm/libgcc)" for n in sorted(undefined - HEAP)
-            if not _ALLOWED_EXTERNAL.match(n)]
-    bad += [f"mutable static {n} (nm type {t})" for t, n in symbols if t in MUTABLE_TYPES]
-    for t, n in nm_symbols(nm, obj, "-g", "--defined-only"):
-        if not n.startswith(prefix + "_"):
-            bad.append(f"external symbol {n} lacks the prefix {prefix}_")
-    su = obj.with_suffix(".su")
-    frames = target.stack_usage(su)
-    bad += [f"no stack usage for {f}" for f in functions if f not in frames]
-    bad += [f"dynamic stack frame in {f}" for f in target.dynamic_stack_functions(su)]
-    # recursion: a cycle in the compiler's call graph (calls into libm are leaves here)
-    if cycle := find_cycle(callgraph_info(obj.with_suffix(".ci"))):
-        bad.append("recursion " + " -> ".join(cycle))
-    return bad
-
 
 @pytest.fixture
 def bad_object(tmp_path):

@@ -35,15 +35,14 @@ import inspect
 import math
 import os
 import shutil
-import subprocess
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from fogen.toolchain import target
+from support import qemu as target
+from support.helpers import COMPILERS, EXAMPLES, ROOT, make_spec, memory_violations, nm_symbols, parallel, require_toolchain, run
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
@@ -54,9 +53,6 @@ from fogen.simulation.simulate import node_times, simulate
 from fogen.frontend.spec import load_spec
 from fogen.core.symbols import states
 
-from conftest import EXAMPLES, ROOT, make_spec
-from test_embedded import COMPILERS, memory_violations, nm_symbols
-from test_target import require_toolchain
 
 PRECISIONS = ("double", "float")
 JOBS = max(2, os.cpu_count() or 2)
@@ -65,14 +61,10 @@ TRACE = ("paper_second_order_tracking", "chua_hartley")
 N_TRACE = 500
 
 
-def run(cmd, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True,
-                          stdin=subprocess.DEVNULL, **kw)
 
 
-def parallel(fn, items):
-    with ThreadPoolExecutor(JOBS) as pool:
-        return list(pool.map(fn, items))
+
+
 
 
 # --------------------------------------------------------------------------

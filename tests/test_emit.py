@@ -6,11 +6,11 @@ import subprocess
 import numpy as np
 import pytest
 
+from support.helpers import chain_spec, make_spec
 from fogen.toolchain.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
 from fogen.codegen.emit import emit, write
 from fogen.core.symbols import states
 
-from conftest import chain_spec, make_spec
 
 x1, x2 = states(2)
 

@@ -4,12 +4,12 @@ regenerating must reproduce it byte for byte. Refresh on purpose with
 
 import pytest
 
+from support.helpers import EXAMPLES, ROOT
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit, write
 from fogen.design.model import build_model
 from fogen.frontend.spec import load_spec
 
-from conftest import EXAMPLES, ROOT
 
 GOLDEN = ["paper_second_order", "chua_hartley"]
 

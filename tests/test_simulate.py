@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from support.helpers import EXAMPLES
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
@@ -16,7 +17,6 @@ from fogen.fractional.caputo import reference_signal, signal_function
 from fogen.simulation.simulate import read_csv, simulate, write_csv
 from fogen.frontend.spec import load_spec
 
-from conftest import EXAMPLES
 
 
 def _setup(example, t_end):

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from support.helpers import chain_spec, make_spec
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.codegen.emit import emit
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
 from fogen.core.symbols import states
 
-from conftest import chain_spec, make_spec
 
 x1, x2 = states(2)
 

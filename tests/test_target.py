@@ -7,30 +7,19 @@ toolchain fails. The parsing helpers are tested everywhere.
 
 from __future__ import annotations
 
-import os
-import shutil
 import struct
 import textwrap
 from pathlib import Path
 
 import pytest
 
-from fogen.toolchain import target
+from support import qemu as target
+from support.helpers import require_toolchain
 
-SKIP_REASON = "arm-none-eabi-gcc/qemu-system-arm not installed: run scripts/install-ci-deps.sh"
 
 
-def require_toolchain() -> None:
-    """Skip when the target toolchain (or host gcc) is missing; fail instead
-    when FOGEN_REQUIRE_TARGET=1."""
-    missing = target.missing_tools()
-    if shutil.which(os.environ.get("CC") or "gcc") is None:
-        missing.append(os.environ.get("CC") or "gcc")
-    if not missing:
-        return
-    if os.environ.get("FOGEN_REQUIRE_TARGET") == "1":
-        pytest.fail(f"{SKIP_REASON} (FOGEN_REQUIRE_TARGET=1; missing: {', '.join(missing)})")
-    pytest.skip(SKIP_REASON)
+
+
 
 
 def write(path: Path, text: str) -> Path:

@@ -5,11 +5,11 @@ import dataclasses
 import pytest
 import sympy as sp
 
+from support.helpers import EXAMPLES, chain_spec, make_spec
 from fogen.codegen.emit import emit
 from fogen.core.symbols import states
 from fogen.checks.verify import check_c, check_identity, check_partials, verify
 
-from conftest import chain_spec, make_spec
 
 x = states(4)
 
@@ -80,7 +80,6 @@ def test_verify_passes_on_the_bundled_examples(example):
     from fogen.design.model import build_model
     from fogen.frontend.spec import load_spec
 
-    from conftest import EXAMPLES
 
     ctrl = derive(build_model(load_spec(str(EXAMPLES / f"{example}.yaml"))))
     report = verify(ctrl, emit(ctrl), points=100)

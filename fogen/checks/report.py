@@ -3,7 +3,7 @@
 `build_report` compiles the emitted `<name>.c` of a controller for the host
 (`cc -O2`) and for a Cortex-M4F (`arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb
 -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os -ffp-contract=off`, the flags of
-fogen/target.py), in double and in float, each with `-fstack-usage`, and
+fogen/toolchain/compilers.py), in double and in float, each with `-fstack-usage`, and
 reads back
 
     sections    .text/.data/.bss of the object (Berkeley `size`: text
@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fogen.toolchain import target as tgt
-from fogen.toolchain.cbuild import find_cc
+from fogen.toolchain.compilers import host_cc as find_cc
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode, emit
 from fogen.core.errors import FogenError
@@ -60,9 +60,9 @@ PRECISIONS = ("double", "float")
 REAL_BYTES = {"double": 8, "float": 4}
 
 HOST_FLAGS = ("-std=c99", "-O2", "-fstack-usage")
-# fogen.toolchain.target.compile_object adds CPU_FLAGS + OPT_FLAGS (-Os -ffp-contract=off
-# -ffunction-sections -fdata-sections -g -fstack-usage); -g adds no allocated bytes.
-CM4_FLAGS = (*tgt.CPU_FLAGS, *tgt.OPT_FLAGS)
+# fogen.toolchain.target.compile_object uses OBJECT_FLAGS (firmware flags, -g -fstack-usage;
+# -g adds no allocated bytes).
+CM4_FLAGS = tgt.OBJECT_FLAGS
 CALLGRAPH_FLAG = "-fcallgraph-info=su"   # gcc >= 10: the call graph, next to the .su
 
 _SHORT = {("host", "double"): "host-d", ("host", "float"): "host-f",

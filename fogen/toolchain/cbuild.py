@@ -16,18 +16,7 @@ from pathlib import Path
 
 from fogen.core.errors import FogenError
 
-STRICT_FLAGS = (
-    "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",
-    "-Wdouble-promotion", "-Wshadow", "-Wmissing-prototypes", "-Wstrict-prototypes",
-    "-Wundef", "-Wcast-qual",
-)
-
-
-def find_cc() -> str:
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-    if not cc:
-        raise FogenError("no C compiler found (install gcc or set CC)")
-    return cc
+from fogen.toolchain.compilers import STRICT_FLAGS, host_cc as find_cc  # noqa: F401  (re-exported)
 
 
 def cache_dir() -> Path:

@@ -23,11 +23,7 @@ import numpy as np
 from fogen.fractional.c_render import double_literal, render_integrator
 from fogen.fractional.fixed_memory import FixedMemoryScheme
 
-STRICT_FLAGS = [
-    "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-Wconversion",
-    "-Wdouble-promotion", "-Wshadow", "-Wmissing-prototypes", "-Wstrict-prototypes",
-    "-Wundef", "-Wcast-qual",
-]
+from fogen.toolchain.compilers import STRICT_FLAGS  # noqa: E402,F401  (re-exported for the tests)
 
 _DRIVER = r"""
 size_t fx_state_size(void);
