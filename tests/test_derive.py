@@ -6,7 +6,7 @@ import pytest
 import sympy as sp
 
 from support.helpers import chain_spec, make_spec
-from fogen.design.derive import SmoothSign
+from fogen.design.vocabulary import SmoothSign
 from fogen.core.symbols import states
 
 
@@ -60,8 +60,8 @@ def test_second_order_is_the_paper_formula(controller_of):
     u = -z1 - 1 * z2 - (phiv2.T * th2)[0] - sg * m.D_hat - zeta2 - m.rho_hat[0]
     laws = [law1] + list(2 * z2 * phiv2) + [2 * z2, 4 * z2 * sg]
     pt = _values(ctrl, 3)
-    assert _close(ctrl.dag.expand(ctrl.virtual_control[0]), a1, pt)
-    assert _close(ctrl.dag.expand(ctrl.zeta[0]), zeta2, pt)
+    assert _close(ctrl.dag.expand(ctrl.virtual_control[1]), a1, pt)
+    assert _close(ctrl.dag.expand(ctrl.zeta[2]), zeta2, pt)
     assert _close(ctrl.dag.expand(ctrl.u), u, pt)
     for got, ref in zip(ctrl.adaptive_law, laws, strict=True):
         assert _close(ctrl.dag.expand(got), ref, pt)
@@ -71,12 +71,12 @@ def test_partials_are_ordinary_partials_of_alpha(controller_of):
     ctrl = controller_of(chain_spec(3))
     m = ctrl.model
     pt = _values(ctrl, 5)
-    for (i, j), e in ctrl.dalpha_dx.items():
-        ref = sp.diff(ctrl.dag.expand(ctrl.virtual_control[i - 2]), m.x[j - 1])
+    for (k, j), e in ctrl.dalpha_dx.items():
+        ref = sp.diff(ctrl.dag.expand(ctrl.virtual_control[k]), m.x[j - 1])
         assert _close(ctrl.dag.expand(e), ref, pt)
-    for (i, j), vec in ctrl.dalpha_dtheta.items():
+    for (kk, j), vec in ctrl.dalpha_dtheta.items():
         for k, e in enumerate(vec):
-            ref = sp.diff(ctrl.dag.expand(ctrl.virtual_control[i - 2]), m.theta_hat_v[j - 1][k])
+            ref = sp.diff(ctrl.dag.expand(ctrl.virtual_control[kk]), m.theta_hat_v[j - 1][k])
             assert _close(ctrl.dag.expand(e), ref, pt)
 
 
@@ -96,7 +96,7 @@ def test_robust_variants_change_only_the_robust_term(controller_of, robust):
     base = controller_of(make_spec(phi))
     var = controller_of(make_spec(phi, robust=robust))
     m = base.model
-    z2 = base.dag.expand(base.z[1])
+    z2 = base.dag.expand(base.z[2])
     term = {"sign": sp.sign(z2), "atan10": sp.atan(10 * z2)}[robust]
     sg = SmoothSign(z2, sp.exp(-m.t))
     pt = _values(base, 7)
@@ -127,15 +127,15 @@ def test_extended_chain_rule_adds_exactly_the_known_terms(controller_of):
     ext = controller_of(chain_spec(3, chain_rule="extended"))
     m = paper.model
     pt = _values(paper, 11)
-    a2 = paper.dag.expand(paper.virtual_control[1])
-    a1 = paper.dag.expand(paper.virtual_control[0])
+    a2 = paper.dag.expand(paper.virtual_control[2])
+    a1 = paper.dag.expand(paper.virtual_control[1])
     # zeta_2: alpha_1 has no rho_hat; only the r term
-    assert _close(ext.dag.expand(ext.zeta[0]), paper.dag.expand(paper.zeta[0]) - sp.diff(a1, m.r) * m.dr, pt)
+    assert _close(ext.dag.expand(ext.zeta[2]), paper.dag.expand(paper.zeta[2]) - sp.diff(a1, m.r) * m.dr, pt)
     # alpha_2 of the extended design differs from the paper's, so compare zeta_3 structurally:
-    a2e = ext.dag.expand(ext.virtual_control[1])
-    z2e = ext.dag.expand(ext.z[1])
+    a2e = ext.dag.expand(ext.virtual_control[2])
+    z2e = ext.dag.expand(ext.z[2])
     extra = -sp.diff(a2e, m.rho_hat[0]) * m.lam[0] * z2e - sp.diff(a2e, m.r) * m.dr
-    assert _close(ext.dag.expand(ext.zeta[1]) - extra,
+    assert _close(ext.dag.expand(ext.zeta[3]) - extra,
                   -sum(sp.diff(a2e, m.x[j - 1]) * m.x[j] for j in (1, 2))
                   - sum(sp.diff(a2e, s) * law for s, law in zip(
                       [*m.theta_hat_v[0], *m.theta_hat_v[1]], [ext.dag.expand(e) for e in ext.adaptive_law[:3]])),

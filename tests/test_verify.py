@@ -41,7 +41,7 @@ def test_verify_float_build(controller_of):
 def test_a_wrong_partial_is_caught(controller_of):
     ctrl = controller_of(chain_spec(3))
     bad = dict(ctrl.dalpha_dx)
-    bad[(3, 1)] = bad[(3, 1)] * (1 + sp.Rational(1, 10**5))
+    bad[(2, 1)] = bad[(2, 1)] * (1 + sp.Rational(1, 10**5))
     result = check_partials(dataclasses.replace(ctrl, dalpha_dx=bad), points=20, seed=0)
     assert not result.passed and "alpha2/d x1" in result.where
 
@@ -63,10 +63,10 @@ def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
     assert check_identity(controller_of(chain_spec(3)), points=20, seed=0).passed
     original = ExprDAG.define
 
-    def sabotage(self, name, expr):
+    def sabotage(self, name, expr, label=None):
         if name == "zeta3":
             expr = expr.subs({s: 0 for s in self.defs if s.name.startswith("law_theta_v1")})
-        return original(self, name, expr)
+        return original(self, name, expr, label)
 
     monkeypatch.setattr(ExprDAG, "define", sabotage)
     broken = controller_of(chain_spec(3))

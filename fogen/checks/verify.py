@@ -22,6 +22,8 @@ import numpy as np
 import sympy as sp
 
 from fogen.codegen.casadi_graph import SympyToCasadi
+from fogen.core.functions import SPEC_FUNCTIONS
+from fogen.design.vocabulary import SmoothSign
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode
@@ -111,12 +113,12 @@ def _numeric(ctrl: Controller, exprs: list[sp.Expr]) -> tuple[ca.Function, list[
 
 def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
     m = ctrl.model
-    cases = []   # (alpha_{i-1}, variable, derived partial, label)
-    for (i, j), e in ctrl.dalpha_dx.items():
-        cases.append((i, m.x[j - 1], e, f"d alpha{i - 1}/d x{j}"))
-    for (i, j), vec in ctrl.dalpha_dtheta.items():
-        for k, e in enumerate(vec):
-            cases.append((i, m.theta_hat_v[j - 1][k], e, f"d alpha{i - 1}/d {m.theta_hat_v[j - 1][k]}"))
+    cases = []   # (k of alpha_k, variable, derived partial, label)
+    for (k, j), e in ctrl.dalpha_dx.items():
+        cases.append((k, m.x[j - 1], e, f"d alpha{k}/d x{j}"))
+    for (k, j), vec in ctrl.dalpha_dtheta.items():
+        for q, e in enumerate(vec):
+            cases.append((k, m.theta_hat_v[j - 1][q], e, f"d alpha{k}/d {m.theta_hat_v[j - 1][q]}"))
     if not cases:
         return CheckResult("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
                            0, 0.0, REL_TOL_PARTIALS, "")
@@ -131,7 +133,7 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
         v = np.array([pt[b] for b in base])
         derived = np.array(fd_derived(v)).ravel()
         alpha_at_v = np.array(fa(v)).ravel()
-        for (i, var, _e, label), d in zip(cases, derived):
+        for (k_alpha, var, _e, label), d in zip(cases, derived):
             k = index[var]
             h = 1e-3 * max(1.0, abs(v[k]))
 
@@ -139,10 +141,14 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
                 vp, vm = v.copy(), v.copy()
                 vp[k] += step
                 vm[k] -= step
-                return (float(fa(vp)[i - 2]) - float(fa(vm)[i - 2])) / (2 * step)
+                return (float(fa(vp)[k_alpha - 1]) - float(fa(vm)[k_alpha - 1])) / (2 * step)
 
-            fd = (4 * central(h / 2) - central(h)) / 3      # Richardson: O(h^4)
-            scale = 1e-6 * max(1.0, abs(alpha_at_v[i - 2]))
+            # Richardson extrapolation of the central difference to O(h^6): the truncation error
+            # stays orders below the tolerance even for the high derivatives of a 6th-order chain
+            d1, d2, d4 = central(h), central(h / 2), central(h / 4)
+            r1, r2 = (4 * d2 - d1) / 3, (4 * d4 - d2) / 3
+            fd = (16 * r2 - r1) / 15
+            scale = 1e-6 * max(1.0, abs(alpha_at_v[k_alpha - 1]))
             acc.add(_rel(fd - d, d, scale), lambda: f"{label} (derived {d:.12g}, finite difference {fd:.12g})")
     return acc.result("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
                       REL_TOL_PARTIALS)
@@ -151,9 +157,10 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
 class _MpEvaluator:
     """Evaluate sympy expressions over the DAG in high-precision arithmetic."""
 
-    MODULES = [{"SmoothSign": lambda z, e: z / mpmath.sqrt(z * z + e * e),
+    MODULES = [{"SmoothSign": SmoothSign.mp,
                 "Heaviside": lambda s, h0=1: mpmath.mpf(1) if s >= 0 else mpmath.mpf(0),
-                "sign": mpmath.sign}, "mpmath"]
+                "sign": mpmath.sign,
+                **{f.sympy.__name__: f.mp for f in SPEC_FUNCTIONS.values()}}, "mpmath"]
 
     def __init__(self, ctrl: Controller, exprs: list[sp.Expr], digits: int = 40):
         self.digits = digits
@@ -233,7 +240,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     theta_hat = {s for vec in m.theta_hat_v for s in vec}
     rho_hat = set(m.rho_hat)
     extended = m.chain_rule == "extended"
-    phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i + 1) - m.theta_hat_v[i]))[0]) for i in range(n)]
+    phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i) - m.theta_hat_v[i - 1]))[0]) for i in range(1, n + 1)]
     probe_exprs = (list(ctrl.z) + list(ctrl.virtual_control) + rhs + phi_v_th_tilde
                    + list(ctrl.adaptive_law) + [ctrl.robust])
     fprobe, base = _numeric(ctrl, probe_exprs)

@@ -15,13 +15,11 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
+from fogen.core.functions import BY_SYMPY
+from fogen.core.precision import Precision
 from fogen.design.dag import ExprDAG
-from fogen.design.derive import SmoothSign
+from fogen.design.vocabulary import SmoothSign
 
-# Smallest positive normal number per precision: the floor on epsilon inside
-# sg(z, eps) = z / hypot(z, eps). exp(-a t) underflows past t ~ 708/a in double
-# (~87/a in float); with the floor, sg(0, 0) is 0 and never NaN (NOTES.md).
-EPS_FLOOR = {"double": 2.2250738585072014e-308, "float": 1.1754943508222875e-38}
 
 
 @dataclass(frozen=True)
@@ -65,7 +63,8 @@ class SympyToCasadi:
     def __init__(self, dag: ExprDAG, leaves: dict[sp.Symbol, ca.SX], precision: str):
         self.dag = dag
         self.memo: dict[sp.Expr, ca.SX] = dict(leaves)
-        self.eps_floor = EPS_FLOOR[precision]
+        # floor of eps in sg: the smallest normal number (docs/method.md#eps-and-underflow)
+        self.eps_floor = Precision(precision).smallest_normal
 
     def __call__(self, e: sp.Expr) -> ca.SX:
         e = sp.sympify(e)
@@ -96,11 +95,12 @@ class SympyToCasadi:
             return self._pow(*e.args)
         f = type(e)
         args = [self(a) for a in e.args]
-        unary = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.exp: ca.exp, sp.log: ca.log,
-                 sp.sinh: ca.sinh, sp.cosh: ca.cosh, sp.tanh: ca.tanh, sp.atan: ca.atan,
-                 sp.sign: ca.sign, sp.Abs: ca.fabs}
-        if f in unary:
-            return unary[f](args[0])
+        if f in BY_SYMPY:
+            return BY_SYMPY[f].casadi(args[0])
+        if f is sp.sign:
+            return ca.sign(args[0])
+        if f is sp.Abs:
+            return ca.fabs(args[0])
         if f is sp.Max or f is sp.Min:
             op = ca.fmax if f is sp.Max else ca.fmin
             acc = args[0]
@@ -110,8 +110,7 @@ class SympyToCasadi:
         if f is sp.Heaviside:   # U(s) = 1 for s >= 0 (fogen.core.symbols.unit_step)
             return args[0] >= 0
         if f is SmoothSign:
-            z, eps = args
-            return z / ca.hypot(z, ca.fmax(eps, self.eps_floor))
+            return SmoothSign.casadi(*args, self.eps_floor)
         raise NotImplementedError(f"no CasADi translation for {f.__name__}")
 
     def _mul(self, e: sp.Mul) -> ca.SX:

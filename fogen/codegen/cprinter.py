@@ -13,18 +13,14 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from fogen.core.functions import libm_by_opcode
+
 from fogen.codegen.casadi_graph import GraphFunction, Port
 
 _BINARY = {
     ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
 }
-_LIBM1 = {
-    ca.OP_SIN: "sin", ca.OP_COS: "cos", ca.OP_TAN: "tan", ca.OP_EXP: "exp", ca.OP_LOG: "log",
-    ca.OP_SQRT: "sqrt", ca.OP_SINH: "sinh", ca.OP_COSH: "cosh", ca.OP_TANH: "tanh",
-    ca.OP_ATAN: "atan", ca.OP_FABS: "fabs",
-}
-_LIBM2 = {ca.OP_POW: "pow", ca.OP_CONSTPOW: "pow", ca.OP_FMAX: "fmax", ca.OP_FMIN: "fmin",
-          ca.OP_HYPOT: "hypot"}
+_LIBM = libm_by_opcode()       # opcode -> (libm name in double, arity): fogen.core.functions
 
 
 PART_SIZE = 400
@@ -83,10 +79,9 @@ class CPrinter:
             rhs = self.literal(ins.constant)
         elif op in _BINARY:
             rhs = _BINARY[op].format(w(i[0]), w(i[1]))
-        elif op in _LIBM1:
-            rhs = f"{self.libm(_LIBM1[op])}({w(i[0])})"
-        elif op in _LIBM2:
-            rhs = f"{self.libm(_LIBM2[op])}({w(i[0])}, {w(i[1])})"
+        elif op in _LIBM:
+            name, arity = _LIBM[op]
+            rhs = f"{self.libm(name)}({', '.join(w(k) for k in i[:arity])})"
         elif op == ca.OP_NEG:
             rhs = f"-{w(i[0])}"
         elif op == ca.OP_SQ:

@@ -20,17 +20,21 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from fogen.design.vocabulary import Label
+
 
 @dataclass
 class ExprDAG:
     base: frozenset[sp.Symbol]
     defs: dict[sp.Symbol, sp.Expr] = field(default_factory=dict)   # insertion order = topological order
     deps: dict[sp.Symbol, frozenset[sp.Symbol]] = field(default_factory=dict)
+    labels: dict[sp.Symbol, Label] = field(default_factory=dict)   # what each symbol is (base and defined)
     _derivs: dict[tuple[sp.Symbol, sp.Symbol], sp.Expr] = field(default_factory=dict)
     _dep_cache: dict[sp.Expr, frozenset[sp.Symbol]] = field(default_factory=dict)
 
-    def define(self, name: str, expr: sp.Expr) -> sp.Expr:
-        """Name `expr`; trivial expressions (numbers, single symbols) stay as they are."""
+    def define(self, name: str, expr: sp.Expr, label: Label | None = None) -> sp.Expr:
+        """Name `expr`; trivial expressions (numbers, single symbols) stay as they are.
+        `label` says what the quantity is (default: its name, outside any step)."""
         expr = sp.sympify(expr)
         if expr.is_Atom:
             return expr
@@ -39,7 +43,11 @@ class ExprDAG:
             raise ValueError(f"intermediate {name!r} defined twice")
         self.defs[sym] = expr
         self.deps[sym] = self.base_dependencies(expr)
+        self.labels[sym] = label or Label(name, name)
         return sym
+
+    def label(self, s: sp.Symbol) -> Label:
+        return self.labels.get(s) or Label(s.name, s.name)
 
     def base_dependencies(self, expr: sp.Expr) -> frozenset[sp.Symbol]:
         out: set[sp.Symbol] = set()
@@ -70,16 +78,23 @@ class ExprDAG:
                 if df != 0:
                     terms.append(sp.Mul(*args[:k], df, *args[k + 1:]))
             return sp.Add(*terms)
-        if e.is_Pow and not var in self._sub_deps(e.exp):
+        if e.is_Pow:
             b, p = e.args
-            return p * b ** (p - 1) * self._diff(b, var)
-        # any other function: chain rule through each argument
+            db = self._diff(b, var)
+            if var not in self._sub_deps(p):
+                return p * b ** (p - 1) * db
+            # b^p = exp(p log b): d(b^p) = b^p (p' log b + p b'/b)
+            return e * (self._diff(p, var) * sp.log(b) + p * db / b)
+        # any other function f(a_1, ..., a_k): chain rule through each argument POSITION
+        # (two equal arguments are two terms: xreplace of the value would merge them)
         terms = []
-        for arg in e.args:
+        dummies = [sp.Dummy() for _ in e.args]
+        for k, arg in enumerate(e.args):
             da = self._diff(arg, var)
             if da != 0:
-                dummy = sp.Dummy()
-                terms.append(sp.diff(e.xreplace({arg: dummy}), dummy).xreplace({dummy: arg}) * da)
+                outer = e.func(*dummies)
+                back = dict(zip(dummies, e.args))
+                terms.append(sp.diff(outer, dummies[k]).xreplace(back) * da)
         return sp.Add(*terms)
 
     def _sub_deps(self, e: sp.Expr) -> frozenset[sp.Symbol]:
@@ -96,7 +111,8 @@ class ExprDAG:
             return sp.Integer(0)
         key = (s, var)
         if key not in self._derivs:
-            self._derivs[key] = self.define(f"d{s.name}__d{var.name}", self._diff(self.defs[s], var))
+            label = self.label(s).partial(self.label(var))
+            self._derivs[key] = self.define(f"d{s.name}__d{var.name}", self._diff(self.defs[s], var), label)
         return self._derivs[key]
 
     def expand(self, expr: sp.Expr) -> sp.Expr:

@@ -30,48 +30,7 @@ import sympy as sp
 
 from fogen.design.dag import ExprDAG
 from fogen.design.model import PlantModel
-
-
-class SmoothSign(sp.Function):
-    """sg(z, eps) = z / sqrt(z^2 + eps^2), Lemma 6 (eq:eqL2_2)."""
-
-    nargs = 2
-
-    @classmethod
-    def eval(cls, z, eps):
-        if z.is_zero:
-            return sp.Integer(0)
-        return None
-
-    def fdiff(self, argindex=1):
-        z, eps = self.args
-        den = (z**2 + eps**2) ** sp.Rational(3, 2)
-        return eps**2 / den if argindex == 1 else -z * eps / den
-
-    def as_explicit(self) -> sp.Expr:
-        z, eps = self.args
-        return z / sp.sqrt(z**2 + eps**2)
-
-    def _eval_evalf(self, prec):
-        return self.as_explicit()._eval_evalf(prec)
-
-    def _latex(self, printer):
-        z, eps = (printer._print(a) for a in self.args)
-        return rf"\operatorname{{sg}}\left({z}, {eps}\right)"
-
-    def _sympystr(self, printer):
-        return "sg(%s, %s)" % tuple(printer._print(a) for a in self.args)
-
-
-def robust_term(kind: str, z: sp.Expr, eps: sp.Expr) -> sp.Expr:
-    """The term that compensates the disturbance bound, in u and in the D_hat law."""
-    if kind == "sg":
-        return SmoothSign(z, eps)
-    if kind == "sign":
-        return sp.sign(z)
-    if kind == "atan10":
-        return sp.atan(10 * z)
-    raise ValueError(f"unknown robust term {kind!r}")
+from fogen.design.vocabulary import ChainRule, Label, OneBased, RobustTerm
 
 
 @dataclass(frozen=True)
@@ -81,12 +40,12 @@ class Controller:
 
     model: PlantModel
     dag: ExprDAG
-    z: tuple[sp.Expr, ...]                           # z_1..z_n
-    virtual_control: tuple[sp.Expr, ...]             # alpha_1..alpha_{n-1}
-    phi_v: tuple[sp.ImmutableMatrix, ...]            # phi_{v,1..n}
-    zeta: tuple[sp.Expr, ...]                        # zeta_2..zeta_n (index i-2)
-    dalpha_dx: dict[tuple[int, int], sp.Expr]        # (i, j): d alpha_{i-1} / d x_j, 1 <= j < i <= n
-    dalpha_dtheta: dict[tuple[int, int], sp.ImmutableMatrix]  # (i, j): d alpha_{i-1} / d th_{v,j}
+    z: OneBased[sp.Expr]                             # z[i] = z_i, i = 1..n
+    virtual_control: OneBased[sp.Expr]               # virtual_control[i] = alpha_i, i = 1..n-1
+    phi_v: OneBased[sp.ImmutableMatrix]              # phi_v[i] = phi_{v,i}, i = 1..n
+    zeta: OneBased[sp.Expr]                          # zeta[i] = zeta_i, i = 2..n
+    dalpha_dx: dict[tuple[int, int], sp.Expr]        # (k, j): d alpha_k / d x_j, 1 <= j <= k <= n-1
+    dalpha_dtheta: dict[tuple[int, int], sp.ImmutableMatrix]  # (k, j): d alpha_k / d th_{v,j}, j <= k
     adaptive_law: tuple[sp.Expr, ...]                # D^alpha of every estimate, est order
     eps: sp.Expr                                     # epsilon(t)
     robust: sp.Expr                                  # s(z_n)
@@ -104,12 +63,12 @@ def derive(model: PlantModel) -> Controller:
     n = m.n
     est_syms = [s.symbol for s in m.estimates]
     base = frozenset([m.t, *m.x, m.r, m.dr, *est_syms, *(s.symbol for s in m.theta_slots), m.d, m.u])
-    dag = ExprDAG(base)
+    dag = ExprDAG(base, labels=dict(m.base_labels))
 
     eps = sp.exp(-m.a * m.t)
     if m.eps_min > 0:
         eps = sp.Max(eps, m.eps_min)
-    eps = dag.define("eps", eps)
+    eps = dag.define("eps", eps, Label("eps", r"\epsilon", "eps"))
 
     z: list[sp.Expr] = []
     alpha: list[sp.Expr] = []
@@ -121,53 +80,62 @@ def derive(model: PlantModel) -> Controller:
     u = sp.Integer(0)
     s_n = sp.Integer(0)
 
-    def named_vector(prefix: str, vec) -> sp.ImmutableMatrix:
-        return sp.ImmutableMatrix([dag.define(f"{prefix}_{k}", e) for k, e in enumerate(vec, start=1)])
+    def named(name: str, expr, kind: str, latex: str, *index: int) -> sp.Expr:
+        return dag.define(name, expr, Label(name, latex, kind, index))
+
+    def named_vector(prefix: str, vec, kind: str, latex: str, i: int) -> sp.ImmutableMatrix:
+        """Entries prefix_1.. of a vector; latex has a {k} slot for the entry."""
+        return sp.ImmutableMatrix([named(f"{prefix}_{k}", e, kind, latex.format(k=k), i, k)
+                                   for k, e in enumerate(vec, start=1)])
 
     for i in range(1, n + 1):
         th = m.theta_hat_v[i - 1]
         if i == 1:
-            z.append(dag.define("z1", m.x[0] - m.r))
-            phi_v.append(named_vector("phiv1", m.phi[0]))
+            z.append(named("z1", m.x[0] - m.r, "z", "z_{1}", 1))
+            phi_v.append(named_vector("phiv1", m.phi[0], "phi_v", r"\phi_{{v,1,{k}}}", 1))
             core = -m.c[0] * z[0] - (phi_v[0].T * th)[0] + m.dr               # eq:eqa1
         else:
             a_prev = alpha[i - 2]
-            z.append(dag.define(f"z{i}", m.x[i - 1] - a_prev))
+            z.append(named(f"z{i}", m.x[i - 1] - a_prev, "z", f"z_{{{i}}}", i))
             for j in range(1, i):
-                dalpha_dx[(i, j)] = dag.diff(a_prev, m.x[j - 1])
-                dalpha_dtheta[(i, j)] = sp.ImmutableMatrix(
+                dalpha_dx[(i - 1, j)] = dag.diff(a_prev, m.x[j - 1])
+                dalpha_dtheta[(i - 1, j)] = sp.ImmutableMatrix(
                     [dag.diff(a_prev, s) for s in m.theta_hat_v[j - 1]])
             # phi_j is the top block of the already named phi_{v,j}
-            blocks = [m.phi[i - 1]] + [-dalpha_dx[(i, j)] * phi_v[j - 1][:m.p[j - 1], 0]
+            blocks = [m.phi[i - 1]] + [-dalpha_dx[(i - 1, j)] * phi_v[j - 1][:m.p[j - 1], 0]
                                        for j in range(i - 1, 0, -1)]
-            phi_v.append(named_vector(f"phiv{i}", sp.ImmutableMatrix.vstack(*blocks)))
-            zeta_i = -sum((dalpha_dx[(i, j - 1)] * m.x[j - 1] for j in range(2, i + 1)), sp.Integer(0))
-            zeta_i -= sum(((dalpha_dtheta[(i, j)].T * theta_law[j - 1])[0] for j in range(1, i)), sp.Integer(0))
-            if m.chain_rule == "extended":
+            phi_v.append(named_vector(f"phiv{i}", sp.ImmutableMatrix.vstack(*blocks), "phi_v",
+                                      rf"\phi_{{{{v,{i},{{k}}}}}}", i))
+            zeta_i = -sum((dalpha_dx[(i - 1, j - 1)] * m.x[j - 1] for j in range(2, i + 1)), sp.Integer(0))
+            zeta_i -= sum(((dalpha_dtheta[(i - 1, j)].T * theta_law[j - 1])[0] for j in range(1, i)),
+                          sp.Integer(0))
+            if m.chain_rule == ChainRule.EXTENDED:
                 # the known terms the paper leaves to rho_{i-1}: D^a rho_hat_j = lambda_j z_{j+1}
                 # and D^a r (D^a D^a r is not known: d alpha/d D^a r stays in rho)
                 zeta_i -= sum((dag.diff(a_prev, m.rho_hat[j - 1]) * m.lam[j - 1] * z[j] for j in range(1, i - 1)),
                               sp.Integer(0))
                 zeta_i -= dag.diff(a_prev, m.r) * m.dr
-            zeta.append(dag.define(f"zeta{i}", zeta_i))                        # eq:eqzder_vars
+            zeta.append(named(f"zeta{i}", zeta_i, "zeta", rf"\zeta_{{{i}}}", i))    # eq:eqzder_vars
             core = (-z[i - 2] - m.c[i - 1] * z[i - 1] - (phi_v[i - 1].T * th)[0]
-                    - zeta[i - 2] - m.rho_hat[i - 2])                          # eq:eqai
-        theta_law.append(named_vector(f"law_theta_v{i}", m.Gamma[i - 1] * phi_v[i - 1] * z[i - 1]))
+                    - zeta[i - 2] - m.rho_hat[i - 2])                                 # eq:eqai
+        theta_law.append(named_vector(f"law_theta_v{i}", m.Gamma[i - 1] * phi_v[i - 1] * z[i - 1], "law",
+                                      rf"D^{{{{\alpha}}}}\hat{{{{\theta}}}}_{{{{v,{i},{{k}}}}}}", i))
         if i < n:
-            alpha.append(dag.define(f"alpha{i}", core))
+            alpha.append(named(f"alpha{i}", core, "alpha", rf"\alpha_{{{i}}}", i))
         else:
-            s_n = dag.define("s_robust", robust_term(m.robust, z[n - 1], eps))
-            u = dag.define("u_ctrl", (core - s_n * m.D_hat) / m.g)            # eq:equn
+            s_n = named("s_robust", RobustTerm(m.robust).expression(z[n - 1], eps), "robust", "s")
+            u = named("u_ctrl", (core - s_n * m.D_hat) / m.g, "u", "u")                  # eq:equn
 
-    rho_law = [dag.define(f"law_rho{i}", m.lam[i - 1] * z[i]) for i in range(1, n)]   # eq:eqALi
-    D_law = dag.define("law_D", m.eta * z[n - 1] * s_n)                                # eq:eqALn
+    rho_law = [named(f"law_rho{i}", m.lam[i - 1] * z[i], "law", rf"D^{{\alpha}}\hat{{\rho}}_{{{i}}}", i)
+               for i in range(1, n)]                                                    # eq:eqALi
+    D_law = named("law_D", m.eta * z[n - 1] * s_n, "law", r"D^{\alpha}\hat{D}")        # eq:eqALn
     laws = tuple([e for v in theta_law for e in v] + rho_law + [D_law])
 
     rhs = [m.x[i] + (m.phi[i - 1].T * m.theta[i - 1])[0] for i in range(1, n)]
     rhs.append(m.g * m.u + (m.phi[n - 1].T * m.theta[n - 1])[0] + m.d)                 # eq:eqPro
 
     return Controller(
-        model=m, dag=dag, z=tuple(z), virtual_control=tuple(alpha), phi_v=tuple(phi_v),
-        zeta=tuple(zeta), dalpha_dx=dalpha_dx, dalpha_dtheta=dalpha_dtheta,
+        model=m, dag=dag, z=OneBased(z), virtual_control=OneBased(alpha), phi_v=OneBased(phi_v),
+        zeta=OneBased(zeta, first=2), dalpha_dx=dalpha_dx, dalpha_dtheta=dalpha_dtheta,
         adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs),
     )

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from fogen.core import symbols
+from fogen.design.vocabulary import Label
 from fogen.frontend.spec import PlantSpec
 
 
@@ -31,6 +32,7 @@ class Slot:
     name: str         # e.g. "theta_v2_1"
     symbol: sp.Symbol
     meaning: str      # e.g. "theta_hat_{v,2}[1]: estimate of theta_2[1]"
+    latex: str = ""   # e.g. r"\hat{\theta}_{v,2,1}"
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,15 @@ class PlantModel:
     def n_theta(self) -> int:
         return len(self.theta_slots)
 
+    @property
+    def base_labels(self) -> dict[sp.Symbol, Label]:
+        """What each input symbol of the design is (for printing)."""
+        out = {self.t: Label("t", "t"), self.r: Label("r", "r"), self.dr: Label("dr", r"D^{\alpha} r"),
+               self.d: Label("d", "d"), self.u: Label("u", "u")}
+        out.update({x: Label(x.name, f"x_{{{i}}}", index=(i,)) for i, x in enumerate(self.x, start=1)})
+        out.update({s.symbol: Label(s.name, s.latex) for s in (*self.estimates, *self.theta_slots)})
+        return out
+
     def theta_v(self, i: int) -> sp.ImmutableMatrix:
         """theta_{v,i} = [theta_i; ...; theta_1] (1-based i), true values."""
         return sp.ImmutableMatrix.vstack(*[self.theta[j - 1] for j in range(i, 0, -1)])
@@ -101,14 +112,16 @@ def build_model(spec: PlantSpec) -> PlantModel:
         owners = [(j, m) for j in range(i, 0, -1) for m in range(1, p[j - 1] + 1)]
         for k, (j, m) in enumerate(owners, start=1):
             sym = theta_hat_v[i - 1][k - 1]
-            est.append(Slot(sym.name, sym, f"theta_hat_{{v,{i}}}[{k}]: step-{i} estimate of theta_{j}[{m}]"))
+            est.append(Slot(sym.name, sym, f"theta_hat_{{v,{i}}}[{k}]: step-{i} estimate of theta_{j}[{m}]",
+                            rf"\hat{{\theta}}_{{v,{i},{k}}}"))
     for i, sym in enumerate(rho_hat, start=1):
-        est.append(Slot(sym.name, sym, f"rho_hat_{i}: estimate of the bound of the approximation error rho_{i}"))
-    est.append(Slot(D_hat.name, D_hat, "D_hat: estimate of the disturbance bound D"))
+        est.append(Slot(sym.name, sym, f"rho_hat_{i}: estimate of the bound of the approximation error rho_{i}",
+                        rf"\hat{{\rho}}_{{{i}}}"))
+    est.append(Slot(D_hat.name, D_hat, "D_hat: estimate of the disturbance bound D", r"\hat{D}"))
 
     theta = tuple(_vec(f"theta{i}", p[i - 1]) for i in range(1, n + 1))
     theta_slots = tuple(
-        Slot(s.name, s, f"theta_{i}[{k}]: true parameter")
+        Slot(s.name, s, f"theta_{i}[{k}]: true parameter", rf"\theta_{{{i},{k}}}")
         for i in range(1, n + 1) for k, s in enumerate(theta[i - 1], start=1)
     )
     design = spec.design

@@ -2,59 +2,23 @@
 
 Each quantity is printed once, in the order it is defined, in terms of the
 quantities above it (that is how the design is built and how it stays
-small); nothing is expanded.
+small); nothing is expanded. What a symbol is comes from its Label
+(fogen.design.vocabulary), never from parsing its name.
 """
 
 from __future__ import annotations
 
-import re
-
 import sympy as sp
 
 from fogen.design.derive import Controller
-
-def _latex_name(name: str) -> str:
-    """LaTeX for a base or intermediate symbol name."""
-    if "__d" in name:   # d<q>__d<v>: a derivative intermediate (dag.py), nested per order
-        parts = name.split("__d")
-        order = len(parts) - 1
-        inner = _latex_name(parts[0][order:])
-        wrt = " ".join(r"\partial " + _latex_name(v) for v in parts[1:])
-        sup = "" if order == 1 else f"^{{{order}}}"
-        return rf"\frac{{\partial{sup} {inner}}}{{{wrt}}}"
-    rules = [
-        (r"theta_v(\d+)_(\d+)", r"\hat{\theta}_{v,#1,#2}"),
-        (r"theta(\d+)_(\d+)", r"\theta_{#1,#2}"),
-        (r"law_theta_v(\d+)_(\d+)", r"D^{\alpha}\hat{\theta}_{v,#1,#2}"),
-        (r"law_rho(\d+)", r"D^{\alpha}\hat{\rho}_{#1}"),
-        (r"law_D", r"D^{\alpha}\hat{D}"),
-        (r"phiv(\d+)_(\d+)", r"\phi_{v,#1,#2}"),
-        (r"rho(\d+)", r"\hat{\rho}_{#1}"),
-        (r"alpha(\d+)", r"\alpha_{#1}"),
-        (r"zeta(\d+)", r"\zeta_{#1}"),
-        (r"z(\d+)", r"z_{#1}"),
-        (r"x(\d+)", r"x_{#1}"),
-        (r"D", r"\hat{D}"),
-        (r"dr", r"D^{\alpha} r"),
-        (r"eps", r"\epsilon"),
-        (r"s_robust", r"s"),
-        (r"u_ctrl", r"u"),
-    ]
-    for pat, rep in rules:
-        m = re.fullmatch(pat, name)
-        if m:
-            for k, grp in enumerate(m.groups(), start=1):
-                rep = rep.replace(f"#{k}", grp)
-            return rep
-    return name
+from fogen.design.vocabulary import Label
 
 
-def _heading(name: str) -> str | None:
-    if name == "eps":
+def _heading(label: Label) -> str | None:
+    if label.kind == "eps":
         return "## Smoothing function eps(t) (Lemma 6)"
-    m = re.fullmatch(r"z(\d+)", name)
-    if m:
-        return f"## Step {m.group(1)}"
+    if label.kind == "z":
+        return f"## Step {label.index[0]}"
     return None
 
 
@@ -65,7 +29,7 @@ def render_text(ctrl: Controller) -> str:
            f"# g(x) = {sp.sstr(m.g)}"]
     out += [f"# phi_{i} = {sp.sstr(list(f))}" for i, f in enumerate(m.phi, start=1)]
     for sym, expr in ctrl.dag.defs.items():
-        head = _heading(sym.name)
+        head = _heading(ctrl.dag.label(sym))
         if head:
             out += ["", head]
         out.append(f"{sym.name} = {sp.sstr(expr)}")
@@ -76,14 +40,13 @@ def render_text(ctrl: Controller) -> str:
 
 
 def render_latex(ctrl: Controller) -> str:
-    names = {s: _latex_name(s.name) for s in ctrl.dag.defs}
-    for s in ctrl.dag.base:
-        names[s] = _latex_name(s.name)
+    dag = ctrl.dag
+    names = {s: dag.label(s).latex for s in (*dag.defs, *dag.base)}
     lines = [r"\begin{align*}"]
-    rows = [f"{names[s]} &= {sp.latex(e, symbol_names=names)}" for s, e in ctrl.dag.defs.items()]
-    rows += [rf"D^{{\alpha}}{_latex_name(s.name)} &= {sp.latex(law, symbol_names=names)}"
+    rows = [f"{names[s]} &= {sp.latex(e, symbol_names=names)}" for s, e in dag.defs.items()]
+    rows += [rf"D^{{\alpha}}{dag.label(s.symbol).latex} &= {sp.latex(law, symbol_names=names)}"
              for s, law in zip(ctrl.model.estimates, ctrl.adaptive_law)
-             if law not in ctrl.dag.defs]   # the others are rows above already
+             if law not in dag.defs]   # the others are rows above already
     lines.append(" \\\\\n".join(rows))
     lines.append(r"\end{align*}")
     return "\n".join(lines) + "\n"

@@ -22,6 +22,7 @@ from collections.abc import Callable, Mapping
 
 import sympy as sp
 
+from fogen.core.functions import SPEC_FUNCTIONS
 from fogen.core.symbols import unit_step
 
 MAX_LENGTH = 10_000          # characters of expression text
@@ -29,10 +30,7 @@ MAX_DEPTH = 60               # nesting of parentheses, calls, unary ops and powe
 MAX_EXPONENT = 1000          # |constant exponent| allowed in a power
 MAX_NUMBER_BITS = 4096       # size of any exact number (numerator or denominator)
 
-FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {
-    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "exp": sp.exp, "log": sp.log,
-    "sqrt": sp.sqrt, "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh, "atan": sp.atan,
-}
+FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {name: f.sympy for name, f in SPEC_FUNCTIONS.items()}
 STEP = "U"
 NON_SMOOTH = frozenset({
     "U", "abs", "Abs", "fabs", "sign", "sgn", "Heaviside", "heaviside", "step",

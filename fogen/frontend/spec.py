@@ -23,6 +23,7 @@ import sympy as sp
 import yaml
 
 from fogen.core.errors import SpecError
+from fogen.core.functions import BY_SYMPY
 from fogen.frontend.expr import ExprError, UnknownNameError, parse_expression, parse_number
 from fogen.core.symbols import TIME, states
 
@@ -633,10 +634,7 @@ def _sample_points(n: int) -> list[tuple[float, ...]]:
     return [(0.0,) * n] + [tuple(rng.uniform(-10, 10) for _ in range(n)) for _ in range(_SAMPLES - 1)]
 
 
-_MATH = {
-    sp.Abs: abs, sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan, sp.exp: math.exp, sp.log: math.log,
-    sp.sinh: math.sinh, sp.cosh: math.cosh, sp.tanh: math.tanh, sp.atan: math.atan,
-}
+_MATH = {sp.Abs: abs, **{cls: f.numeric for cls, f in BY_SYMPY.items()}}
 
 
 def _float_at(expr: sp.Expr, values: dict[sp.Symbol, float]) -> float | None:

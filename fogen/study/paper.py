@@ -541,9 +541,9 @@ def chain_rule_exprs(ctrl) -> list:
     for i in range(2, m.n + 1):
         cr = sp.Integer(0)
         for j in range(1, i):
-            cr += ctrl.dalpha_dx[(i, j)] * ctrl.plant_rhs[j - 1]
+            cr += ctrl.dalpha_dx[(i - 1, j)] * ctrl.plant_rhs[j - 1]
             law = ctrl.adaptive_law[offsets[j - 1]:offsets[j]]
-            cr += sum((dk * lk for dk, lk in zip(ctrl.dalpha_dtheta[(i, j)], law, strict=True)), sp.Integer(0))
+            cr += sum((dk * lk for dk, lk in zip(ctrl.dalpha_dtheta[(i - 1, j)], law, strict=True)), sp.Integer(0))
         out.append(cr)
     return out
 
