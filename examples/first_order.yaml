@@ -1,4 +1,4 @@
-# n = 1: the paper's formulas with z_0 = 0 and no rho_hat (NOTES.md, "n = 1").
+# n = 1: the paper's formulas with z_0 = 0 and no rho_hat (docs/method.md#first-order-plants).
 # A fractional relaxation plant with an unknown cubic term and an unknown gain on sin.
 name: first_order
 alpha: 0.7

@@ -26,7 +26,7 @@ def _close(a, b, pt):
 
 
 def test_first_order_is_the_notes_formula(controller_of):
-    """n = 1: u = [-c1 z1 - phi1' th + D^a r - sg(z1, eps) D] / g (NOTES.md)."""
+    """n = 1: u = [-c1 z1 - phi1' th + D^a r - sg(z1, eps) D] / g (docs/method.md#first-order-plants)."""
     spec = make_spec([[x1**3, sp.sin(x1)]], g=2 + x1**2, c=[3], eta=2, a=sp.Rational(1, 2))
     ctrl = controller_of(spec)
     m = ctrl.model
@@ -122,7 +122,7 @@ def test_smooth_sign_is_finite_and_odd():
 
 def test_extended_chain_rule_adds_exactly_the_known_terms(controller_of):
     """chain_rule = extended: zeta_i also subtracts (d alpha/d rho_hat_j) lambda_j z_{j+1}
-    and (d alpha/d r) D^a r (NOTES.md, "Which partials")."""
+    and (d alpha/d r) D^a r (docs/method.md#terms-left-to-rho)."""
     paper = controller_of(chain_spec(3))
     ext = controller_of(chain_spec(3, chain_rule="extended"))
     m = paper.model

@@ -5,7 +5,7 @@
    itself, with a step chosen per point.
 2. Emitted C. The compiled functions (ctypes) against the sympy expressions
    evaluated in 40-digit arithmetic (mpmath), at random points.
-3. Design identity (NOTES.md). With D^alpha alpha_{i-1} replaced by its
+3. Design identity (docs/method.md#design-identity). With D^alpha alpha_{i-1} replaced by its
    chain-rule value, computed here as a directional derivative (CasADi
    forward AD) of alpha_{i-1} along the closed-loop vector field,
        D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_{v,i}' (th_{v,i} - th_hat_{v,i}) - rho_hat_{i-1}
@@ -257,7 +257,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         dest = vals[ofs + 2 * n:ofs + 2 * n + len(est_syms)]
         s_n = vals[-1]
         # the paper's chain rule: alpha_{i-1} moves along D^a x and D^a theta_hat_{v,j} only;
-        # the rho_hat, r and D^a r terms belong to the approximation error rho (NOTES.md).
+        # the rho_hat, r and D^a r terms belong to the approximation error rho (docs/method.md#terms-left-to-rho).
         # The "extended" design also moves it along D^a rho_hat and D^a r.
         direction = np.zeros(len(base))
         for k, x in enumerate(m.x):
@@ -280,7 +280,8 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
                 rhs_i += -s_n * v[index[m.D_hat]] + v[index[m.d]]
             err = _rel(lhs - rhs_i, rhs_i, max(1.0, abs(dx[i - 1]), abs(chain)))   # vs the largest term
             acc.add(err, lambda: f"i = {i} (D^a z_i = {lhs:.12g}, identity gives {rhs_i:.12g})")
-    return acc.result("design identity D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_v' theta_tilde - rho_hat (NOTES.md)",
+    return acc.result("design identity D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_v' theta_tilde - rho_hat "
+                      "(docs/method.md#design-identity)",
                       REL_TOL_IDENTITY)
 
 

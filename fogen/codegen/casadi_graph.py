@@ -20,7 +20,7 @@ from fogen.design.derive import SmoothSign
 
 # Smallest positive normal number per precision: the floor on epsilon inside
 # sg(z, eps) = z / hypot(z, eps). exp(-a t) underflows past t ~ 708/a in double
-# (~87/a in float); with the floor, sg(0, 0) is 0 and never NaN (NOTES.md).
+# (~87/a in float); with the floor, sg(0, 0) is 0 and never NaN (docs/method.md#epsilon-underflow).
 EPS_FLOOR = {"double": 2.2250738585072014e-308, "float": 1.1754943508222875e-38}
 
 

@@ -1,6 +1,6 @@
 """Stage 3: PlantModel -> Controller (sympy derivation of the paper's design).
 
-The recursion of Li, Wen, Zou, section 3, with the open points of NOTES.md:
+The recursion of Li, Wen, Zou, section 3, with the open points of docs/method.md#open-points:
 
     z_1 = x_1 - r,  z_i = x_i - alpha_{i-1}
     alpha_1 = -c_1 z_1 - phi_1' th_{v,1} + D^a r                                  (eq:eqa1)

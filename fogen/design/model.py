@@ -4,7 +4,7 @@ The model fixes the symbols and the memory layout every later stage uses:
 the state x, the controller estimate vector, the true-parameter vector of the
 plant. Nothing after this stage reads the spec.
 
-Estimate vector layout (NOTES.md, "Controller state"):
+Estimate vector layout (docs/method.md#controller-state):
 
     est = [theta_hat_{v,1} (q_1), theta_hat_{v,2} (q_2), ..., theta_hat_{v,n} (q_n),
            rho_hat_1, ..., rho_hat_{n-1}, D_hat]
@@ -67,7 +67,7 @@ class PlantModel:
     chain_rule: str                            # "paper" | "extended" (terms of zeta_i)
     precision: str
     spec_hash: str
-    # fixed-memory integrator (NOTES.md, "Controller state")
+    # fixed-memory integrator (docs/method.md#controller-state)
     h: float | None                            # sampling period [s]; None: no integrator, no step
     horizon: float | None                      # design horizon of its tables [s]
     tol: float | None                          # relative kernel tolerance

@@ -2,7 +2,7 @@
 
 α_1 needs D^α r. It is NOT the phase-shifted steady state: for r = sin(ωt),
 D^α r = ω t^{1−α} E_{2,2−α}(−ω² t²), which only tends to ω^α sin(ωt + απ/2) as
-t → ∞ (NOTES.md, "Reference").
+t → ∞ (docs/method.md#reference-derivative).
 
 Exact path. The terms of ``sp.expand(r)`` are split by linearity. A term that is
 (after rewriting sin/cos/sinh/cosh of arguments linear in t as exponentials) a

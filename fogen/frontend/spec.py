@@ -38,10 +38,10 @@ class DesignSpec:
     lam: tuple[sp.Rational, ...]               # lambda_1..lambda_{n-1} > 0 (YAML key `lambda`)
     eta: sp.Rational                           # > 0
     a: sp.Rational                             # epsilon(t) = exp(-a t), a > 0
-    eps_min: sp.Rational = sp.Integer(0)       # floor on epsilon (NOTES.md; outside Theorem 1 if > 0)
+    eps_min: sp.Rational = sp.Integer(0)       # floor on epsilon (docs/method.md#epsilon-floor; outside Theorem 1 if > 0)
     robust: str = "sg"                         # robust-term variant: sg | sign | atan10
     # zeta_i: "paper" = eq:eqzder_vars to the letter; "extended" also subtracts the known
-    # chain-rule terms (d alpha/d rho_hat) D^a rho_hat and (d alpha/d r) D^a r (NOTES.md)
+    # chain-rule terms (d alpha/d rho_hat) D^a rho_hat and (d alpha/d r) D^a r (docs/method.md#terms-left-to-rho)
     chain_rule: str = "paper"
 
 

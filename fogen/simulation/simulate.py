@@ -1,7 +1,7 @@
 """Stage 5: closed-loop simulation through the emitted C.
 
 Plant and controller form one commensurate system D^alpha X = F(t, X),
-X = [x; est] (NOTES.md, "Controller state"), integrated by the same
+X = [x; est] (docs/method.md#closed-loop-simulation), integrated by the same
 fixed-memory fractional integrator the target uses, in C: `<name>_sim_*`
 calls `<name>_plant_rhs` and `<name>_control_law`, so what is simulated is
 what ships. Python only supplies r, D^alpha r and d at the integrator's node

@@ -15,7 +15,7 @@ sha256 of the CSV files it was drawn from (PNG text chunk "Source").
 The comparison runs swap only the robust term of the proposed design
 (sign(z_n) or arctan(10 z_n) in place of sg(z_n, eps), in u and in the D_hat
 law): they are "robust-term variants", not the fuzzy controller of the
-paper's reference (NOTES.md, "The paper's simulation study").
+paper's reference (docs/method.md#robust-term-variants).
 """
 
 from __future__ import annotations
@@ -1318,7 +1318,7 @@ def render_readme(study: StudyResult) -> str:
     add("## Chattering sweep (tracking, r = sin(0.5 t))")
     add("")
     add("eps(t) = exp(-a t) tends to 0, so sg(z2, eps) tends to sign(z2): at a finite step the proposed "
-        "control starts to chatter once eps falls well below abs(z2) (NOTES.md, \"eps(t) and chattering\").")
+        "control starts to chatter once eps falls well below abs(z2) (docs/method.md#chattering).")
     add("")
     add(_md_row(["robust term", "a", "h", "TV(u)/s (LQ)", "max abs z1 (LQ)", "max abs z2 (LQ)", "u", "z1"]))
     add(_md_row(["---"] * 8))
