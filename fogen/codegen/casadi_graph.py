@@ -63,7 +63,7 @@ class SympyToCasadi:
     def __init__(self, dag: ExprDAG, leaves: dict[sp.Symbol, ca.SX], precision: str):
         self.dag = dag
         self.memo: dict[sp.Expr, ca.SX] = dict(leaves)
-        # floor of eps in sg: the smallest normal number (docs/method.md#eps-and-underflow)
+        # floor of eps in sg: the smallest normal number (docs/method.md#epsilon-underflow)
         self.eps_floor = Precision(precision).smallest_normal
 
     def __call__(self, e: sp.Expr) -> ca.SX:
