@@ -199,7 +199,7 @@ def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> Chec
     lib = load(compile_shared(code.files, f"{code.name}.c"))
     cf = CFunctions(lib, code.name, code.functions, code.precision, code.sizes["WORK_SIZE"])
     tol = REL_TOL_C[code.precision]
-    per_fn = [(f, _MpEvaluator(ctrl, _function_exprs(ctrl, f.name)), _condition_scales(f))
+    per_fn = [(f, _MpEvaluator(ctrl, list(f.spec.flat_exprs)), _condition_scales(f))
               for f in code.functions]
     sampler = _Sampler(ctrl, seed)
     acc, worst_plain = _Worst(), 0.0
@@ -220,15 +220,6 @@ def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> Chec
                                      f"exact {mpmath.nstr(r, 20)})")
     return acc.result(f"emitted C ({code.precision}) vs sympy in 40-digit arithmetic", tol,
                       note=f"plain relative error {worst_plain:.1e}")
-
-
-def _function_exprs(ctrl: Controller, name: str) -> list[sp.Expr]:
-    return {
-        "control_law": [ctrl.u, *ctrl.adaptive_law],
-        "input_gain": [ctrl.model.g],
-        "errors": list(ctrl.z) + list(ctrl.virtual_control),
-        "plant_rhs": list(ctrl.plant_rhs),
-    }[name]
 
 
 def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:

@@ -10,8 +10,6 @@ tests compare our C with CasADi's numeric evaluation of the same graph.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import casadi as ca
 import sympy as sp
 
@@ -19,42 +17,8 @@ from fogen.core.functions import BY_SYMPY
 from fogen.core.precision import Precision
 from fogen.design.dag import ExprDAG
 from fogen.design.vocabulary import SmoothSign
+from fogen.codegen.ir import FunctionSpec, GraphFunction, Instruction
 
-
-
-@dataclass(frozen=True)
-class Port:
-    """A C argument: a scalar by value or an array by pointer."""
-
-    name: str
-    symbols: tuple[sp.Symbol, ...] | None   # inputs only; None for outputs
-    size: int
-    doc: str
-    scalar: bool = False
-
-
-@dataclass(frozen=True)
-class Instruction:
-    op: int
-    inputs: tuple[int, ...]
-    outputs: tuple[int, ...]
-    constant: float | None
-
-
-@dataclass(frozen=True)
-class GraphFunction:
-    """One emitted function, compiled to an instruction list."""
-
-    name: str                       # without the spec prefix, e.g. "control"
-    doc: str
-    inputs: tuple[Port, ...]
-    outputs: tuple[Port, ...]
-    instructions: tuple[Instruction, ...]
-    work_size: int
-    ops_tree: int                   # operations if every shared node were written out (no sharing)
-    ops_graph: int                  # operations of the graph before casadi.cse
-    ops: int                        # operations emitted (after casadi.cse)
-    function: ca.Function           # the CasADi function (numeric reference in tests)
 
 
 class SympyToCasadi:
@@ -196,18 +160,17 @@ def tree_ops(dag: ExprDAG, exprs) -> int:
     return sum(size(sp.sympify(e)) for e in exprs)
 
 
-def compile_function(dag: ExprDAG, name: str, doc: str, inputs: tuple[Port, ...],
-                     outputs: tuple[Port, ...], exprs: tuple[tuple[sp.Expr, ...], ...],
-                     precision: str) -> GraphFunction:
-    """Build the SX function for `exprs` (one tuple per output port)."""
+def compile_function(dag: ExprDAG, fs: FunctionSpec, precision: str) -> GraphFunction:
+    """Build the SX function of `fs` and its instruction list after casadi.cse."""
+    inputs, outputs, exprs = fs.inputs, fs.outputs, fs.exprs
     sx_in = [ca.SX.sym(p.name, p.size) for p in inputs]
     leaves = {s: sx[k] for p, sx in zip(inputs, sx_in) for k, s in enumerate(p.symbols)}
     conv = SympyToCasadi(dag, leaves, precision)
-    for s in dag.needed([e for es in exprs for e in es]):
+    for s in dag.needed(fs.flat_exprs):
         conv(s)   # topological order keeps the recursion shallow
     sx_out = [ca.densify(ca.vertcat(*[conv(e) for e in es])) if es else ca.SX(0, 1) for es in exprs]
-    raw = ca.Function(name, sx_in, sx_out)
-    shared = ca.Function(name, sx_in, [ca.densify(e) for e in ca.cse(sx_out)])
+    raw = ca.Function(fs.name, sx_in, sx_out)
+    shared = ca.Function(fs.name, sx_in, [ca.densify(e) for e in ca.cse(sx_out)])
     instr = tuple(
         Instruction(
             op=shared.instruction_id(k),
@@ -218,8 +181,8 @@ def compile_function(dag: ExprDAG, name: str, doc: str, inputs: tuple[Port, ...]
         for k in range(shared.n_instructions())
     )
     return GraphFunction(
-        name=name, doc=doc, inputs=inputs, outputs=outputs, instructions=instr,
+        name=fs.name, doc=fs.doc, inputs=inputs, outputs=outputs, instructions=instr,
         work_size=max(shared.sz_w(), 1),
-        ops_tree=tree_ops(dag, [e for es in exprs for e in es]),
-        ops_graph=count_ops(raw), ops=count_ops(shared), function=shared,
+        ops_tree=tree_ops(dag, fs.flat_exprs),
+        ops_graph=count_ops(raw), ops=count_ops(shared), function=shared, spec=fs,
     )

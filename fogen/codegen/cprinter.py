@@ -15,7 +15,7 @@ import casadi as ca
 
 from fogen.core.functions import libm_by_opcode
 
-from fogen.codegen.casadi_graph import GraphFunction, Port
+from fogen.codegen.ir import GraphFunction, Port
 
 _BINARY = {
     ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",

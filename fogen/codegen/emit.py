@@ -24,7 +24,9 @@ import jinja2
 import sympy as sp
 
 from fogen import __version__
-from fogen.codegen.casadi_graph import GraphFunction, Port, compile_function
+from fogen.codegen.casadi_graph import compile_function
+from fogen.codegen.functions import function_table
+from fogen.codegen.ir import GraphFunction
 from fogen.codegen.cprinter import CPrinter
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
@@ -49,44 +51,8 @@ class EmittedCode:
 
 
 def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunction, ...]:
-    """The expression functions every build emits."""
-    m = ctrl.model
-    PREFIX = m.name.upper()
-    est = tuple(s.symbol for s in m.estimates)
-    t = Port("t", (m.t,), 1, "time [s] since the controller started (epsilon(t) = exp(-a t))", scalar=True)
-    x = Port("x", m.x, m.n, "measured state x_1..x_n")
-    r = Port("r", (m.r,), 1, "reference r(t)", scalar=True)
-    dr = Port("dr", (m.dr,), 1, "its Caputo derivative D^alpha r(t)", scalar=True)
-    e = Port("est", est, len(est), f"controller estimates, layout {PREFIX}_EST_*")
-    z_out = Port("z", None, m.n, "virtual errors z_1..z_n")
-    specs = [
-        ("control_law", "The control u (eq:equn) and the adaptive-law right-hand sides D^alpha est "
-         "(eq:eqAL_1, eq:eqALi, eq:eqALn), evaluated together (they share most of their terms).",
-         (t, x, r, dr, e),
-         (Port("u", None, 1, "control input u", scalar=True),
-          Port("dest", None, len(est), "D^alpha of each estimate, same layout as est")),
-         ((ctrl.u,), ctrl.adaptive_law)),
-    ]
-    if m.n > 1:
-        specs.append(("errors", "Virtual errors z_i and virtual controls alpha_i, for logging.",
-                      (x, r, dr, e), (z_out, Port("alpha", None, m.n - 1, "virtual controls alpha_1..alpha_{n-1}")),
-                      (ctrl.z, ctrl.virtual_control)))
-    else:
-        specs.append(("errors", "Virtual error z_1 (n = 1: no virtual control), for logging.",
-                      (x, r, dr, e), (z_out,), (ctrl.z,)))
-    specs.append(("input_gain", "The known input gain g(x); the step function refuses to divide by a |g| "
-                  "below {PREFIX}_G_MIN.".replace("{PREFIX}", PREFIX), (x,),
-                  (Port("g", None, 1, "g(x)", scalar=True),), ((m.g,),)))
-    theta = tuple(s.symbol for s in m.theta_slots)
-    specs.append((
-        "plant_rhs", "Plant right-hand side D^alpha x = f(x, u, theta, d) (eq:eqPro), for simulation.",
-        (Port("t", (m.t,), 1, "time (the plant class is autonomous; kept for a uniform signature)", scalar=True),
-         x, Port("u", (m.u,), 1, "control input", scalar=True),
-         Port("theta", theta, len(theta), f"true parameters theta_1, ..., theta_n (layout {PREFIX}_THETA_*)"),
-         Port("d", (m.d,), 1, "disturbance value d(t)", scalar=True)),
-        (Port("dx", None, m.n, "D^alpha x_1..x_n"),), (ctrl.plant_rhs,)))
-    return tuple(compile_function(ctrl.dag, name, doc, ins, outs, exprs, precision)
-                 for name, doc, ins, outs, exprs in specs)
+    """The expression functions of the table, compiled."""
+    return tuple(compile_function(ctrl.dag, fs, precision) for fs in function_table(ctrl))
 
 
 def _template_env() -> jinja2.Environment:
