@@ -62,9 +62,9 @@ def main() -> None:
                                                                    horizon=max(spec.integrator.horizon, t_end)))
     ctrl = derive(build_model(spec))
     code = emit(ctrl)
-    simulate(ctrl, code, spec.simulation, t_end=10 * h, progress=False)   # compile outside the timing
+    simulate(ctrl, code, t_end=10 * h, progress=False)   # compile outside the timing
     t0 = time.perf_counter()
-    res = simulate(ctrl, code, spec.simulation, t_end=t_end, progress=False)
+    res = simulate(ctrl, code, t_end=t_end, progress=False)
     t_c = time.perf_counter() - t0
     m = ctrl.model
     F = python_rhs(ctrl, spec.simulation)

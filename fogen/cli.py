@@ -119,35 +119,19 @@ def cmd_verify(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    import dataclasses
-
-    from fogen.design.derive import derive
     from fogen.codegen.emit import emit
+    from fogen.design.derive import derive
     from fogen.design.model import build_model
+    from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import plot, simulate, write_csv
 
-    spec = _load(args.spec)
-    if spec.simulation is None:
-        raise FogenError(f"{args.spec}: no `simulation` section: fogen simulate needs theta, x0, t_end and h")
-    sim = spec.simulation
-    if args.h is not None:
-        if not args.h > 0:
-            raise FogenError(f"-h must be positive, got {args.h}")
-        sim = dataclasses.replace(sim, h=args.h)
-    t_end = args.t_end if args.t_end is not None else float(sim.t_end)
-    if not t_end > 0:
-        raise FogenError(f"--t-end must be positive, got {t_end}")
-    design = spec.design
-    if args.robust:
-        design = dataclasses.replace(design, robust=args.robust)
-    # the simulation integrates at its own step: the integrator tables are built for it
-    integ = dataclasses.replace(spec.integrator, h=sim.h, horizon=max(spec.integrator.horizon, t_end))
-    spec = dataclasses.replace(spec, design=design, simulation=sim, integrator=integ)
+    # the options go through the spec's own validation (same checks and messages as YAML values)
+    spec = simulation_overrides(_load(args.spec), t_end=args.t_end, h=args.h, robust=args.robust)
     with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
         ctrl = derive(build_model(spec))
     with _stage(f"emitting C ({args.precision or spec.precision})"):
         code = emit(ctrl, args.precision or spec.precision)
-    result = simulate(ctrl, code, sim, t_end=t_end, uncontrolled=args.uncontrolled)
+    result = simulate(ctrl, code, uncontrolled=args.uncontrolled)
     out_dir = Path(args.output) if args.output else Path("out") / spec.name
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")

@@ -269,7 +269,7 @@ def test_cm4_float_whole_file_has_no_double_helpers(cm4_objects, emitted, tmp_pa
 # 2. float vs double on the closed loop (the sim driver)
 
 
-def sim_run(ctrl, code, sim, t_end: float, x0=None) -> tuple[np.ndarray, np.ndarray]:
+def sim_run(ctrl, code, t_end: float, x0=None) -> tuple[np.ndarray, np.ndarray]:
     """The C sim driver over [0, t_end] in the precision of `code`, one
     <name>_sim_step per node (fogen.simulation.simulate.simulate batches the same steps in
     <name>_sim_run); here every node time is checked and x0 can be perturbed.
@@ -291,14 +291,13 @@ def sim_run(ctrl, code, sim, t_end: float, x0=None) -> tuple[np.ndarray, np.ndar
     f_next.argtypes, f_next.restype = [ctypes.c_void_p], real
     f_read = getattr(lib, f"{p}_sim_read")
     f_read.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    sim = m.simulation
     ref, dist = reference_signal(sim.r, m.alpha), signal_function(sim.d)
     times = node_times(ctrl, t_end)
     r, dr, d = ref.value(times), ref.caputo(times), dist(times)
     x0 = np.array([float(v) for v in (sim.x0 if x0 is None else x0)], dtype=dtype)
-    ie = sim.initial_estimates
-    est0 = np.array([float(v) for vec in ie.theta_v for v in vec] + [float(v) for v in ie.rho] + [float(ie.D)],
-                    dtype=dtype)
-    theta = np.array([float(v) for vec in sim.theta for v in vec], dtype=dtype)
+    est0 = np.array([float(v) for v in sim.est0], dtype=dtype)
+    theta = np.array([float(v) for v in sim.theta], dtype=dtype)
     assert f_init(mem, x0.ctypes.data, est0.ctypes.data, theta.ctypes.data, r[0], dr[0], d[0], 1) == 0
     out = np.zeros((len(times), 1 + n + ne))
     buf = np.zeros(1 + n + ne, dtype=dtype)
@@ -360,7 +359,7 @@ def closed_loops(controllers, specs):
             code = emit(ctrl, "float", history="double")
         else:
             code = emit(ctrl, variant.split("+")[0])
-        return (key, variant), sim_run(ctrl, code, specs[key].simulation, 10.0, x0)
+        return (key, variant), sim_run(ctrl, code, 10.0, x0)
 
     return dict(parallel(one, jobs))
 
@@ -409,7 +408,7 @@ def test_float_closed_loop_vs_double(closed_loops, controllers):
 # 3. the recorded trace, replayed by <name>_step on the host and on QEMU
 
 
-def record_trace(ctrl, code, sim, n: int = N_TRACE) -> dict[str, np.ndarray]:
+def record_trace(ctrl, code, n: int = N_TRACE) -> dict[str, np.ndarray]:
     """(t_k, x_k, r_k, dr_k) at t_k = k h, k < n, from the double sim driver
     (fogen.simulation.simulate.simulate). The graded start-up puts no node at k h for
     0 < k < NB (= 4 here): x is interpolated linearly between the (dense)
@@ -417,7 +416,7 @@ def record_trace(ctrl, code, sim, n: int = N_TRACE) -> dict[str, np.ndarray]:
     the same instants (NaN where there is no node)."""
     m = ctrl.model
     h = float(m.h)
-    res = simulate(ctrl, code, sim, t_end=(n - 1) * h, progress=False)
+    res = simulate(ctrl, code, t_end=(n - 1) * h, progress=False)
     assert res.stopped is None
     tn = res.t
     tk = np.arange(n) * h
@@ -426,9 +425,8 @@ def record_trace(ctrl, code, sim, n: int = N_TRACE) -> dict[str, np.ndarray]:
     on_node = np.abs(tn[idx] - tk) <= 1e-12 * np.maximum(1.0, tk)
     x = np.column_stack([np.interp(tk, tn, res.column(f"x{i}")) for i in range(1, m.n + 1)])
     x[on_node] = np.column_stack([res.column(f"x{i}") for i in range(1, m.n + 1)])[idx[on_node]]
-    ref = reference_signal(sim.r, m.alpha)
-    ie = sim.initial_estimates
-    est0 = np.array([float(v) for vec in ie.theta_v for v in vec] + [float(v) for v in ie.rho] + [float(ie.D)])
+    ref = reference_signal(m.simulation.r, m.alpha)
+    est0 = np.array([float(v) for v in m.simulation.est0])
     u_sim = np.where(on_node, res.column("u")[idx], np.nan)
     est_sim = np.array([res.column(e)[idx[-1]] for e in res.est_names])
     return {"t": tk, "x": x, "r": np.asarray(ref.value(tk), float), "dr": np.asarray(ref.caputo(tk), float),
@@ -544,7 +542,7 @@ def _build_and_run(src: Path, d: Path, code, w: Path, on_target: bool):
 
 @pytest.fixture(scope="module")
 def traces(controllers, emitted, specs):
-    return {key: record_trace(controllers[key], emitted[(key, "double")][1], specs[key].simulation)
+    return {key: record_trace(controllers[key], emitted[(key, "double")][1])
             for key in TRACE}
 
 

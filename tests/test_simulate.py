@@ -2,8 +2,6 @@
 the integrator and a full-memory reference, plus the CSV and divergence
 contract."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -15,14 +13,12 @@ from fogen.fractional.product_integration import solve_full_memory
 from fogen.design.model import build_model
 from fogen.fractional.caputo import reference_signal, signal_function
 from fogen.simulation.simulate import read_csv, simulate, write_csv
-from fogen.frontend.spec import load_spec
+from fogen.frontend.spec import load_spec, simulation_overrides
 
 
 
-def _setup(example, t_end):
-    spec = load_spec(str(EXAMPLES / example))
-    integ = dataclasses.replace(spec.integrator, horizon=max(spec.integrator.horizon, t_end))
-    spec = dataclasses.replace(spec, integrator=integ)
+def _setup(example, t_end, **overrides):
+    spec = simulation_overrides(load_spec(str(EXAMPLES / example)), t_end=t_end, extra=overrides)
     ctrl = derive(build_model(spec))
     return spec, ctrl, emit(ctrl)
 
@@ -49,7 +45,7 @@ def _python_rhs(ctrl, code, sim):
 def test_c_closed_loop_equals_python_twin(example):
     spec, ctrl, code = _setup(example, 2.0)
     m = ctrl.model
-    res = simulate(ctrl, code, spec.simulation, t_end=2.0, progress=False)
+    res = simulate(ctrl, code, t_end=2.0, progress=False)
     assert res.stopped is None
     F = _python_rhs(ctrl, code, spec.simulation)
     X0 = np.concatenate([res.data[0, 1:1 + m.n], res.data[0, -m.n_est:]])
@@ -68,7 +64,7 @@ def test_c_closed_loop_equals_python_twin(example):
 def test_c_closed_loop_close_to_full_memory():
     spec, ctrl, code = _setup("chua_hartley.yaml", 1.0)
     m = ctrl.model
-    res = simulate(ctrl, code, spec.simulation, t_end=1.0, progress=False)
+    res = simulate(ctrl, code, t_end=1.0, progress=False)
     F = _python_rhs(ctrl, code, spec.simulation)
     X0 = np.concatenate([res.data[0, 1:1 + m.n], res.data[0, -m.n_est:]])
     scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
@@ -82,7 +78,7 @@ def test_c_closed_loop_close_to_full_memory():
 
 def test_csv_columns_and_round_trip(tmp_path):
     spec, ctrl, code = _setup("paper_second_order.yaml", 0.5)
-    res = simulate(ctrl, code, spec.simulation, t_end=0.5, progress=False)
+    res = simulate(ctrl, code, t_end=0.5, progress=False)
     path = write_csv(res, tmp_path / "run.csv")
     header, data = read_csv(path)
     n = ctrl.model.n
@@ -99,7 +95,7 @@ def test_csv_columns_and_round_trip(tmp_path):
 
 def test_uncontrolled_divergence_stops_with_a_message():
     spec, ctrl, code = _setup("paper_second_order.yaml", 40.0)
-    res = simulate(ctrl, code, spec.simulation, t_end=40.0, uncontrolled=True, progress=False)
+    res = simulate(ctrl, code, t_end=40.0, uncontrolled=True, progress=False)
     assert res.stopped and "at t = " in res.stopped and ("x1" in res.stopped or "x2" in res.stopped)
     assert np.all(res.column("u") == 0.0)
     assert res.t[-1] < 40.0 and len(res.data) > 10
@@ -111,10 +107,11 @@ def test_uncontrolled_chua_hartley_is_chaotic():
     than 1 within 100 s while both stay bounded (a property of the plant the
     integrator must reproduce)."""
     spec, ctrl, code = _setup("chua_hartley.yaml", 100.0)
-    sim = spec.simulation
-    shifted = dataclasses.replace(sim, x0=(sim.x0[0] + type(sim.x0[0])(1, 10**8), *sim.x0[1:]))
-    a = simulate(ctrl, code, sim, t_end=100.0, uncontrolled=True, progress=False)
-    b = simulate(ctrl, code, shifted, t_end=100.0, uncontrolled=True, progress=False)
+    x0 = spec.simulation.x0
+    _, ctrl_b, code_b = _setup("chua_hartley.yaml", 100.0,
+                               **{"simulation.x0": [x0[0] + type(x0[0])(1, 10**8), *x0[1:]]})
+    a = simulate(ctrl, code, t_end=100.0, uncontrolled=True, progress=False)
+    b = simulate(ctrl_b, code_b, t_end=100.0, uncontrolled=True, progress=False)
     xa, xb = a.data[:, 1:4], b.data[:, 1:4]
     assert a.stopped is None and b.stopped is None
     assert np.max(np.abs(xa)) < 100 and np.max(np.abs(xb)) < 100

@@ -36,6 +36,20 @@ class Slot:
 
 
 @dataclass(frozen=True)
+class SimulationModel:
+    """The simulation section resolved into the model's layouts (every later stage
+    reads these; none goes back to the spec)."""
+
+    x0: tuple[sp.Rational, ...]                # x(0), n values
+    est0: tuple[sp.Rational, ...]              # the estimates at t = 0, in the `estimates` layout
+    theta: tuple[sp.Rational, ...]             # true parameters, in the `theta_slots` layout
+    r: sp.Expr                                 # reference r(t)
+    d: sp.Expr                                 # disturbance d(t)
+    t_end: sp.Rational
+    h: sp.Rational                             # integration step of a joint simulation
+
+
+@dataclass(frozen=True)
 class PlantModel:
     name: str
     n: int
@@ -73,6 +87,7 @@ class PlantModel:
     h: float | None                            # sampling period [s]; None: no integrator, no step
     horizon: float | None                      # design horizon of its tables [s]
     tol: float | None                          # relative kernel tolerance
+    simulation: SimulationModel | None = None  # the spec's simulation section, in model layouts
 
     @property
     def n_est(self) -> int:
@@ -138,7 +153,20 @@ def build_model(spec: PlantSpec) -> PlantModel:
         eps_min=design.eps_min, robust=design.robust, chain_rule=design.chain_rule,
         precision=spec.precision, spec_hash=spec.spec_hash,
         **_integrator_fields(spec),
+        simulation=_simulation(spec),
     )
+
+
+def _simulation(spec: PlantSpec) -> SimulationModel | None:
+    sim = spec.simulation
+    if sim is None:
+        return None
+    init = sim.initial_estimates
+    return SimulationModel(
+        x0=tuple(sim.x0),
+        est0=(*(v for vec in init.theta_v for v in vec), *init.rho, init.D),
+        theta=tuple(v for vec in sim.theta for v in vec),
+        r=sim.r, d=sim.d, t_end=sim.t_end, h=sim.h)
 
 
 def _integrator_fields(spec: PlantSpec) -> dict:

@@ -8,22 +8,22 @@ Every error is a SpecError naming file, key and YAML line.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import difflib
 import hashlib
 import itertools
-import json
-import math
 import os
-import random
 import re
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Any, NoReturn
 
 import sympy as sp
-import yaml
 
 from fogen.core.errors import SpecError
-from fogen.core.functions import BY_SYMPY
+from fogen.frontend.gain_check import g_findings
+from fogen.frontend.yaml_tree import TAG, Scalar, Tree, canonical_json, compose, shorten
 from fogen.frontend.expr import ExprError, UnknownNameError, parse_expression, parse_number
 from fogen.core.symbols import TIME, states
 
@@ -87,6 +87,7 @@ class PlantSpec:
     spec_hash: str = ""                         # sha256 of the canonical spec content
     warnings: tuple[str, ...] = field(default=())  # non-fatal findings, one line each
     lines: dict = field(default_factory=dict, compare=False, hash=False)  # "design.c" -> YAML line
+    tree: Any = field(default=None, compare=False, hash=False, repr=False)  # the validated plain tree
 
     @property
     def n(self) -> int:
@@ -106,12 +107,7 @@ class PlantSpec:
         return tuple(out)
 
 
-_TAG = "tag:yaml.org,2002:"
 _MAX_SPEC_CHARS = 1_000_000
-_MAX_YAML_DEPTH = 16
-_SAMPLES = 32                 # deterministic sample states for the g checks
-_ZERO_TOL = 1e-9              # |g| below this at every sample: ask simplify whether g == 0
-_MAX_ROOT_DEGREE = 30         # exact real-root search on univariate g up to this degree
 
 _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
 _TOP_OPTIONAL = ("precision", "simulation", "integrator")
@@ -160,105 +156,100 @@ def parse_spec(text: str, source: str = "<string>") -> PlantSpec:
     """Validate spec text and return the PlantSpec. Raises SpecError on bad input."""
     if len(text) > _MAX_SPEC_CHARS:
         raise SpecError(source, "", f"spec is too large ({len(text)} characters; at most {_MAX_SPEC_CHARS})")
-    root = _compose(text, source)
+    root = compose(text, source)
     if root is None:
         raise SpecError(source, "", "spec is empty: expected a mapping with keys " + ", ".join(_TOP_KEYS), 1)
-    tree = _Tree(source)
+    tree = Tree(source)
     data = tree.plain(root, "", 0)
-    digest = hashlib.sha256(_canonical_json(data).encode("utf-8")).hexdigest()
-    return _Reader(source, tree.lines, root.start_mark.line + 1).plant(data, digest)
+    return _validate(data, source, tree.lines, root.start_mark.line + 1)
 
 
-# --- YAML -> plain tree with line numbers -------------------------------------------------
-
-@dataclass(frozen=True)
-class _Scalar:
-    """A YAML scalar as written: its text and its resolved tag."""
-
-    text: str
-    tag: str
-
-    @property
-    def kind(self) -> str:
-        return self.tag.removeprefix(_TAG)
+def _validate(data: Any, source: str, lines: dict[str, int], root_line: int) -> PlantSpec:
+    digest = hashlib.sha256(canonical_json(data).encode("utf-8")).hexdigest()
+    spec = _Reader(source, lines, root_line).plant(data, digest)
+    return dataclasses.replace(spec, tree=copy.deepcopy(data))
 
 
-def _compose(text: str, source: str) -> yaml.Node | None:
-    """yaml.compose with every failure turned into a located SpecError."""
-    try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        detail = "; ".join(_one_line(part) for part in (exc.problem, exc.context) if part)
-        raise SpecError(source, "", f"YAML syntax error: {detail}", mark.line + 1 if mark else None) from None
-    except yaml.reader.ReaderError as exc:
-        line = text[: exc.position].count("\n") + 1
-        message = f"YAML error: {_one_line(exc.reason)} (character {exc.character!r})"
-        raise SpecError(source, "", message, line) from None
-    except yaml.YAMLError as exc:
-        raise SpecError(source, "", f"YAML error: {_one_line(str(exc))}") from None
-    except RecursionError:
-        raise SpecError(source, "", "YAML nesting is too deep") from None
+def with_overrides(spec: PlantSpec, overrides: Mapping[str, Any], origin: str = "override") -> PlantSpec:
+    """The spec with values replaced at dotted paths ("design.a", "simulation.x0[1]",
+    "integrator.h"), validated again as a whole by the same reader as the file: an
+    override gets the checks and the messages a value in the YAML gets. Values are
+    numbers (sympy Rationals stay exact), strings (expressions, names) or lists of them.
+    The spec hash is that of the new content."""
+    if spec.tree is None:
+        raise ValueError("with_overrides needs a spec read from YAML text (load_spec / parse_spec)")
+    data = copy.deepcopy(spec.tree)
+    for path, value in overrides.items():
+        _set_path(data, path, _as_tree(value))
+    source = f"{spec.source} ({origin}: {', '.join(overrides)})" if overrides else spec.source
+    return _validate(data, source, spec.lines, 1)
 
 
-class _Tree:
-    """Turns a composed YAML node tree into dicts, lists and _Scalars, recording the
-    line of every key and element under its dotted path (e.g. `design.Gamma[1]`)."""
-
-    def __init__(self, source: str):
-        self.source = source
-        self.lines: dict[str, int] = {}
-        self._seen: set[int] = set()
-
-    def plain(self, node: yaml.Node, path: str, depth: int) -> Any:
-        line = self.lines.get(path, node.start_mark.line + 1)  # an alias's node sits at its anchor
-        if depth > _MAX_YAML_DEPTH:
-            raise SpecError(self.source, path, "nesting is too deep for a spec", line)
-        if id(node) in self._seen:
-            raise SpecError(self.source, path, "YAML aliases (*name) are not supported: write the value out", line)
-        self._seen.add(id(node))
-        if isinstance(node, yaml.MappingNode):
-            return self._mapping(node, path, depth)
-        if isinstance(node, yaml.SequenceNode):
-            return self._sequence(node, path, depth)
-        return _Scalar(node.value, node.tag)
-
-    def _mapping(self, node: yaml.MappingNode, path: str, depth: int) -> dict[str, Any]:
-        out: dict[str, Any] = {}
-        for key_node, value_node in node.value:
-            line = key_node.start_mark.line + 1
-            if not isinstance(key_node, yaml.ScalarNode):
-                raise SpecError(self.source, path, "mapping keys must be plain names", line)
-            key = key_node.value
-            child = f"{path}.{key}" if path else key
-            if key in out:
-                first = self.lines[child]
-                message = f"duplicate key '{_shorten(key)}' (first given at line {first})"
-                raise SpecError(self.source, child, message, line)
-            self.lines[child] = line
-            out[key] = self.plain(value_node, child, depth + 1)
-        return out
-
-    def _sequence(self, node: yaml.SequenceNode, path: str, depth: int) -> list[Any]:
-        out = []
-        for index, item in enumerate(node.value):
-            child = f"{path}[{index}]"
-            self.lines[child] = item.start_mark.line + 1
-            out.append(self.plain(item, child, depth + 1))
-        return out
+def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | None = None,
+                         extra: Mapping[str, Any] | None = None) -> PlantSpec:
+    """The spec a joint closed-loop simulation runs: the given simulation overrides,
+    and the controller's integrator built for the simulation step (its tables are
+    designed for one h) with a design horizon covering t_end. The one rule for the
+    CLI and the study."""
+    if spec.simulation is None:
+        raise SpecError(spec.source, "simulation", "no `simulation` section: a simulation needs theta, x0, t_end and h",
+                        spec.lines.get("name"))
+    overrides: dict[str, Any] = dict(extra or {})
+    if t_end is not None:
+        overrides["simulation.t_end"] = t_end
+    if h is not None:
+        overrides["simulation.h"] = h
+    if robust is not None:
+        overrides["design.robust"] = robust
+    staged = with_overrides(spec, overrides, "option") if overrides else spec
+    sim = staged.simulation
+    # the horizon is in seconds: what the spec gives (or its default), at least t_end
+    final = {"integrator.h": sim.h, "integrator.horizon": max(staged.integrator.horizon, sim.t_end)}
+    return with_overrides(staged, {**overrides, **final}, "option")
 
 
-def _canonical_json(data: Any) -> str:
-    """The spec content independent of comments, layout and key order."""
+def _as_tree(value: Any) -> Any:
+    """A Python value as the reader sees YAML: Scalars with their text, lists, dicts."""
+    if isinstance(value, (list, tuple)):
+        return [_as_tree(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _as_tree(v) for k, v in value.items()}
+    if isinstance(value, bool):
+        return Scalar(str(value).lower(), TAG + "bool")
+    if isinstance(value, (int, sp.Integer)):
+        return Scalar(str(int(value)), TAG + "int")
+    if isinstance(value, sp.Rational):
+        return Scalar(str(value), TAG + "str")           # "1/100": exact, read by parse_number
+    if isinstance(value, float):
+        return Scalar(repr(value), TAG + "float")
+    if isinstance(value, Scalar):
+        return value
+    return Scalar(str(value), TAG + "str")
 
-    def plain(value: Any) -> Any:
-        if isinstance(value, dict):
-            return {key: plain(item) for key, item in value.items()}
-        if isinstance(value, list):
-            return [plain(item) for item in value]
-        return value.text
 
-    return json.dumps(plain(data), sort_keys=True, separators=(",", ":"))
+_PATH_PART = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+def _set_path(data: Any, path: str, value: Any) -> None:
+    parts = [(m.group(1), m.group(2)) for m in _PATH_PART.finditer(path)]
+    node = data
+    for depth, (key, index) in enumerate(parts):
+        last = depth == len(parts) - 1
+        if key is not None:
+            if not isinstance(node, dict):
+                raise SpecError("<override>", path, "not a mapping at this point of the path")
+            if last:
+                node[key] = value
+            else:
+                node = node.setdefault(key, {})
+        else:
+            k = int(index)
+            if not isinstance(node, list) or k >= len(node):
+                raise SpecError("<override>", path, f"index {k} is outside the list")
+            if last:
+                node[k] = value
+            else:
+                node = node[k]
 
 
 # --- validation -------------------------------------------------------------------------
@@ -285,7 +276,7 @@ class _Field:
             return f"{self.label} cannot depend on the state: it may use {allowed} only"
         if name == "t" and TIME not in self.variables:
             return f"t is not allowed in {self.label}: the plant is time-invariant; t may appear only in d and r"
-        return f"unknown name '{_shorten(name)}': {self.label} may use {allowed}"
+        return f"unknown name '{shorten(name)}': {self.label} may use {allowed}"
 
 
 class _Reader:
@@ -321,7 +312,7 @@ class _Reader:
                 close = difflib.get_close_matches(key, known, n=1)
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
                 allowed = ", ".join(known)
-                self.fail(_join(path, key), f"unknown key '{_shorten(key)}'{hint}; allowed here: {allowed}")
+                self.fail(_join(path, key), f"unknown key '{shorten(key)}'{hint}; allowed here: {allowed}")
         for key in required:
             if key not in value:
                 self.fail(_join(path, key), "required key is missing")
@@ -334,8 +325,8 @@ class _Reader:
             self.fail(path, f"expected {length} value{'s' * (length != 1)} ({what}), got {len(value)}")
         return value
 
-    def scalar(self, value: Any, path: str, what: str) -> _Scalar:
-        if not isinstance(value, _Scalar) or value.kind in ("null", "bool"):
+    def scalar(self, value: Any, path: str, what: str) -> Scalar:
+        if not isinstance(value, Scalar) or value.kind in ("null", "bool"):
             self.fail(path, f"expected {what}, got {_kind(value)}")
         return value
 
@@ -347,9 +338,9 @@ class _Reader:
         try:
             return parse_number(text)
         except UnknownNameError:
-            self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{_shorten(text)}'")
+            self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{shorten(text)}'")
         except ExprError as exc:
-            self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{_shorten(text)}' ({exc})")
+            self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{shorten(text)}' ({exc})")
 
     def positive(self, value: Any, path: str, what: str) -> sp.Rational:
         number = self.number(value, path)
@@ -369,7 +360,7 @@ class _Reader:
     def choice(self, value: Any, path: str, choices: tuple[str, ...]) -> str:
         text = self.scalar(value, path, f"one of {', '.join(choices)}").text
         if text not in choices:
-            self.fail(path, f"expected one of {', '.join(choices)}, got '{_shorten(text)}'")
+            self.fail(path, f"expected one of {', '.join(choices)}, got '{shorten(text)}'")
         return text
 
     def option(self, section: dict[str, Any], key: str, path: str, choices: tuple[str, ...]) -> str:
@@ -436,10 +427,10 @@ class _Reader:
         scalar = self.scalar(value, "name", "a C identifier")
         name = scalar.text
         if scalar.kind != "str" or not _IDENTIFIER.fullmatch(name):
-            self.fail("name", f"'{_shorten(name)}' is not a C identifier "
+            self.fail("name", f"'{shorten(name)}' is not a C identifier "
                               "(letters, digits and '_', not starting with a digit)")
         if len(name) > _MAX_NAME:
-            self.fail("name", f"'{_shorten(name)}' is too long ({len(name)} characters; at most {_MAX_NAME})")
+            self.fail("name", f"'{shorten(name)}' is too long ({len(name)} characters; at most {_MAX_NAME})")
         if name in _C_KEYWORDS:
             self.fail("name", f"'{name}' is a C keyword")
         if name.startswith("__") or re.match(r"_[A-Z]", name):
@@ -483,7 +474,7 @@ class _Reader:
     def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:
         """Gamma_i as a scalar (s*I), q_i diagonal entries, or a symmetric PD q_i x q_i matrix."""
         path, label = f"design.Gamma[{index - 1}]", f"Gamma_{index}"
-        if isinstance(value, _Scalar):
+        if isinstance(value, Scalar):
             return sp.ImmutableMatrix(sp.eye(q) * self.positive(value, path, f"the scalar {label}"))
         what = f"a scalar, {q} diagonal entries or a {q}x{q} matrix for {label} (q_{index} = {q})"
         items = self.sequence(value, path, what, q)
@@ -554,38 +545,20 @@ class _Reader:
 
     def g_warnings(self, g: sp.Expr, n: int) -> tuple[str, ...]:
         """Error if g is identically zero; a warning if it can vanish on the state space."""
-        xs = states(n)
-        points = _sample_points(n) if g.free_symbols else [(0.0,) * n]
-        values = [_float_at(g, dict(zip(xs, point))) for point in points]
-        if _identically_zero(g, values):
+        zero, message = g_findings(g, states(n))
+        if zero:
             self.fail("g", "the input gain g(x) is identically zero; it must be nonzero")
-        if all(v is None for v in values):
-            message = "g cannot be evaluated (not real or not finite) at any sampled state; check its domain"
-        else:
-            witness = _vanishing_witness(g, xs, points, values) if g.free_symbols else None
-            if witness is None:
-                return ()
-            message = f"g can vanish: {witness}; u = (...)/g(x) is undefined there (the paper assumes g != 0)"
-        return (str(SpecError(self.source, "g", message, self.line("g"))),)
+        return () if message is None else (str(SpecError(self.source, "g", message, self.line("g"))),)
 
 
 _EMPTY: list[Any] = []
-_ZERO_TEXT = _Scalar("0", _TAG + "int")
+_ZERO_TEXT = Scalar("0", TAG + "int")
 
 
 # --- helpers ----------------------------------------------------------------------------
 
 def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
-
-
-def _one_line(message: str) -> str:
-    return " ".join(str(message).split())
-
-
-def _shorten(text: str, limit: int = 40) -> str:
-    text = _one_line(text)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _kind(value: Any) -> str:
@@ -598,7 +571,7 @@ def _kind(value: Any) -> str:
         return "nothing (null)"
     if value.kind == "bool":
         return f"the boolean '{value.text}'"
-    return f"'{_shorten(value.text)}'"
+    return f"'{shorten(value.text)}'"
 
 
 def _state_list(n: int) -> str:
@@ -628,91 +601,3 @@ def _first_nonpositive_minor(matrix: sp.ImmutableMatrix) -> int | None:
     return None
 
 
-def _sample_points(n: int) -> list[tuple[float, ...]]:
-    """The origin and fixed pseudo-random states in [-10, 10]^n (deterministic)."""
-    rng = random.Random(20240101)
-    return [(0.0,) * n] + [tuple(rng.uniform(-10, 10) for _ in range(n)) for _ in range(_SAMPLES - 1)]
-
-
-_MATH = {sp.Abs: abs, **{cls: f.numeric for cls, f in BY_SYMPY.items()}}
-
-
-def _float_at(expr: sp.Expr, values: dict[sp.Symbol, float]) -> float | None:
-    """Evaluate a phi/g-grammar expression in floats; None where undefined or not finite."""
-    try:
-        value = _evaluate(expr, values)
-    except (ArithmeticError, ValueError, TypeError, LookupError):
-        return None
-    return value if math.isfinite(value) else None
-
-
-def _evaluate(expr: sp.Expr, values: dict[sp.Symbol, float]) -> float:
-    if expr.is_Symbol:
-        return values[expr]
-    if not expr.free_symbols:
-        return float(expr)
-    args = [_evaluate(arg, values) for arg in expr.args]
-    if expr.is_Add:
-        return math.fsum(args)
-    if expr.is_Mul:
-        return math.prod(args)
-    if expr.is_Pow:
-        return math.pow(*args)
-    return _MATH[expr.func](*args)
-
-
-def _identically_zero(g: sp.Expr, values: list[float | None]) -> bool:
-    """Exactly zero after simplification; simplify runs only when g is ~0 at every
-    sample that could be evaluated (and at least one could)."""
-    if g == 0:
-        return True
-    finite = [v for v in values if v is not None]
-    if not finite or any(abs(v) > _ZERO_TOL for v in finite):
-        return False
-    return sp.simplify(g) == 0
-
-
-def _vanishing_witness(g: sp.Expr, xs: tuple[sp.Symbol, ...], points: list, values: list) -> str | None:
-    """Where g can vanish: a sampled zero, a sign change between samples, or a real
-    root of a univariate rational g; None if none is found (not a proof of g != 0)."""
-    for point, value in zip(points, values):
-        if value == 0:
-            return f"g = 0 at {_format_point(xs, point)}"
-    positive = next((pt for pt, v in zip(points, values) if v is not None and v > 0), None)
-    negative = next((pt for pt, v in zip(points, values) if v is not None and v < 0), None)
-    if positive is not None and negative is not None:
-        return f"g changes sign between {_format_point(xs, positive)} and {_format_point(xs, negative)}"
-    root = _real_root(g)
-    return None if root is None else f"g = 0 near {root}"
-
-
-def _real_root(g: sp.Expr) -> str | None:
-    """A real root of g's numerator when g is a rational function of one state with
-    rational coefficients and modest degree (exact root isolation), else None."""
-    if len(g.free_symbols) != 1:
-        return None
-    (x,) = g.free_symbols
-    if not g.is_rational_function(x) or _degree_bound(g) > _MAX_ROOT_DEGREE:
-        return None
-    numerator = sp.Poly(sp.fraction(sp.cancel(g))[0], x)
-    if not (numerator.domain.is_ZZ or numerator.domain.is_QQ):
-        return None  # e.g. sqrt(3) in a coefficient: no exact isolation
-    intervals = numerator.intervals()
-    if not intervals:
-        return None
-    (low, high), _ = intervals[0]
-    return f"{x} = {float((low + high) / 2):.4g}"
-
-
-def _degree_bound(expr: sp.Expr) -> int:
-    """An upper bound on the degrees of numerator and denominator of a rational function
-    once brought to one fraction: every part's degree added up."""
-    if expr.is_Pow and expr.exp.is_Integer:
-        return abs(int(expr.exp)) * _degree_bound(expr.base)
-    if expr.is_Symbol:
-        return 1
-    return sum(_degree_bound(arg) for arg in expr.args)
-
-
-def _format_point(xs: tuple[sp.Symbol, ...], point: tuple[float, ...]) -> str:
-    return ", ".join(f"{x} = {v:.4g}" for x, v in zip(xs, point))

@@ -26,7 +26,6 @@ from fogen.codegen.emit import EmittedCode
 from fogen.core.errors import FogenError
 from fogen.fractional.fixed_memory import design_scheme
 from fogen.fractional.caputo import reference_signal, signal_function
-from fogen.frontend.spec import SimulationSpec
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 
@@ -81,10 +80,14 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end: float | None = None,
+def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True) -> SimulationResult:
+    """The closed loop of the model's simulation section through the emitted C."""
     t0 = time.perf_counter()
     m = ctrl.model
+    sim = m.simulation
+    if sim is None:
+        raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
     n, n_est = m.n, m.n_est
     t_end = float(t_end if t_end is not None else sim.t_end)
     lib = load(compile_shared(code.files, f"{m.name}.c"))
@@ -111,10 +114,8 @@ def simulate(ctrl: Controller, code: EmittedCode, sim: SimulationSpec, *, t_end:
     ref = reference_signal(sim.r, m.alpha)
     dist = signal_function(sim.d)
     x0 = np.array([float(v) for v in sim.x0], dtype=dtype)
-    init = sim.initial_estimates
-    est0 = np.array([float(v) for vec in init.theta_v for v in vec] + [float(v) for v in init.rho]
-                    + [float(init.D)], dtype=dtype)
-    theta = np.array([float(v) for vec in sim.theta for v in vec], dtype=dtype)
+    est0 = np.array([float(v) for v in sim.est0], dtype=dtype)
+    theta = np.array([float(v) for v in sim.theta], dtype=dtype)
 
     # r, D^alpha r and d at every node, evaluated once (vectorised)
     times = node_times(ctrl, t_end)

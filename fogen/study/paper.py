@@ -173,41 +173,22 @@ def _rational(v: float):
 
 
 def run_spec(run: Run, examples: Path = EXAMPLES):
-    """The example's PlantSpec with the run's overrides applied (dataclasses.replace)."""
-    from fogen.frontend.expr import parse_expression
-    from fogen.frontend.spec import load_spec
-    from fogen.core.symbols import TIME
+    """The example's PlantSpec with the run's overrides, validated again
+    (fogen.frontend.spec.simulation_overrides: the CLI's rule)."""
+    from fogen.frontend.spec import load_spec, simulation_overrides
 
     spec = load_spec(examples / run.example)
-    design = spec.design
-    if run.robust is not None:
-        design = dataclasses.replace(design, robust=run.robust)
+    extra = {}
     if run.eps_min is not None:
-        design = dataclasses.replace(design, eps_min=_rational(run.eps_min))
+        extra["design.eps_min"] = _rational(run.eps_min)
     if run.a is not None:
-        design = dataclasses.replace(design, a=_rational(run.a))
-    sim = spec.simulation
-    if sim is None:
-        raise ValueError(f"{run.example} has no simulation section")
+        extra["design.a"] = _rational(run.a)
     if run.r is not None:
-        sim = dataclasses.replace(sim, r=parse_expression(run.r, {"t": TIME}, allow_step=True))
-    integrator = getattr(spec, "integrator", None)
-    if run.h is not None:
-        h = _rational(run.h)
-        sim = dataclasses.replace(sim, h=h)
-        if integrator is not None:       # the step of the emitted integrator is the sampling period
-            from fogen.frontend.spec import DEFAULT_HORIZON_STEPS
-
-            default_horizon = integrator.horizon == integrator.h * DEFAULT_HORIZON_STEPS
-            integrator = dataclasses.replace(
-                integrator, h=h, horizon=h * DEFAULT_HORIZON_STEPS if default_horizon else max(integrator.horizon, h))
+        extra["simulation.r"] = run.r
     if run.x0_shift is not None:
-        sim = dataclasses.replace(sim, x0=tuple(x + _rational(s) for x, s in zip(sim.x0, run.x0_shift, strict=True)))
-    if run.t_end is not None:
-        sim = dataclasses.replace(sim, t_end=_rational(run.t_end))
-    if integrator is not None:
-        return dataclasses.replace(spec, design=design, simulation=sim, integrator=integrator)
-    return dataclasses.replace(spec, design=design, simulation=sim)
+        extra["simulation.x0"] = [x + _rational(s) for x, s in zip(spec.simulation.x0, run.x0_shift, strict=True)]
+    return simulation_overrides(spec, t_end=None if run.t_end is None else _rational(run.t_end),
+                                h=None if run.h is None else _rational(run.h), robust=run.robust, extra=extra)
 
 
 def horizon(run: Run, spec, quick: bool) -> float:
@@ -1104,8 +1085,7 @@ def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Seq
                 builds[spec] = (ctrl, emit(ctrl))
             ctrl, code = builds[spec]
             t_end = horizon(run, spec, quick)
-            res = simulate(ctrl, code, spec.simulation, t_end=t_end, uncontrolled=run.uncontrolled,
-                           progress=progress)
+            res = simulate(ctrl, code, t_end=t_end, uncontrolled=run.uncontrolled, progress=progress)
             path = write_csv(res, out_dir / "runs" / f"{run.id}.csv")
             outcomes[run.id] = RunOutcome(run, path, t_end, res.stopped, time.perf_counter() - t0,
                                           [n for n in [res.dr_method, *res.notes] if n])
