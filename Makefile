@@ -26,7 +26,7 @@ test: $(STAMP)
 
 ## regen: refresh the golden generated/ folders on purpose
 regen: $(STAMP)
-	for spec in $(EXAMPLES); do $(BIN)/fogen build $$spec || exit 1; done
+	for spec in $(EXAMPLES); do $(BIN)/fogen build --force $$spec || exit 1; done
 
 ## paper: the paper's simulation study, figures and claims table into docs/paper/
 paper: $(STAMP)

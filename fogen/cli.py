@@ -68,7 +68,7 @@ def cmd_build(args) -> int:
     out_dir = Path(args.output) if args.output else Path("generated") / spec.name
     model = build_model(spec)
     stamp = build_hash(model, precision, args.history or precision)
-    if stamp_matches(out_dir, spec.name, stamp) and not args.report:
+    if stamp_matches(out_dir, spec.name, stamp) and not args.report and not args.force:
         print(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
         return 0
     with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
@@ -176,6 +176,8 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's, else double)")
     b.add_argument("--history", choices=("double", "float"),
                    help="type of the integrator history (default: the scalar type; see docs/integrator.md)")
+    b.add_argument("--force", action="store_true",
+                   help="derive and write even when the output's build stamp matches")
     b.add_argument("--report", action="store_true",
                    help="also print .text/.data/.bss, stack and memory for host and Cortex-M4F, double and float")
     b.set_defaults(func=cmd_build)

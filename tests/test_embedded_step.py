@@ -174,7 +174,7 @@ def _probe_sizes(d: Path, code, cc_flags, nm: str, out: Path) -> dict[str, int]:
 def _min_ctrl_bytes(code) -> int:
     """The integrator history alone, plus est, est_pred, u and work (no padding)."""
     s, real = code.sizes, 8 if code.precision == "double" else 4
-    return real * (s["NEST"] * s["HIST_PER_STATE"] + 2 * s["NEST"] + 1 + s["WORK_SIZE"])
+    return real * (s["NEST"] * s["CTRL_FI_HIST_PER_STATE"] + 2 * s["NEST"] + 1 + s["WORK_SIZE"])
 
 
 @pytest.mark.parametrize("where", ["host", pytest.param("cm4", marks=pytest.mark.target)])

@@ -31,6 +31,9 @@ def test_same_controller_same_bytes(ctrl2, controller_of):
 def test_banner_names_template_hash_and_do_not_edit(ctrl2):
     code = emit(ctrl2)
     for name, text in code.files.items():
+        if name.endswith(".json"):          # no comments in JSON: the manifest says it in a field
+            assert "do not edit" in code.manifest.generator and code.manifest.build_hash == code.build_hash
+            continue
         head = "\n".join(text.splitlines()[:4])
         assert "do not edit" in head
         assert re.search(r"template \S+\.j2", head), name
@@ -102,7 +105,7 @@ def test_sg_is_finite_when_epsilon_underflows(controller_of):
 def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatch):
     code = emit(ctrl2)
     out = tmp_path / "gen" / "chain2"
-    assert len(write(code, out)) == 3
+    assert len(write(code, out)) == len(code.files) == 4
     stamp = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
     assert write(code, out) == []
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamp

@@ -21,6 +21,11 @@ def test_generated_matches_golden(name, update_golden):
     folder = ROOT / "generated" / spec.name
     if update_golden:
         write(code, folder)
+        for stale in set(p.name for p in folder.iterdir()) - set(code.files):
+            (folder / stale).unlink()
+    # the set of files (SymForce-style directory compare), then their bytes
+    assert sorted(p.name for p in folder.iterdir()) == sorted(code.files), \
+        f"{folder}: files differ from a fresh build: run `make regen` if intended"
     for file, text in code.files.items():
         path = folder / file
         assert path.exists(), f"{path} missing: run `make regen`"

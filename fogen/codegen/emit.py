@@ -13,6 +13,7 @@ nothing (acados-style skip).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import shutil
@@ -27,6 +28,16 @@ from fogen import __version__
 from fogen.codegen.casadi_graph import compile_function
 from fogen.codegen.functions import function_table
 from fogen.codegen.ir import GraphFunction
+from fogen.codegen.manifest import Manifest, Scheme
+from fogen.codegen.manifest import Slot as MSlot
+from fogen.codegen.signatures import (
+    STATUS,
+    CSignature,
+    controller_signatures,
+    expression_signature,
+    simulation_signatures,
+    wrapper_signatures,
+)
 from fogen.codegen.cprinter import CPrinter
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
@@ -48,6 +59,7 @@ class EmittedCode:
     files: dict[str, str]                   # file name -> text
     functions: tuple[GraphFunction, ...]
     sizes: dict[str, int] = field(default_factory=dict)   # NX, NEST, ... as in the header
+    manifest: Manifest | None = None                      # what <name>.json says
 
 
 def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunction, ...]:
@@ -62,26 +74,39 @@ def _template_env() -> jinja2.Environment:
     )
 
 
+#: The packages whose source shapes the emitted files (the study, sweeps and the CLI do not).
+_SHAPING_PACKAGES = ("core", "frontend", "design", "fractional", "codegen")
+
+
 def build_hash(m: PlantModel, precision: str, history: str) -> str:
-    """Hash of everything the emitted files depend on: the model (not just the
-    spec text: a caller may override design values), the options, fogen's
-    version and the templates. Computable before the (slow) derivation."""
+    """Hash of everything the emitted files depend on: the resolved model (every
+    dataclass field, generically: a caller may override design values), the
+    options, fogen's version, the templates and the source of the packages that
+    shape the output. Computable before the (slow) derivation."""
     h = hashlib.sha256()
     h.update(f"fogen {__version__}\n{precision}/{history}\n".encode())
-    fields = (m.name, m.alpha, m.phi, m.g, m.c, m.Gamma, m.lam, m.eta, m.a, m.eps_min, m.robust,
-              m.chain_rule, m.h, m.horizon, m.tol)
-    h.update(repr([sp.srepr(f) if isinstance(f, sp.Basic) else repr(f) for f in _flatten(fields)]).encode())
+    h.update(_canonical(m).encode())
     for src in sorted(TEMPLATE_DIR.glob("*.j2")):
         h.update(src.name.encode() + b"\n" + src.read_bytes())
+    package = Path(__file__).resolve().parent.parent
+    for sub in _SHAPING_PACKAGES:
+        for src in sorted((package / sub).rglob("*.py")):
+            h.update(f"{sub}/{src.relative_to(package / sub)}".encode() + b"\n" + src.read_bytes())
     return h.hexdigest()
 
 
-def _flatten(items):
-    for it in items:
-        if isinstance(it, (tuple, list)):
-            yield from _flatten(it)
-        else:
-            yield it
+def _canonical(value) -> str:
+    """A deterministic text of a (nested) dataclass value: sympy objects by srepr."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        inner = ", ".join(f"{f.name}={_canonical(getattr(value, f.name))}" for f in dataclasses.fields(value))
+        return f"{type(value).__name__}({inner})"
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_canonical(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_canonical(k)}: {_canonical(v)}" for k, v in sorted(value.items(), key=repr)) + "}"
+    if isinstance(value, sp.Basic):
+        return sp.srepr(value)
+    return repr(value)
 
 
 def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
@@ -90,7 +115,7 @@ def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
         head = (Path(out_dir) / f"{name}.h").read_text().splitlines()[:4]
     except OSError:
         return False
-    files_present = all((Path(out_dir) / f).exists() for f in (f"{name}.c", "Makefile"))
+    files_present = all((Path(out_dir) / f).exists() for f in (f"{name}.c", "Makefile", f"{name}.json"))
     return files_present and any(line.strip() == f"* Build {build}" for line in head)
 
 
@@ -118,10 +143,55 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
         functions=[_render_data(printer, f, f"{prefix.upper()}_WORK_SIZE") for f in functions],
         literal=printer.literal,
     )
+    signatures = _signatures(functions, step is not None)
+    context["proto"] = {sig.name: sig.c(prefix, real) for sig in signatures}
     files = {}
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
         files[out] = env.get_template(tpl).render(template=tpl, **context)
-    return EmittedCode(prefix, precision, bh, files, functions, sizes)
+    manifest = _manifest(m, precision, history, bh, sizes, signatures, step)
+    files[f"{prefix}.json"] = manifest.to_json()
+    return EmittedCode(prefix, precision, bh, files, functions, sizes, manifest)
+
+
+def _signatures(functions, with_step: bool) -> tuple[CSignature, ...]:
+    """Every public C function of the build, in header order."""
+    out = [expression_signature(f) for f in functions] + list(wrapper_signatures())
+    if with_step:
+        out += [*controller_signatures(), *simulation_signatures()]
+    return tuple(out)
+
+
+def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict, signatures, step) -> Manifest:
+    P = m.name.upper()
+
+    def floats(v):
+        return [float(x) for x in v]
+
+    scheme = step["scheme"] if step else None
+    schemes = ()
+    if scheme is not None:
+        def one(instance, dim, graded):
+            return Scheme(instance, dim, float(scheme.alpha), float(scheme.h), scheme.K, scheme.M,
+                          float(scheme.horizon), float(scheme.valid_horizon), float(scheme.tol), graded)
+        schemes = (one("ctrl_fi", m.n_est, False), one("sim_fi", m.n + m.n_est, scheme.graded is not None))
+    return Manifest(
+        name=m.name, precision=str(precision), history=str(history), fogen_version=__version__,
+        spec_hash=m.spec_hash, build_hash=bh,
+        files={"header": f"{m.name}.h", "source": f"{m.name}.c", "makefile": "Makefile",
+               "manifest": f"{m.name}.json"},
+        sizes=dict(sizes), alpha=float(m.alpha), h=m.h,
+        g_min=step["g_min"] if step else None,
+        status={k: v for k, (v, _) in STATUS.items()} if step else {},
+        states=tuple(x.name for x in m.x),
+        estimates=tuple(MSlot(s.name, k, f"{P}_EST_{s.name.upper()}", s.meaning) for k, s in enumerate(m.estimates)),
+        theta=tuple(MSlot(s.name, k, f"{P}_THETA_{s.name.upper()}", s.meaning) for k, s in enumerate(m.theta_slots)),
+        design={"c": floats(m.c), "Gamma": [[floats(row) for row in G.tolist()] for G in m.Gamma],
+                "lambda": floats(m.lam), "eta": float(m.eta), "a": float(m.a), "eps_min": float(m.eps_min),
+                "robust": str(m.robust), "chain_rule": str(m.chain_rule)},
+        functions=signatures, schemes=schemes,
+        generator=f"Generated by fogen {__version__} (fogen.codegen.manifest) -- do not edit; "
+                  "regenerate with `fogen build <spec.yaml>`",
+    )
 
 
 def _step_context(m, printer: CPrinter, real: str, precision: str, history: str, sizes: dict) -> dict | None:
@@ -143,7 +213,7 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
     fi_sim_h, fi_sim_c = render_integrator(scheme, f"{m.name}_sim_fi", m.n + m.n_est, real, hist,
                                            printer.literal, emit_constants=False, const_prefix=f"{m.name}_fi",
                                            hist_literal=hist_literal)
-    sizes.update(HIST_PER_STATE=scheme.memory_per_state)
+    sizes.update(CTRL_FI_HIST_PER_STATE=scheme.memory_per_state)
     return dict(fi_ctrl_h=fi_ctrl_h, fi_ctrl_c=fi_ctrl_c, fi_sim_h=fi_sim_h, fi_sim_c=fi_sim_c, scheme=scheme,
                 h=m.h, g_min=G_MIN[precision], fabs=printer.libm("fabs"), history=history)
 

@@ -12,7 +12,6 @@ for the log come from the same CasADi graph `<name>_errors` is printed from.
 from __future__ import annotations
 
 import csv
-import ctypes
 import sys
 import time
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode
@@ -90,26 +90,10 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
     n, n_est = m.n, m.n_est
     t_end = float(t_end if t_end is not None else sim.t_end)
-    lib = load(compile_shared(code.files, f"{m.name}.c"))
-    real = ctypes.c_double if code.precision == "double" else ctypes.c_float
-    dtype = np.float64 if code.precision == "double" else np.float32
+    lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
+    dtype = lib.dtype
     p = m.name
-    f_size = getattr(lib, f"{p}_sim_size")
-    f_size.argtypes, f_size.restype = [], ctypes.c_ulong
-    sim_struct = (ctypes.c_char * int(f_size()))()
-    f_init = getattr(lib, f"{p}_sim_init")
-    f_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                       real, real, real, ctypes.c_int]
-    f_init.restype = ctypes.c_int
-    f_next = getattr(lib, f"{p}_sim_next_time")
-    f_next.argtypes = [ctypes.c_void_p]
-    f_next.restype = real
-    f_read = getattr(lib, f"{p}_sim_read")
-    f_read.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    f_read.restype = None
-    f_run = getattr(lib, f"{p}_sim_run")
-    f_run.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, real]
-    f_run.restype = ctypes.c_long
+    sim_struct = lib.struct("sim")
 
     ref = reference_signal(sim.r, m.alpha)
     dist = signal_function(sim.d)
@@ -121,23 +105,22 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     times = node_times(ctrl, t_end)
     inputs = np.ascontiguousarray(np.column_stack([ref.value(times), ref.caputo(times), dist(times)]), dtype=dtype)
     r0, dr0, d0 = (float(v) for v in inputs[0])
-    status = f_init(sim_struct, x0.ctypes.data, est0.ctypes.data, theta.ctypes.data, r0, dr0, d0,
-                    0 if uncontrolled else 1)
+    status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1)
     if status != 0:
         raise FogenError(f"{p}_sim_init failed with status {status}")
-    if abs(float(f_next(sim_struct)) - times[min(1, len(times) - 1)]) > 1e-9 * max(1.0, times[-1]):
+    if abs(float(lib.sim_next_time(sim_struct)) - times[min(1, len(times) - 1)]) > 1e-9 * max(1.0, times[-1]):
         raise FogenError("internal: the C integrator's nodes differ from node_times()")
 
     width = 1 + n + n_est
     log = np.zeros((len(times), width), dtype=dtype)        # rows: [u, x, est] as sim_read writes them
-    f_read(sim_struct, log[0].ctypes.data)
+    lib.sim_read(sim_struct, log[0])
     bar = _Progress(t_end, progress)
     stopped = None
     done = 1
     chunk = 2000
     while done < len(times):
         want = min(chunk, len(times) - done)
-        got = int(f_run(sim_struct, want, inputs[done].ctypes.data, log[done].ctypes.data, DIVERGENCE_BOUND))
+        got = int(lib.sim_run(sim_struct, want, inputs[done:], log[done:], DIVERGENCE_BOUND))
         done += got
         last = log[done - 1]
         if got < want or not np.all(np.isfinite(last)):

@@ -1,0 +1,91 @@
+"""ctypes bindings of an emitted library, driven by its manifest.
+
+    lib = bind(ctypes.CDLL(path), manifest)
+    lib.step(ctrl_buffer, t, x_array, r, dr, u_out)     # argtypes/restype from the manifest
+
+Scalars go by value (float), arrays and struct pointers as addresses
+(numpy arrays are converted: `as_array`), so no caller copies sizes,
+struct offsets or signatures from the header.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+import numpy as np
+
+from fogen.codegen.manifest import Manifest
+from fogen.codegen.signatures import CSignature, size_value
+from fogen.core.precision import Precision
+
+_INT_KINDS = {"int": ctypes.c_int, "long": ctypes.c_long, "ulong": ctypes.c_ulong}
+
+
+class BoundFunction:
+    """One C function with its signature; arrays are checked against their sizes."""
+
+    def __init__(self, cfunc, sig: CSignature, real, dtype, sizes: dict[str, int]):
+        self.sig, self.real, self.dtype = sig, real, dtype
+        self.cfunc = cfunc
+        cfunc.argtypes = [self._ctype(p) for p in sig.params]
+        cfunc.restype = None if sig.returns == "void" else (real if sig.returns == "real" else _INT_KINDS[sig.returns])
+        self.sizes = [None if p.size in (None, "*") or p.kind in ("ctrl", "sim") else size_value(p.size, sizes)
+                      for p in sig.params]
+
+    def _ctype(self, p):
+        if p.kind in ("ctrl", "sim") or p.size is not None or p.direction != "in":
+            return ctypes.c_void_p
+        return self.real if p.kind == "real" else _INT_KINDS[p.kind]
+
+    def __call__(self, *args):
+        if len(args) != len(self.sig.params):
+            raise TypeError(f"{self.sig.name} takes {len(self.sig.params)} arguments, got {len(args)}")
+        cargs = []
+        for p, size, a in zip(self.sig.params, self.sizes, args):
+            if isinstance(a, np.ndarray):
+                if a.dtype != self.dtype and p.kind == "real":
+                    raise TypeError(f"{self.sig.name}: {p.name} must be {self.dtype.__name__}, got {a.dtype}")
+                if not a.flags.c_contiguous:
+                    raise TypeError(f"{self.sig.name}: {p.name} must be C-contiguous")
+                if size is not None and a.size < size:
+                    raise ValueError(f"{self.sig.name}: {p.name} needs {size} values, got {a.size}")
+                cargs.append(a.ctypes.data)
+            else:
+                cargs.append(a)
+        return self.cfunc(*cargs)
+
+
+class Library:
+    """Every function of the manifest, as attributes (lib.step, lib.sim_init, ...)."""
+
+    def __init__(self, cdll: ctypes.CDLL, manifest: Manifest):
+        self.manifest = manifest
+        self.precision = Precision(manifest.precision)
+        self.real = self.precision.ctype
+        self.dtype = np.dtype(self.precision.numpy)
+        self._functions = {sig.name: BoundFunction(getattr(cdll, f"{manifest.name}_{sig.name}"), sig, self.real,
+                                                   self.dtype.type, manifest.sizes)
+                           for sig in manifest.functions}
+        self._cdll = cdll
+
+    def __getattr__(self, name: str) -> BoundFunction:
+        try:
+            return self.__dict__["_functions"][name]
+        except KeyError:
+            raise AttributeError(f"{self.manifest.name}: no emitted function {name!r}") from None
+
+    def has(self, name: str) -> bool:
+        return name in self._functions
+
+    def as_array(self, values: Any) -> np.ndarray:
+        """values as a C-contiguous array of the build's scalar type."""
+        return np.ascontiguousarray(values, dtype=self.dtype)
+
+    def struct(self, kind: str) -> ctypes.Array:
+        """Zeroed caller-owned memory for a <name>_ctrl or <name>_sim (size from <kind>_size())."""
+        return (ctypes.c_char * int(getattr(self, f"{kind}_size")()))()
+
+
+def bind(cdll: ctypes.CDLL, manifest: Manifest) -> Library:
+    return Library(cdll, manifest)

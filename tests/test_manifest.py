@@ -1,0 +1,69 @@
+"""The manifest <name>.json says what the C says: a C probe re-declares every
+function from the manifest's signature (a mismatch is "conflicting types"),
+and checks every size, status and layout macro against the manifest's number."""
+
+import json
+
+import pytest
+
+from fogen.codegen.emit import emit
+from fogen.codegen.manifest import Manifest
+from fogen.design.derive import derive
+from fogen.design.model import build_model
+from fogen.frontend.spec import load_spec
+from fogen.toolchain.compilers import STRICT_FLAGS, host_cc
+from support.helpers import EXAMPLES, chain_spec, run
+
+
+def probe_source(m: Manifest) -> str:
+    P, real = m.name.upper(), f"{m.name}_real"
+    lines = [f'#include "{m.name}.h"', ""]
+    for sig in m.functions:
+        guard = sig.group == "simulation"
+        lines += ([f"#ifndef {P}_NO_SIM"] if guard else []) + [sig.c(m.name, real) + ";"] + (["#endif"] if guard else [])
+
+    def check(macro: str, value: int, tag: str) -> None:
+        lines.append(f"typedef char {m.name}_check_{tag}[({macro} == {value}) ? 1 : -1];")
+
+    for key, value in m.sizes.items():
+        check(f"{P}_{key}", value, key)
+    for key, value in m.status.items():
+        check(f"{P}_{key}", value, key)
+    for slot in (*m.estimates, *m.theta):
+        check(slot.macro, slot.index, slot.macro)
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("source", ["paper_second_order", "chua_hartley", "chain4"])
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_manifest_agrees_with_the_header(source, precision, tmp_path):
+    spec = chain_spec(4) if source == "chain4" else load_spec(EXAMPLES / f"{source}.yaml")
+    code = emit(derive(build_model(spec)), precision)
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    manifest = Manifest.read(tmp_path / f"{code.name}.json")
+    assert manifest == code.manifest                       # the JSON round-trips
+    assert json.loads(code.files[f"{code.name}.json"])["build_hash"] == code.build_hash
+    probe = tmp_path / "probe.c"
+    probe.write_text(probe_source(manifest))
+    res = run([host_cc(), *STRICT_FLAGS, "-c", probe, "-o", tmp_path / "probe.o", f"-I{tmp_path}"])
+    assert res.returncode == 0, res.stderr
+
+
+def test_a_wrong_manifest_is_caught(tmp_path):
+    """The probe is a real check: a manifest with one wrong size or signature fails to compile."""
+    import dataclasses
+
+    code = emit(derive(build_model(load_spec(EXAMPLES / "paper_second_order.yaml"))))
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    m = code.manifest
+    step = m.function("step")
+    bad_sig = dataclasses.replace(step, params=step.params[:-1])
+    variants = [dataclasses.replace(m, sizes={**m.sizes, "NEST": m.sizes["NEST"] + 1}),
+                dataclasses.replace(m, functions=tuple(bad_sig if f.name == "step" else f for f in m.functions))]
+    for k, bad in enumerate(variants):
+        probe = tmp_path / f"bad{k}.c"
+        probe.write_text(probe_source(bad))
+        res = run([host_cc(), *STRICT_FLAGS, "-c", probe, "-o", tmp_path / f"bad{k}.o", f"-I{tmp_path}"])
+        assert res.returncode != 0
