@@ -11,7 +11,7 @@ EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,bench]'
+	$(BIN)/pip install --quiet -e '.[dev,bench,sweep]'
 	touch $(STAMP)
 
 ## demo: build and verify the paper's second-order example

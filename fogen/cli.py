@@ -5,6 +5,8 @@
     fogen show SPEC [--latex]
     fogen paper [-o DIR] [--quick]
     fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [-h H] [--robust sg|sign|atan10]
+    fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
+    fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]
 
 Every user error is one line on stderr and exit status 2.
 """
@@ -177,6 +179,18 @@ def cmd_show(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from fogen.sweep.command import cmd_sweep as run
+
+    return run(args)
+
+
+def cmd_tune(args) -> int:
+    from fogen.sweep.command import cmd_tune as run
+
+    return run(args)
+
+
 def make_parser() -> argparse.ArgumentParser:
     from fogen import __version__
 
@@ -225,6 +239,28 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("spec")
     s.add_argument("--latex", action="store_true", help="print as a LaTeX align* block")
     s.set_defaults(func=cmd_show)
+
+    from fogen.sweep.command import add_executor_options   # argparse only; dask/optuna load on use
+
+    w = sub.add_parser("sweep", help="run the closed loop over a sweep of parameters (SWEEP.yaml); Parquet, plots")
+    w.add_argument("spec")
+    w.add_argument("--over", required=True, metavar="SWEEP.yaml", help="the quantities and how to sample them")
+    w.add_argument("-o", "--output", required=True, metavar="DIR", help="results folder")
+    add_executor_options(w)
+    w.add_argument("--resume", action="store_true", help="continue DIR: skip the cases that have a row")
+    w.add_argument("--csv", action="store_true", help="also write results.csv")
+    w.add_argument("--chunk", type=int, default=1, help="cases per task (default 1)")
+    w.add_argument("--no-plots", action="store_true", help="results only")
+    w.set_defaults(func=cmd_sweep)
+
+    t = sub.add_parser("tune", help="tune design gains with optuna TPE on a robustness sweep (SPACE.yaml)")
+    t.add_argument("spec")
+    t.add_argument("--space", required=True, metavar="SPACE.yaml", help="search space, robustness sweep, objective")
+    t.add_argument("--trials", required=True, type=int, metavar="N", help="complete trials the study should have")
+    t.add_argument("-o", "--output", required=True, metavar="DIR", help="study folder (study.db, best.yaml)")
+    add_executor_options(t)
+    t.add_argument("--no-plots", action="store_true", help="no optuna plots")
+    t.set_defaults(func=cmd_tune)
     return p
 
 

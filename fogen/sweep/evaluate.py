@@ -1,0 +1,235 @@
+"""The evaluator: one case -> one closed-loop run -> one Row of metrics.
+
+Interface (what executors, results and tuning rely on; a replacement, e.g. one that
+sets runtime gains or simulates a sampled ZOH loop, keeps it):
+
+    ev = Evaluator(spec_path_or_text, t_end=None, metrics=METRICS, chatter=Chatter())
+    ev.run(case) -> Row          never raises for a diverged run (Row.diverged_at is set)
+    ev.design_key(case) -> str   runs with equal keys share one controller build
+    ev.context() -> dict         what a Row depends on besides the case (resume checks it)
+    ev.metric_columns() -> list  the metric columns every Row has, in order
+    pickle.dumps(ev)             small: the spec text and settings, never compiled code
+
+This implementation uses today's pipeline: the case's values are set on the spec
+(fogen.sweep.quantities.apply_values), then build_model -> derive -> emit -> the
+emitted C simulation driver (fogen.simulation.simulate). The derived and emitted
+controller is cached per process by its build hash (design gains, h, horizon,
+precision, templates): a worker derives and emits once per distinct design and
+compiles once per distinct C text (fogen.toolchain.cbuild caches by content on
+disk), so a worker on another machine builds its own C from the spec on first use.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from fogen import __version__
+from fogen.core.errors import FogenError
+from fogen.frontend.spec import PlantSpec, parse_spec
+from fogen.simulation import metrics as M
+from fogen.sweep.cases import Case
+from fogen.sweep.config import METRICS, Chatter
+from fogen.sweep.quantities import apply_values, parse_quantity
+
+STATUSES = ("ok", "diverged", "error")
+_CACHE_SIZE = 16                   # controller builds kept per process
+
+
+@dataclass(frozen=True)
+class Row:
+    """The outcome of one case. metrics: name -> float (NaN: not measured / did not happen).
+    status: ok | diverged (the simulator stopped the run) | error (the run could not start;
+    message says why)."""
+
+    case_hash: str
+    values: tuple[tuple[str, float], ...]
+    metrics: tuple[tuple[str, float], ...]
+    status: str
+    message: str = ""
+    seconds: float = 0.0           # wall time of the run on its worker (not part of the result)
+
+    @property
+    def diverged_at(self) -> float:
+        return dict(self.metrics).get("diverged_at", math.nan)
+
+    def metric(self, name: str) -> float:
+        return dict(self.metrics)[name]
+
+    def record(self) -> dict:
+        """A flat dict: case_hash, status, message, seconds, the values, the metrics."""
+        return {"case_hash": self.case_hash, "status": self.status, "message": self.message,
+                "seconds": self.seconds, **dict(self.values), **dict(self.metrics)}
+
+
+class Evaluator:
+    """Runs cases of one spec through the current pipeline (see the module docstring)."""
+
+    kind = "fogen.simulate/emitted-C"
+
+    def __init__(self, spec: str | os.PathLike[str], *, t_end: float | None = None,
+                 metrics: Sequence[str] = METRICS, chatter: Chatter = Chatter(), source: str | None = None):
+        text, src = _spec_text(spec)
+        self.spec_text = text
+        self.source = source or src
+        self.t_end = None if t_end is None else float(t_end)
+        unknown = [m for m in metrics if m not in METRICS]
+        if unknown:
+            raise ValueError(f"unknown metrics {unknown}")
+        self.metrics = tuple(metrics) + (() if "diverged_at" in metrics else ("diverged_at",))
+        self.chatter = chatter
+        parsed = self.spec()                 # validate now, on the client, not on every worker
+        if parsed.simulation is None:
+            raise FogenError(f"{self.source}: no `simulation` section: a sweep needs theta, x0, t_end and h")
+        self.spec_hash = parsed.spec_hash
+        self.horizon = self.t_end if self.t_end is not None else float(parsed.simulation.t_end)
+        self.estimate_names = _estimate_names(parsed)
+
+    # -- pickling: the text and settings only --
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if not k.startswith("_")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+    # -- the interface --
+
+    def spec(self) -> PlantSpec:
+        """The parsed spec (parsed once per process)."""
+        return _parsed(self.spec_text, self.source)
+
+    def context(self) -> dict:
+        return {"evaluator": self.kind, "fogen": __version__, "spec_hash": self.spec_hash,
+                "t_end": self.horizon, "metrics": list(self.metrics),
+                "chatter": [self.chatter.threshold, self.chatter.window, self.chatter.after]}
+
+    def metric_columns(self) -> list[str]:
+        out = []
+        for m in self.metrics:
+            out.extend(f"sup_est.{name}" for name in self.estimate_names) if m == "sup_est" else out.append(m)
+        return out
+
+    def case_spec(self, case: Case) -> PlantSpec:
+        return apply_values(self.spec(), case.values, self.t_end)
+
+    def design_key(self, case: Case) -> str:
+        """Runs with equal keys use the same controller build: the design quantities and h."""
+        spec = self.spec()
+        design = {k: v for k, v in case.items if parse_quantity(k, spec).design}
+        return hashlib.sha256(repr(sorted(design.items())).encode()).hexdigest()[:16]
+
+    def run(self, case: Case) -> Row:
+        from fogen.simulation.simulate import simulate
+
+        t0 = time.perf_counter()
+        spec = self.case_spec(case)
+        ctrl, code = _controller(spec)
+        try:
+            result = simulate(ctrl, code, spec.simulation, t_end=self.horizon, progress=False)
+        except FogenError as exc:
+            nan = tuple((m, math.nan) for m in self.metric_columns())
+            return Row(case.hash, case.items, nan, "error", str(exc), time.perf_counter() - t0)
+        values = run_metrics(result, self.horizon, self.metrics, self.chatter)
+        metrics = tuple((m, values[m]) for m in self.metric_columns())
+        status = "diverged" if result.stopped else "ok"
+        return Row(case.hash, case.items, metrics, status, result.stopped or "", time.perf_counter() - t0)
+
+
+def run_metrics(result, t_end: float, names: Sequence[str], chatter: Chatter) -> dict[str, float]:
+    """The requested metrics of one SimulationResult (see fogen/sweep/config.py for their
+    definitions). A run that stopped early has no last quarter: those metrics are NaN."""
+    t = result.t
+    u = result.column("u")
+    out: dict[str, float] = {}
+    diverged = result.stopped is not None
+    lq = M.last_quarter(t)
+    for name in names:
+        if name == "z1_last_quarter":
+            out[name] = math.nan if diverged else M.max_abs(result.column("z1"), lq)
+        elif name == "tv_u_rate":
+            out[name] = math.nan if diverged else M.total_variation_rate(t[lq], u[lq])
+        elif name == "sup_u":
+            out[name] = M.max_abs(u)
+        elif name == "sup_est":
+            for est in result.est_names:
+                out[f"sup_est.{est}"] = M.max_abs(result.column(est))
+        elif name == "diverged_at":
+            out[name] = float(t[-1]) if diverged else math.nan
+        elif name == "chatter_onset":
+            rate = M.rolling_variation_rate(t, u, chatter.window)
+            out[name] = M.first_crossing(t, rate, chatter.threshold, chatter.after)
+    return {k: float(v) for k, v in out.items()}
+
+
+def run_cases(evaluator: Evaluator, cases: Sequence[Case]) -> list[Row]:
+    """The task every executor runs: a chunk of cases on one worker."""
+    return [evaluator.run(case) for case in cases]
+
+
+# --- per-process caches -----------------------------------------------------------------
+
+_LOCK = threading.Lock()
+_SPECS: dict[str, PlantSpec] = {}
+_BUILDS: OrderedDict[str, tuple] = OrderedDict()
+
+
+def _parsed(text: str, source: str) -> PlantSpec:
+    key = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    with _LOCK:
+        spec = _SPECS.get(key)
+        if spec is None:
+            spec = _SPECS[key] = parse_spec(text, source=source)
+    return spec
+
+
+def _controller(spec: PlantSpec):
+    """(Controller, EmittedCode) of the spec's design, derived and emitted once per process."""
+    from fogen.codegen.emit import build_hash, emit
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
+
+    model = build_model(spec)
+    key = build_hash(model, spec.precision, spec.precision)
+    with _LOCK:
+        hit = _BUILDS.get(key)
+        if hit is not None:
+            _BUILDS.move_to_end(key)
+            return hit
+        ctrl = derive(model)
+        code = emit(ctrl, spec.precision)
+        _BUILDS[key] = (ctrl, code)
+        while len(_BUILDS) > _CACHE_SIZE:
+            _BUILDS.popitem(last=False)
+    return ctrl, code
+
+
+def build_count() -> int:
+    """How many controller builds this process holds (for tests and benchmarks)."""
+    return len(_BUILDS)
+
+
+def _estimate_names(spec: PlantSpec) -> list[str]:
+    from fogen.design.model import build_model
+
+    return [s.name for s in build_model(spec).estimates]
+
+
+def _spec_text(spec: str | os.PathLike[str]) -> tuple[str, str]:
+    """(text, source name): a path (a PathLike, or a one-line string naming a file) is read;
+    any other string is the spec's YAML text."""
+    if isinstance(spec, os.PathLike) or ("\n" not in spec and (spec.endswith((".yaml", ".yml"))
+                                                                  or Path(spec).is_file())):
+        path = os.fspath(spec)
+        try:
+            return Path(path).read_text(encoding="utf-8"), path
+        except (OSError, UnicodeDecodeError) as exc:
+            raise FogenError(f"{path}: cannot read spec file: {getattr(exc, 'strerror', None) or exc}") from None
+    return spec, "<string>"

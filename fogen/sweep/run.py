@@ -1,0 +1,97 @@
+"""`fogen sweep`: sample the cases, run those without a row, write results, plots, summary."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from fogen.core.errors import FogenError
+from fogen.sweep.cases import Case
+from fogen.sweep.config import SweepConfig
+from fogen.sweep.evaluate import Evaluator
+from fogen.sweep.executors import Executor
+from fogen.sweep.progress import Progress
+from fogen.sweep.results import ResultStore
+
+
+@dataclass
+class SweepOutcome:
+    out_dir: Path
+    records: list[dict]             # one per case, in case order
+    value_columns: list[str]
+    metric_columns: list[str]
+    resumed: int                    # distinct cases that already had a row
+    evaluated: int                  # distinct cases run now
+    seconds: float
+    summary: str                    # the final line
+    written: list[Path]
+
+    def count(self, status: str) -> int:
+        return sum(1 for r in self.records if r["status"] == status)
+
+
+def distinct(cases: list[Case]) -> list[Case]:
+    """The cases with repeated hashes dropped (first kept): a repeated case runs once."""
+    seen: set[str] = set()
+    out = []
+    for case in cases:
+        if case.hash not in seen:
+            seen.add(case.hash)
+            out.append(case)
+    return out
+
+
+def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | os.PathLike[str],
+              executor: Executor, *, resume: bool = False, csv: bool = False, plots: bool = True,
+              chunk: int = 1, progress: bool | None = None, stream=None, evaluator: Evaluator | None = None,
+              on_row=None) -> SweepOutcome:
+    """Run the sweep; `on_row(row, done)` is called after each new row (tests use it)."""
+    out_dir = Path(out_dir)
+    ev = evaluator or Evaluator(spec, t_end=config.t_end, metrics=config.metrics, chatter=config.chatter)
+    cases = [Case.of(values) for values in config.sampling.cases()]
+    describe = {"spec": ev.source, "sweep": config.source, "sampling": config.sampling.method,
+                "N": config.sampling.n, "seed": config.sampling.seed,
+                "parameters": {p.name: p.domain.describe() for p in config.sampling.parameters}}
+    store = ResultStore(out_dir, ev.context(), describe, resume=resume)
+    todo = [case for case in distinct(cases) if not store.done(case)]
+    resumed = len(distinct(cases)) - len(todo)
+    bar = Progress(len(todo), "fogen sweep", stream=stream, enabled=progress)
+    counts = {"ok": 0, "diverged": 0, "error": 0}
+    done = 0
+    try:
+        for row in executor.imap(ev, todo, chunk):
+            if store.add(row):
+                done += 1
+                counts[row.status] += 1
+                if on_row is not None:
+                    on_row(row, done)
+            bar.update(done, f"({counts['diverged']} diverged)")
+    finally:
+        store.flush()
+    missing = [case for case in todo if not store.done(case)]
+    if missing:
+        raise FogenError(f"internal: {len(missing)} cases came back without a row (first {missing[0]!r})")
+    values = list(config.sampling.names)
+    metrics = ev.metric_columns()
+    records = store.finish(cases, values, metrics, csv=csv)
+    written = [out_dir / "results.parquet"] + ([out_dir / "results.csv"] if csv else [])
+    statuses = [r["status"] for r in records]
+    notes = [f"spec `{ev.source}` (sha256 {ev.spec_hash[:12]}), sweep `{config.source}`: "
+             f"{config.sampling.method} sampling" + (f", N = {config.sampling.n}, seed {config.sampling.seed}"
+                                                     if config.sampling.n else ""),
+             f"t_end = {ev.horizon:g} s; metrics over the last quarter are NaN for diverged runs"]
+    if plots:
+        from fogen.sweep.plots import plot_sweep, summary_markdown
+
+        axes = [(p.name, p.domain.values) for p in config.sampling.grid_axes]
+        written += plot_sweep(records, values, metrics, out_dir / "plots", axes)
+        (out_dir / "summary.md").write_text(summary_markdown(records, values, metrics,
+                                                             f"Sweep of {Path(ev.source).name}", notes))
+        written.append(out_dir / "summary.md")
+    seconds = bar.elapsed()
+    line = (f"fogen sweep: {len(cases)} cases ({resumed} resumed, {len(todo)} run) on {executor.name} in "
+            f"{seconds:.1f} s: {statuses.count('ok')} ok, {statuses.count('diverged')} diverged, "
+            f"{statuses.count('error')} error -> {out_dir / 'results.parquet'}")
+    bar.close(line)
+    return SweepOutcome(out_dir, records, values, metrics, resumed, len(todo), seconds, line, written)
