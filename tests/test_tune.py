@@ -76,6 +76,24 @@ def test_bad_space_is_one_located_line(name):
     assert words in message, message
 
 
+def test_cli_bad_space_exit_2_nothing_written(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    bad = tmp_path / "space.yaml"
+    bad.write_text("search:\n  c[0]: {low: 5, high: 60}\n  eta: {low: 1, high: 8, log: maybe}\n")
+    res = subprocess.run([sys.executable, "-m", "fogen", "tune", str(SPEC_PATH), "--space", str(bad), "--trials", "2",
+                          "-o", str(tmp_path / "t")], cwd=tmp_path, capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=600)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"fogen: error: {bad}:3: search.eta.log:"), res.stderr
+    assert not (tmp_path / "t").exists()
+
+
 def _row(status, z1, tv):
     return Row("0" * 64, (), (("z1_last_quarter", z1), ("tv_u_rate", tv), ("diverged_at", math.nan)), status)
 

@@ -9,6 +9,10 @@
     results.py    Parquet rows keyed by case hash; resume
     plots.py      histograms, metric vs parameter, heat maps, summary.md
     run.py        the sweep driver;  tune.py  optuna TPE over design gains
+    progress.py   progress line with ETA;  worker_init.py  one BLAS thread per worker
+    command.py    the `fogen sweep` / `fogen tune` commands (called lazily by fogen/cli.py)
+
+User guide: docs/sweep.md.
 
 Needs the `sweep` extra (dask, distributed, optuna, pyarrow); importing this package
 does not import them.

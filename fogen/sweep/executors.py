@@ -117,8 +117,11 @@ class DaskExecutor(Executor):
             raise FogenError(f"--dask-local must be >= 1, got {workers}")
         from distributed import Client, LocalCluster
 
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+        except (OSError, RuntimeError, TimeoutError) as exc:
+            raise FogenError(f"cannot start a Dask LocalCluster of {workers} workers: {exc}") from None
         return cls(Client(cluster), cluster, name=f"dask-local({workers})")
 
     @classmethod

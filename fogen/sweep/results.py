@@ -128,7 +128,10 @@ class ResultStore:
             self._check(manifest)
         elif self.rows_dir.exists() and any(self.rows_dir.glob("part-*.parquet")):
             raise FogenError(f"{self.rows_dir} holds rows but {manifest} is missing: choose another -o")
-        self.rows_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.rows_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise FogenError(f"cannot create the results folder {self.rows_dir}: {exc.strerror or exc}") from None
         if not manifest.exists():
             write_json(manifest, {"context": self.context, "sweep": describe or {}})
         self.known: dict[str, dict] = self._read_parts()

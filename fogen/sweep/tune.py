@@ -215,7 +215,8 @@ def plot_study(study, out_dir: Path) -> list[Path]:
     from optuna.visualization import matplotlib as ovm
 
     written = []
-    with warnings.catch_warnings():
+    # rc_context: optuna's plots switch the global matplotlib style; restore it afterwards
+    with warnings.catch_warnings(), matplotlib.rc_context():
         warnings.simplefilter("ignore")          # optuna marks its matplotlib plots experimental
         ax = ovm.plot_optimization_history(study)
         ax.figure.tight_layout()

@@ -1,0 +1,132 @@
+"""Throughput of `fogen sweep` executors on Example 1 (40 s horizon, h = 0.01), measured
+in one run so the ratios share the machine's load:
+
+  - one run in this process (Evaluator.run: the emitted C simulation and the metrics)
+  - runs/s on the process pool with 1 and 2 workers and on a 2-worker Dask LocalCluster
+    (127.0.0.1), as ratios to the 1-worker pool
+  - per-task overhead (scheduler + transfer + result handling) on the pool and on Dask:
+    (wall time x workers - sum of the in-task run times) / tasks, and as a fraction of one run
+  - Dask's task rate for no-op tasks (the scheduler's ceiling on tasks per second)
+  - a projection for a 1e4-run Monte Carlo on 64 workers from these numbers
+
+Workers are started and have built the controller before the clock starts (their
+start-up and first build are reported separately). Timing only: nothing is asserted.
+
+Run: python benchmarks/bench_sweep.py [--cases 48] [--chunk 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from fogen.sweep.worker_init import one_thread_per_worker  # noqa: E402
+
+one_thread_per_worker()          # this process too: one BLAS thread, as in every worker (before numpy loads)
+
+from fogen.sweep.cases import Case  # noqa: E402
+from fogen.sweep.evaluate import Evaluator  # noqa: E402
+from fogen.sweep.executors import DaskExecutor, InlineExecutor, PoolExecutor  # noqa: E402
+from fogen.sweep.sampling import Domain, sample  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SPEC = ROOT / "examples" / "paper_second_order_tracking.yaml"
+T_END = 40.0
+
+
+def cases_for(n: int, seed: int) -> list[Case]:
+    """n Monte Carlo cases over theta and x0 (run-time inputs: one controller build)."""
+    names = ["theta[0][0]", "theta[1][0]", "x0[0]"]
+    domains = [Domain("uniform", low=0.5, high=1.5), Domain("uniform", low=0.5, high=1.5),
+               Domain("uniform", low=0.2, high=0.8)]
+    return [Case.of(v) for v in sample(names, domains, "lhs", n, seed)]
+
+
+def timed(executor, ev, cases, chunk):
+    t0 = time.perf_counter()
+    rows = list(executor.imap(ev, cases, chunk))
+    wall = time.perf_counter() - t0
+    assert len(rows) == len(cases)
+    return wall, sum(r.seconds for r in rows)
+
+
+def _noop(x):
+    return x
+
+
+def dask_task_rate(executor: DaskExecutor, tasks: int) -> float:
+    """No-op tasks per second through the scheduler (submit all, gather all)."""
+    client = executor.client
+    client.gather(client.map(_noop, range(50), pure=False))        # warm
+    t0 = time.perf_counter()
+    futures = client.map(_noop, range(tasks), pure=False)
+    client.gather(futures)
+    return tasks / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cases", type=int, default=48, help="cases per measurement (default 48)")
+    ap.add_argument("--chunk", type=int, default=1, help="cases per task (default 1)")
+    ap.add_argument("--noop-tasks", type=int, default=2000)
+    args = ap.parse_args()
+    ev = Evaluator(SPEC, t_end=T_END, metrics=("z1_last_quarter", "tv_u_rate", "sup_u", "sup_est", "diverged_at"))
+
+    t0 = time.perf_counter()
+    ev.run(Case.of({}))
+    build = time.perf_counter() - t0
+    inline = [ev.run(c).seconds for c in cases_for(10, 99)]
+    run = statistics.median(inline)
+    print(f"first use in this process (derive + emit + compile or cache): {build:.2f} s")
+    print(f"one 40 s, h = 0.01 run of Example 1 (Evaluator.run, in process): median {run * 1e3:.1f} ms "
+          f"(min {min(inline) * 1e3:.1f}, max {max(inline) * 1e3:.1f}) over {len(inline)} runs")
+
+    results = {}
+    wall, busy = timed(InlineExecutor(), ev, cases_for(args.cases, 1), args.chunk)
+    results["inline"] = (1, wall, busy)
+    for name, make, workers in (("pool(1)", lambda: PoolExecutor(1), 1), ("pool(2)", lambda: PoolExecutor(2), 2),
+                                ("dask-local(1)", lambda: DaskExecutor.local(1), 1),
+                                ("dask-local(2)", lambda: DaskExecutor.local(2), 2)):
+        t0 = time.perf_counter()
+        with make() as ex:
+            list(ex.imap(ev, cases_for(2 * workers, 7), 1))          # start the workers, build the controller
+            startup = time.perf_counter() - t0
+            wall, busy = timed(ex, ev, cases_for(args.cases, 1), args.chunk)
+            rate = dask_task_rate(ex, args.noop_tasks) if isinstance(ex, DaskExecutor) else None
+        results[name] = (workers, wall, busy)
+        print(f"{name:>14}: start + first build {startup:5.2f} s; {args.cases} runs in {wall:6.2f} s"
+              + (f"; no-op task rate {rate:,.0f}/s" if rate else ""))
+        if name == "dask-local(2)":
+            results["rate"] = rate
+
+    base = args.cases / results["pool(1)"][1]
+    tasks = -(-args.cases // args.chunk)
+    print(f"\n{'executor':>14} {'runs/s':>8} {'vs pool(1)':>10} {'overhead/task':>14} {'/ one run':>10}")
+    for name in ("inline", "pool(1)", "pool(2)", "dask-local(1)", "dask-local(2)"):
+        workers, wall, busy = results[name]
+        overhead = (wall * workers - busy) / tasks
+        print(f"{name:>14} {args.cases / wall:8.2f} {args.cases / wall / base:10.2f} "
+              f"{overhead * 1e3:11.1f} ms {overhead / run:10.1%}")
+
+    # projection: 1e4 runs, 64 workers, chunk 1 and 8 (tasks of 8 runs)
+    n_runs, workers = 10_000, 64
+    workers_d, wall_d, busy_d = results["dask-local(2)"]
+    overhead = max(0.0, (wall_d * workers_d - busy_d) / tasks)
+    per_run = busy_d / args.cases               # in-task run time on a Dask worker under this load
+    print(f"\nprojection, {n_runs} runs of 40 s on {workers} workers (per run {per_run * 1e3:.1f} ms, "
+          f"overhead {overhead * 1e3:.1f} ms per task, scheduler ceiling {results['rate']:,.0f} tasks/s):")
+    for chunk in (1, 8):
+        compute = n_runs * (per_run + overhead / chunk) / workers
+        scheduler = (n_runs / chunk) / results["rate"]
+        print(f"  chunk {chunk}: compute-bound {compute:6.1f} s, scheduler-bound {scheduler:6.1f} s -> "
+              f"~{max(compute, scheduler):.0f} s plus worker start-up and one build per worker "
+              f"(~{build:.0f} s here); one core serially: {n_runs * run / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main()
