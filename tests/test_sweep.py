@@ -15,7 +15,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from conftest import EXAMPLES, ROOT
+from support.helpers import EXAMPLES, ROOT
 
 pytest.importorskip("pyarrow")           # the `sweep` extra (make test installs it)
 
@@ -339,7 +339,7 @@ def test_evaluator_row_matches_a_direct_simulation(evaluator):
     row = evaluator.run(case)
     spec = apply_values(SPEC, case.values, t_end=1.0)
     ctrl = derive(build_model(spec))
-    result = simulate(ctrl, emit(ctrl), spec.simulation, t_end=1.0, progress=False)
+    result = simulate(ctrl, emit(ctrl), t_end=1.0, progress=False)
     lq = M.last_quarter(result.t)
     assert row.status == "ok" and row.case_hash == case.hash and math.isnan(row.diverged_at)
     assert row.metric("z1_last_quarter") == M.max_abs(result.column("z1"), lq)

@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from conftest import EXAMPLES
+from support.helpers import EXAMPLES
 from fogen.core.errors import FogenError, SpecError
 from fogen.frontend.spec import load_spec
 from fogen.sweep.config import load_space, parse_space
@@ -81,7 +81,7 @@ def test_cli_bad_space_exit_2_nothing_written(tmp_path):
     import subprocess
     import sys
 
-    from conftest import ROOT
+    from support.helpers import ROOT
 
     bad = tmp_path / "space.yaml"
     bad.write_text("search:\n  c[0]: {low: 5, high: 60}\n  eta: {low: 1, high: 8, log: maybe}\n")
@@ -170,7 +170,7 @@ def test_cli_tune_output_builds(tmp_path):
     import subprocess
     import sys
 
-    from conftest import ROOT
+    from support.helpers import ROOT
 
     space_file = tmp_path / "space.yaml"
     space_file.write_text(SPACE)

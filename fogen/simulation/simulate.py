@@ -22,6 +22,7 @@ import numpy as np
 from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import Controller
+from fogen.design.model import SimulationModel
 from fogen.codegen.emit import EmittedCode
 from fogen.core.errors import FogenError
 from fogen.fractional.fixed_memory import design_scheme
@@ -81,11 +82,14 @@ class _Progress:
 
 
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
-             uncontrolled: bool = False, progress: bool = True) -> SimulationResult:
-    """The closed loop of the model's simulation section through the emitted C."""
+             uncontrolled: bool = False, progress: bool = True,
+             plant: SimulationModel | None = None) -> SimulationResult:
+    """The closed loop of the model's simulation section through the emitted C.
+    `plant`: another simulation section (theta, x0, initial estimates, r, d) for the same
+    controller build, e.g. one case of a sweep; default the model's own."""
     t0 = time.perf_counter()
     m = ctrl.model
-    sim = m.simulation
+    sim = plant if plant is not None else m.simulation
     if sim is None:
         raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
     n, n_est = m.n, m.n_est

@@ -3,7 +3,7 @@
 Both files are validated against the plant spec they are used with (index
 ranges, positivity of gains). Errors read `file:line: key: message` (SpecError,
 exit status 2), like the spec's own (the YAML-with-lines machinery of
-fogen/frontend/spec.py is reused: `_compose`, `_Tree`, `_Reader`).
+fogen/frontend/yaml_tree.py and the spec's reader are reused).
 
 SWEEP.yaml (`fogen sweep SPEC --over SWEEP.yaml`):
 
@@ -69,7 +69,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from fogen.core.errors import SpecError
-from fogen.frontend.spec import PlantSpec, _compose, _Reader, _Scalar, _Tree
+from fogen.frontend.spec import PlantSpec, _Reader
+from fogen.frontend.yaml_tree import Scalar, Tree, compose
 from fogen.sweep.quantities import Quantity, QuantityError, parse_quantity
 from fogen.sweep.sampling import MAX_CASES, SAMPLINGS, Domain, grid_size
 
@@ -221,10 +222,10 @@ def _read(source: str) -> str:
 def _open(text: str, source: str, keys: str) -> tuple[_ConfigReader, Any]:
     if len(text) > _MAX_CHARS:
         raise SpecError(source, "", f"file is too large ({len(text)} characters; at most {_MAX_CHARS})")
-    root = _compose(text, source)
+    root = compose(text, source)
     if root is None:
         raise SpecError(source, "", f"file is empty: expected a mapping with keys {keys}", 1)
-    tree = _Tree(source)
+    tree = Tree(source)
     data = tree.plain(root, "", 0)
     return _ConfigReader(source, tree.lines, root.start_mark.line + 1), data
 
@@ -244,7 +245,7 @@ class _ConfigReader(_Reader):
         return int(number)
 
     def flag(self, value: Any, path: str) -> bool:
-        if not isinstance(value, _Scalar) or value.kind != "bool":
+        if not isinstance(value, Scalar) or value.kind != "bool":
             self.fail(path, f"expected true or false, got {_describe(value)}")
         return value.text.lower() in ("true", "yes", "on", "y")
 

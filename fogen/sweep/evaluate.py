@@ -129,11 +129,16 @@ class Evaluator:
     def run(self, case: Case) -> Row:
         from fogen.simulation.simulate import simulate
 
+        from fogen.design.model import build_model
+
         t0 = time.perf_counter()
         spec = self.case_spec(case)
-        ctrl, code = _controller(spec)
+        # one controller build per design (the design quantities and h); the plant-side values
+        # of the case (theta, x0, initial estimates, d) are run-time inputs of the same build
+        design_values = {k: v for k, v in case.items if parse_quantity(k, spec).design}
+        ctrl, code = _controller(apply_values(self.spec(), design_values, self.t_end))
         try:
-            result = simulate(ctrl, code, spec.simulation, t_end=self.horizon, progress=False)
+            result = simulate(ctrl, code, t_end=self.horizon, progress=False, plant=build_model(spec).simulation)
         except FogenError as exc:
             nan = tuple((m, math.nan) for m in self.metric_columns())
             return Row(case.hash, case.items, nan, "error", str(exc), time.perf_counter() - t0)

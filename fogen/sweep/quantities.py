@@ -22,14 +22,13 @@ worker; see fogen/sweep/evaluate.py).
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from dataclasses import dataclass
 from typing import Mapping
 
 import sympy as sp
 
-from fogen.frontend.spec import DEFAULT_HORIZON_STEPS, PlantSpec
+from fogen.frontend.spec import PlantSpec, simulation_overrides
 
 _INDEXED = re.compile(r"(theta|est0\.theta_v)\[(\d+)\]\[(\d+)\]|(x0|est0\.rho|c|Gamma|lambda)\[(\d+)\]"
                       r"|(est0\.D|d_scale|eta|a|h)")
@@ -97,59 +96,41 @@ def rational(value: float) -> sp.Rational:
     return sp.Rational(repr(float(value)))
 
 
-def _set(values: tuple, index: int, value) -> tuple:
-    items = list(values)
-    items[index] = value
-    return tuple(items)
-
-
-def _set2(rows: tuple[tuple, ...], i: int, k: int, value) -> tuple[tuple, ...]:
-    return _set(rows, i, _set(rows[i], k, value))
-
-
 def apply_values(spec: PlantSpec, values: Mapping[str, float], t_end: float | None = None) -> PlantSpec:
-    """The spec with the named quantities set (dataclasses.replace; exact Rationals), and
-    simulation.t_end set to t_end when given. The integrator's tables are built for the
-    simulation step h and a horizon of at least t_end (its default horizon 10^6 h scales with h)."""
+    """The spec with the named quantities set, validated again as a whole: every value goes
+    through fogen.frontend.spec.simulation_overrides (the reader's checks and messages, the
+    one rule for the integrator of a simulation run). Values are exact Rationals of the
+    floats' shortest decimal text."""
     if spec.simulation is None:
         raise QuantityError(f"{spec.source}: no `simulation` section: a sweep needs theta, x0, t_end and h")
-    sim, design, integ = spec.simulation, spec.design, spec.integrator
-    init = sim.initial_estimates
+    overrides: dict[str, object] = {}
+    h = None
+    init = spec.simulation.initial_estimates
+    est0 = {"theta_v": [list(v) for v in init.theta_v], "rho": list(init.rho), "D": init.D}
+    est0_changed = False
     for name, value in sorted(values.items()):
         quantity = parse_quantity(name, spec)
         kind, index, exact = quantity.kind, quantity.index, rational(value)
         if kind == "theta":
-            sim = dataclasses.replace(sim, theta=_set2(sim.theta, *index, exact))
+            overrides[f"simulation.theta[{index[0]}][{index[1]}]"] = exact
         elif kind == "x0":
-            sim = dataclasses.replace(sim, x0=_set(sim.x0, index[0], exact))
+            overrides[f"simulation.x0[{index[0]}]"] = exact
         elif kind == "est0.theta_v":
-            init = dataclasses.replace(init, theta_v=_set2(init.theta_v, *index, exact))
+            est0["theta_v"][index[0]][index[1]], est0_changed = exact, True
         elif kind == "est0.rho":
-            init = dataclasses.replace(init, rho=_set(init.rho, index[0], exact))
+            est0["rho"][index[0]], est0_changed = exact, True
         elif kind == "est0.D":
-            init = dataclasses.replace(init, D=exact)
+            est0["D"], est0_changed = exact, True
         elif kind == "d_scale":
-            sim = dataclasses.replace(sim, d=exact * spec.simulation.d)
-        elif kind == "c":
-            design = dataclasses.replace(design, c=_set(design.c, index[0], exact))
-        elif kind == "lambda":
-            design = dataclasses.replace(design, lam=_set(design.lam, index[0], exact))
-        elif kind == "Gamma":
-            q = spec.q[index[0]]
-            design = dataclasses.replace(design, Gamma=_set(design.Gamma, index[0],
-                                                            sp.ImmutableMatrix(sp.eye(q) * exact)))
-        elif kind == "eta":
-            design = dataclasses.replace(design, eta=exact)
-        elif kind == "a":
-            design = dataclasses.replace(design, a=exact)
+            d_text = spec.tree["simulation"]["d"].text if "d" in spec.tree["simulation"] else "0"
+            overrides["simulation.d"] = f"({exact})*({d_text})"
+        elif kind in ("c", "lambda", "Gamma"):
+            overrides[f"design.{kind}[{index[0]}]"] = exact
+        elif kind in ("eta", "a"):
+            overrides[f"design.{kind}"] = exact
         elif kind == "h":
-            default_horizon = integ.horizon == integ.h * DEFAULT_HORIZON_STEPS
-            sim = dataclasses.replace(sim, h=exact)
-            integ = dataclasses.replace(integ, h=exact,
-                                        horizon=exact * DEFAULT_HORIZON_STEPS if default_horizon else integ.horizon)
-    sim = dataclasses.replace(sim, initial_estimates=init)
-    if t_end is not None:
-        sim = dataclasses.replace(sim, t_end=rational(t_end))
-    if integ.horizon < sim.t_end:
-        integ = dataclasses.replace(integ, horizon=sim.t_end)
-    return dataclasses.replace(spec, design=design, simulation=sim, integrator=integ)
+            h = exact
+    if est0_changed:
+        for key, value in est0.items():
+            overrides[f"simulation.initial_estimates.{key}"] = value
+    return simulation_overrides(spec, t_end=None if t_end is None else rational(t_end), h=h, extra=overrides)
