@@ -5,13 +5,19 @@
     fixed_memory.py        scheme design + Python twin of the C integrator
     abm.py                 Diethelm-Ford-Freed ABM PECE (baseline, full memory)
     grunwald.py            Grunwald-Letnikov with short memory (baseline)
-    c_render.py            C rendering (templates/fracint.{h,c}.j2)
+    differentiator.py      fixed-memory Caputo differentiator of a sampled signal (L1 + SOE)
+    c_render.py            C rendering (templates/fracint.{h,c}.j2, fracdiff.{h,c}.j2)
     c_harness.py           build + ctypes driver (tests, benchmarks)
 
 See docs/integrator.md.
 """
 
-from fogen.fractional.c_render import double_literal, render_integrator
+from fogen.fractional.c_render import double_literal, render_differentiator, render_integrator
+from fogen.fractional.differentiator import (
+    DifferentiatorScheme,
+    FixedMemoryDifferentiator,
+    design_differentiator,
+)
 from fogen.fractional.fixed_memory import (
     FixedMemoryIntegrator,
     FixedMemoryScheme,
@@ -24,6 +30,10 @@ from fogen.fractional.product_integration import solve_full_memory
 
 __all__ = [
     "SOE",
+    "DifferentiatorScheme",
+    "FixedMemoryDifferentiator",
+    "design_differentiator",
+    "render_differentiator",
     "FixedMemoryIntegrator",
     "FixedMemoryScheme",
     "Startup",

@@ -17,6 +17,18 @@ the same const_prefix, after the first one in the same translation unit.
 `hist_real` and are formatted with `hist_literal` (default: `literal`), so a
 float build that keeps a double history should pass a double formatter there.
 Output is deterministic: the same inputs give byte-identical text.
+
+    design_differentiator(alpha, h, horizon, tol=1e-9) -> DifferentiatorScheme
+    render_differentiator(scheme, prefix, real, hist_real, literal,
+                          emit_constants=True, const_prefix=None, hist_literal=None)
+        -> (header_text, source_text)
+
+renders the fixed-memory Caputo differentiator of a sampled reference
+(templates/fracdiff.{h,c}.j2: `<prefix>_state`, `<prefix>_init(&s, r0)`,
+`<prefix>_step(&s, r)` -> D^alpha r, `<prefix>_beyond_horizon(&s)`) with the
+same conventions (tables `<const_prefix>_b/_F/_B`, shared the same way).
+For a float history, bit-identity with the float twin needs literals that
+denote float32(x) exactly (as fogen.codegen.cprinter's float literals do).
 """
 
 from __future__ import annotations
@@ -26,10 +38,12 @@ from typing import Callable
 
 import jinja2
 
+from fogen.fractional.differentiator import MODE_FLUSH, DifferentiatorScheme, design_differentiator
 from fogen.fractional.fixed_memory import FixedMemoryScheme, design_scheme
 from fogen.core.resources import templates_dir
 
-__all__ = ["design_scheme", "render_integrator", "FixedMemoryScheme", "double_literal"]
+__all__ = ["design_scheme", "render_integrator", "FixedMemoryScheme", "double_literal",
+           "design_differentiator", "render_differentiator", "DifferentiatorScheme"]
 
 _TEMPLATES = templates_dir()
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -124,4 +138,46 @@ def render_integrator(scheme: FixedMemoryScheme, fi_prefix: str, dim: int, real:
     env = _env()
     header = env.get_template("fracint.h.j2").render(**ctx)
     source = env.get_template("fracint.c.j2").render(**ctx)
+    return header, source
+
+
+def render_differentiator(scheme: DifferentiatorScheme, prefix: str, real: str, hist_real: str,
+                          literal: Callable[[float], str], emit_constants: bool = True,
+                          const_prefix: str | None = None,
+                          hist_literal: Callable[[float], str] | None = None) -> tuple[str, str]:
+    """Render (header_text, source_text) of the differentiator `scheme`.
+    The tables are of type `hist_real`, formatted with `hist_literal`
+    (default `literal`); `real` is the type of the samples and the output."""
+    for name in (prefix, real, hist_real) + ((const_prefix,) if const_prefix else ()):
+        if not _IDENT.match(name):
+            raise ValueError(f"render_differentiator: not a C identifier: {name!r}")
+    hl = hist_literal or literal
+    s = scheme
+    ctx = dict(
+        P=prefix,
+        U=prefix.upper(),
+        CP=const_prefix or prefix,
+        real=real,
+        hist_real=hist_real,
+        classical=s.classical,
+        alpha_text=repr(s.alpha),
+        h_text=repr(s.h),
+        tol_text="%.1e" % s.tol,
+        kernel_err_text="%.2e" % s.kernel_rel_err,
+        valid_text=repr(s.valid_horizon),
+        fit_text=repr(s.fit_horizon),
+        horizon_text=repr(s.horizon),
+        K=s.K,
+        Mm=s.M,
+        mem=s.memory_per_state,
+        horizon_steps=int(min(s.horizon_steps, 4294967295)),
+        emit_constants=emit_constants,
+    )
+    if s.classical:
+        ctx.update(inv_h=hl(s.b[0]))
+    else:
+        ctx.update(bw=_table(s.b, hl), Fm=_table(s.F, hl), Bm=_table(s.B, hl), tiny=hl(MODE_FLUSH))
+    env = _env()
+    header = env.get_template("fracdiff.h.j2").render(**ctx)
+    source = env.get_template("fracdiff.c.j2").render(**ctx)
     return header, source
