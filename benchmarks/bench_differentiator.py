@@ -10,8 +10,8 @@ Methods, every one fed the same samples:
     fixed-C/f  the same with float samples, output and history (hist = float)
     full-L1    full-memory L1 in Python/numpy: one dot product over the whole history per sample
 Errors are against the exact Caputo derivative (fogen.fractional.caputo, closed forms).
-ns/step: C best of --repeat runs over 10^6 samples (its cost per sample is fixed), full-L1 one
-run over the N samples of the row (its cost per sample grows with N); both in the same run.
+ns/step: C best of --repeat runs over 10^6 samples (its cost per sample is fixed), full-L1 best
+of 3 runs over the N samples of the row (its cost per sample grows with N); both in the same run.
 
     python benchmarks/bench_differentiator.py [--repeat 5] [--tol 1e-9]
 """
@@ -64,9 +64,8 @@ def measure(expr, alpha, h, T, repeat, tol):
     out_f, _, _ = cf.run(r)
     r_time = np.resize(r, max(n, TIMED_SAMPLES) + 1)        # cost per sample does not depend on n
     ns_c = best_time(lambda: c.run(r_time, store=False), repeat) / (r_time.size - 1) * 1e9
-    t0 = time.perf_counter()
     full = l1_full_memory(alpha, h, r)
-    ns_full = (time.perf_counter() - t0) / n * 1e9
+    ns_full = best_time(lambda: l1_full_memory(alpha, h, r), 3) / n * 1e9
     ex = ref.caputo(tt[1:])
     return dict(s=s, n=n, tt=tt[1:], out=out, out_f=out_f.astype(float), full=full, ex=ex,
                 ns_c=ns_c, ns_full=ns_full, beyond=bool(flags.any()))

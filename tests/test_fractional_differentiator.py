@@ -230,6 +230,17 @@ def test_c_double_is_bit_identical_to_the_twin(alpha):
     assert [c.step(st, v) for v in r[1:200]] == list(out[:199])
 
 
+@pytest.mark.parametrize("window", [1, 2, 7])
+def test_other_windows(window):
+    s = design_differentiator(0.7, H, 50.0, 1e-7, window=window)
+    assert s.K == window
+    tt = np.arange(5001) * H
+    r = np.sin(0.3 * tt)
+    out, _, _ = CDifferentiator(s).run(r)
+    assert np.array_equal(_bits(out), _bits(differentiate(s, r)))
+    assert np.all(np.abs(out - l1_full_memory(0.7, H, r)) <= soe_bound(s, 0.3, tt[1:]) + 1e-12)
+
+
 @pytest.mark.parametrize("alpha", [0.5, 0.98])
 def test_c_float_is_bit_identical_to_the_float_twin(alpha):
     """hist = float: the twin with np.float32 reproduces the C bit for bit;
