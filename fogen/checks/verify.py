@@ -21,7 +21,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
-from fogen.codegen.casadi_graph import SympyToCasadi
+from fogen.codegen.numeric import casadi_function
 from fogen.core.functions import SPEC_FUNCTIONS
 from fogen.design.vocabulary import SmoothSign
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
@@ -101,16 +101,6 @@ class _Sampler:
         return pt
 
 
-def _numeric(ctrl: Controller, exprs: list[sp.Expr]) -> tuple[ca.Function, list[sp.Symbol]]:
-    """A CasADi function of all base variables (sorted) returning `exprs`."""
-    base = sorted(ctrl.dag.base, key=sp.default_sort_key)
-    sym = ca.SX.sym("b", len(base))
-    conv = SympyToCasadi(ctrl.dag, {b: sym[k] for k, b in enumerate(base)}, "double")
-    for s in ctrl.dag.needed(exprs):
-        conv(s)
-    return ca.Function("probe", [sym], [ca.vertcat(*[conv(e) for e in exprs])]), base
-
-
 def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
     m = ctrl.model
     cases = []   # (k of alpha_k, variable, derived partial, label)
@@ -123,8 +113,8 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
         return CheckResult("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
                            0, 0.0, REL_TOL_PARTIALS, "")
     alphas = list(ctrl.virtual_control)
-    fa, base = _numeric(ctrl, alphas)
-    fd_derived, _ = _numeric(ctrl, [c[2] for c in cases])
+    fa, base = casadi_function(ctrl, alphas)
+    fd_derived, _ = casadi_function(ctrl, [c[2] for c in cases])
     index = {b: k for k, b in enumerate(base)}
     sampler = _Sampler(ctrl, seed)
     acc = _Worst()
@@ -234,7 +224,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i) - m.theta_hat_v[i - 1]))[0]) for i in range(1, n + 1)]
     probe_exprs = (list(ctrl.z) + list(ctrl.virtual_control) + rhs + phi_v_th_tilde
                    + list(ctrl.adaptive_law) + [ctrl.robust])
-    fprobe, base = _numeric(ctrl, probe_exprs)
+    fprobe, base = casadi_function(ctrl, probe_exprs)
     index = {b: k for k, b in enumerate(base)}
     # directional derivative of alpha_1..alpha_{n-1} by CasADi's forward AD: an
     # implementation independent of the sympy chain rule that derived zeta_i

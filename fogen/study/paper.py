@@ -565,13 +565,13 @@ def rho_analysis(ctrl, theta: dict[str, float], table: Table) -> list[RhoSeries]
     """rho_{i-1}(t), i = 2..n, along the run in `table`: CR_{i-1} from CasADi functions of
     the derived expressions evaluated at the CSV columns (true theta, the run's u and d),
     D^a alpha_{i-1} by caputo_l1 of the alpha_{i-1} column."""
-    from fogen.checks.verify import _numeric
+    from fogen.codegen.numeric import casadi_function
 
     m = ctrl.model
     if m.n < 2:
         return []
     exprs = chain_rule_exprs(ctrl)
-    f, base = _numeric(ctrl, exprs)
+    f, base = casadi_function(ctrl, exprs)
     N = table.data.shape[0]
     rows = []
     for b in base:
