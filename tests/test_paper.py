@@ -12,12 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.special import gamma
 
 from fogen.study import paper
 from fogen.study.paper import (
-    FAILS, HOLDS, NOT_MEASURED, SOME, Table, caputo_l1, caputo_l1_direct, chaos_check, claims_table,
-    draw_figure, png_text, parse_source, run_metrics, total_variation_rate, uniform_start,
+    FAILS, HOLDS, NOT_MEASURED, SOME, Table, caputo_l1, chaos_check, claims_table,
+    draw_figure, png_text, parse_source, run_metrics, total_variation_rate,
 )
 
 EST = {2: ["theta_v1_1", "theta_v2_1", "theta_v2_2", "rho1", "D"],
@@ -286,60 +285,6 @@ def test_verdicts_follow_the_thresholds_at_their_edges():
     assert claims_table({"ex1_stab": z, "ex1_track_sg": z})[1].verdict == HOLDS
     assert claims_table({"ex1_uncontrolled": {"growth": paper.UNSTABLE_GROWTH, "t_div": 1.0}})[0].verdict == HOLDS
     assert claims_table({"ex1_uncontrolled": {"growth": 99.0, "t_div": None}})[0].verdict == FAILS
-
-
-# --- the L1 Caputo derivative -------------------------------------------------------------
-
-def _observed_order(errors, ratio=2.0):
-    e = np.asarray(errors)
-    return np.log(e[:-1] / e[1:]) / np.log(ratio)
-
-
-@pytest.mark.parametrize("alpha", [0.5, 0.95])
-def test_l1_against_t_squared(alpha):
-    exact = 2 * 1.0 ** (2 - alpha) / gamma(3 - alpha)
-    errors = []
-    for N in (50, 100, 200, 400, 800):
-        t = np.linspace(0, 1, N + 1)
-        errors.append(abs(caputo_l1(t, t ** 2, alpha)[-1] - exact))
-    order = _observed_order(errors)
-    assert order[-1] == pytest.approx(2 - alpha, abs=0.05), order
-
-
-@pytest.mark.parametrize("alpha", [0.3, 0.5, 0.95])
-def test_l1_against_sin_via_mittag_leffler(alpha):
-    ml = pytest.importorskip("pymittagleffler")
-    errors = []
-    for N in (100, 200, 400, 800, 1600):
-        t = np.linspace(0, 2, N + 1)
-        exact = t[1:] ** (1 - alpha) * np.real(ml.mittag_leffler(-t[1:] ** 2, 2.0, 2 - alpha))
-        errors.append(np.max(np.abs(caputo_l1(t, np.sin(t), alpha)[1:] - exact)))
-    order = _observed_order(errors)
-    assert order[-1] == pytest.approx(2 - alpha, abs=0.1), order
-    assert errors[-1] < 1e-3
-
-
-def test_l1_alpha_one_is_the_backward_difference():
-    t = np.linspace(0, 1, 11)
-    g = t ** 3
-    d = caputo_l1(t, g, 1.0)
-    assert d[0] == 0.0
-    np.testing.assert_allclose(d[1:], np.diff(g) / np.diff(t), rtol=1e-12)
-
-
-def test_l1_with_graded_start_up_nodes_matches_the_direct_sum():
-    t = time_grid(1.5, 0.01)
-    assert uniform_start(t) == 16                        # 16 graded substeps, then uniform
-    assert uniform_start(np.linspace(0, 1, 11)) == 0
-    g = np.sin(3 * t) + t ** 1.5
-    for alpha in (0.4, 0.95, 1.0):
-        np.testing.assert_allclose(caputo_l1(t, g, alpha), caputo_l1_direct(t, g, alpha), rtol=1e-10, atol=1e-12)
-    # and it still converges to the exact value with the graded prefix
-    exact = 2 * 1.5 ** (2 - 0.5) / gamma(3 - 0.5)
-    assert abs(caputo_l1(t, t ** 2, 0.5)[-1] - exact) < 1e-3
-    bad = np.concatenate([[0.0], np.cumsum(np.random.default_rng(0).uniform(0.5, 1.5, 400)) * 0.01])
-    with pytest.raises(ValueError, match="not uniform"):
-        caputo_l1(bad, bad, 0.5)
 
 
 # --- the rho analysis ---------------------------------------------------------------------

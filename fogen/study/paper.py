@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 from fogen.core.resources import examples_dir
+from fogen.fractional.l1 import caputo_l1, l1_error_estimate
 
 # --- verdict thresholds -----------------------------------------------------------------
 # Fixed once from what the paper's words mean, for the scales of its examples; never tuned
@@ -400,112 +401,6 @@ def run_metrics(table: Table, planned_t_end: float | None = None) -> dict[str, f
     m["D_final"] = float(table.col("D")[-1]) if "D" in table.columns else None
     m["growth"], m["t_div"] = divergence(t, X)
     return m
-
-
-# --- Caputo derivative of sampled data (L1 scheme) ------------------------------------
-
-_UNIFORM_RTOL = 1e-6       # a step within this relative distance of the final step counts as uniform
-_MAX_NONUNIFORM = 256      # start-up nodes handled by the direct (non-uniform) sum
-
-
-def uniform_start(t: np.ndarray) -> int:
-    """Index s such that t[s:] is uniform (steps equal to the last step within
-    _UNIFORM_RTOL) and t[s-1] -> t[s] is not: the fixed-memory integrator records its
-    graded start-up substeps in [0, nb h] first, then uniform nodes p h."""
-    dt = np.diff(np.asarray(t, dtype=float))
-    if dt.size == 0:
-        return 0
-    if np.any(dt <= 0):
-        raise ValueError("the t column must be strictly increasing")
-    bad = np.flatnonzero(np.abs(dt - dt[-1]) > _UNIFORM_RTOL * dt[-1])
-    return int(bad[-1] + 1) if bad.size else 0
-
-
-def _pow1ma(x: np.ndarray, alpha: float) -> np.ndarray:
-    """x^(1 - alpha) for x >= 0 with 0^(1-alpha) = 0 also at alpha = 1 (the kernel's limit)."""
-    x = np.asarray(x, dtype=float)
-    out = np.zeros_like(x)
-    pos = x > 0
-    out[pos] = x[pos] ** (1.0 - alpha)
-    return out
-
-
-def caputo_l1(t: np.ndarray, g: np.ndarray, alpha: float) -> np.ndarray:
-    """Caputo derivative D^alpha g(t_k) from t_0 of sampled data by the L1 scheme (g
-    piecewise linear between samples, integrated exactly against the kernel):
-
-        D^a g(t_k) = 1/Gamma(2-a) sum_{j<k} (g_{j+1}-g_j)/(t_{j+1}-t_j)
-                                   [(t_k-t_j)^{1-a} - (t_k-t_{j+1})^{1-a}]
-
-    On a uniform grid this is h^{-a}/Gamma(2-a) sum_j b_{k-j-1} (g_{j+1}-g_j) with
-    b_m = (m+1)^{1-a} - m^{1-a}, error O(h^{2-a}) for smooth g; it is evaluated as an FFT
-    convolution. Non-uniform start-up nodes (uniform_start) are allowed: their intervals
-    are summed directly, the uniform tail is convolved. More than _MAX_NONUNIFORM
-    non-uniform steps raise ValueError. D^a g(t_0) = 0 (empty sum). 0 < alpha <= 1."""
-    from scipy.signal import fftconvolve
-    from scipy.special import gamma
-
-    t = np.asarray(t, dtype=float)
-    g = np.asarray(g, dtype=float)
-    if t.shape != g.shape or t.ndim != 1:
-        raise ValueError("t and g must be 1-D arrays of the same length")
-    if not 0 < alpha <= 1:
-        raise ValueError(f"alpha must satisfy 0 < alpha <= 1, got {alpha}")
-    N = t.size
-    out = np.zeros(N)
-    if N < 2:
-        return out
-    s = uniform_start(t)
-    if s > _MAX_NONUNIFORM:
-        raise ValueError(f"the t column is not uniform after its first {_MAX_NONUNIFORM} steps "
-                         f"(last non-uniform step at index {s - 1})")
-    dg = np.diff(g)
-    dt = np.diff(t)
-    # direct part: intervals j < s (start-up), for every target k >= j + 1
-    if s > 0:
-        slope = dg[:s] / dt[:s]
-        tk = t[:, None]
-        w = _pow1ma(np.maximum(tk - t[None, :s], 0.0), alpha) - _pow1ma(np.maximum(tk - t[None, 1:s + 1], 0.0), alpha)
-        out += w @ slope
-    # uniform part: intervals j >= s, targets k >= j + 1
-    L = N - 1 - s
-    if L > 0:
-        h = dt[-1]
-        m = np.arange(L, dtype=float)
-        b = (m + 1.0) ** (1.0 - alpha) - _pow1ma(m, alpha)
-        conv = fftconvolve(dg[s:], b)[:L] if L > 64 else np.convolve(dg[s:], b)[:L]
-        out[s + 1:] += conv * h ** (1.0 - alpha) / h       # (h^{1-a} b) / h: slope times kernel
-    return out / gamma(2.0 - alpha)
-
-
-def caputo_l1_direct(t: np.ndarray, g: np.ndarray, alpha: float) -> np.ndarray:
-    """The same L1 sum evaluated term by term (O(N^2)): the reference for caputo_l1."""
-    from scipy.special import gamma
-
-    t = np.asarray(t, dtype=float)
-    g = np.asarray(g, dtype=float)
-    out = np.zeros(t.size)
-    for k in range(1, t.size):
-        acc = 0.0
-        for j in range(k):
-            slope = (g[j + 1] - g[j]) / (t[j + 1] - t[j])
-            acc += slope * (_pow1ma(np.array(t[k] - t[j]), alpha) - _pow1ma(np.array(t[k] - t[j + 1]), alpha))
-        out[k] = acc / gamma(2.0 - alpha)
-    return out
-
-
-def l1_error_estimate(t: np.ndarray, g: np.ndarray, alpha: float, mask: np.ndarray | None = None) -> float:
-    """max |D_h - D_2h| of caputo_l1 at the common nodes selected by mask, D_2h from the
-    start-up nodes plus every other uniform node: the size of the discretisation error."""
-    t = np.asarray(t, dtype=float)
-    g = np.asarray(g, dtype=float)
-    s = uniform_start(t)
-    keep = np.concatenate([np.arange(s), np.arange(s, t.size, 2)])
-    fine = caputo_l1(t, g, alpha)[keep]
-    coarse = caputo_l1(t[keep], g[keep], alpha)
-    sel = np.ones(keep.size, bool) if mask is None else np.asarray(mask)[keep]
-    sel &= np.arange(keep.size) > 0
-    return max_abs(fine - coarse, sel)
 
 
 # --- the rho analysis ---------------------------------------------------------------------

@@ -14,6 +14,7 @@ import subprocess
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 import sympy as sp
 
@@ -57,6 +58,15 @@ def chain_spec(n: int, **kw) -> PlantSpec:
     x = states(n)
     phi = [[sp.sin(x[i]) + x[i] ** 2 * x[0] / (1 + x[i] ** 2)] for i in range(n)]
     return make_spec(phi, name=f"chain{n}", **kw)
+
+
+def graded_time_grid(T: float, h: float, graded: bool = True) -> np.ndarray:
+    """Sample times like the fixed-memory integrator's CSV: 16 graded start-up substeps
+    4 h (k/16)^3 in [0, 4 h), then the uniform nodes p h up to T (only those if not graded)."""
+    tail = h * np.arange(4 if graded else 0, int(round(T / h)) + 1)
+    if not graded:
+        return tail
+    return np.concatenate([4 * h * (np.arange(16) / 16) ** 3, tail])
 
 
 def run(cmd, **kw) -> subprocess.CompletedProcess:
