@@ -1,23 +1,39 @@
-"""The analysis layer of the paper's study (fogen/paper.py), on synthetic CSV files:
-metrics against independent loops, verdicts against the thresholds, the L1 Caputo
-derivative against exact derivatives, figures (valid PNG, source CSV and sha256 in
-the metadata) and the generated README."""
+"""The paper's study (fogen/study/) on synthetic CSV files: metrics against
+independent loops, verdicts against the thresholds, the rho analysis and its
+resolution rule, figures (valid PNG, source CSV and sha256 in the metadata), and
+the generated README checked against metrics.json, the figures on disk and the
+verdict functions. The L1 scheme itself is tested in test_fractional_l1.py."""
 
 from __future__ import annotations
 
 import csv
+import json
 import math
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import fogen.simulation.metrics as generic
+from fogen.fractional.l1 import caputo_l1
+from fogen.study import analyse, run_study
+from fogen.study import metrics as study_metrics
 from fogen.study import paper
-from fogen.study.paper import (
-    FAILS, HOLDS, NOT_MEASURED, SOME, Table, caputo_l1, chaos_check, claims_table,
-    draw_figure, png_text, parse_source, run_metrics, total_variation_rate,
+from fogen.study.figures import FIGURES, draw_figure, parse_source, png_text
+from fogen.study.metrics import RIPPLE_WINDOW, chaos_check, chaos_metrics, ripple, run_metrics, total_variation_rate
+from fogen.study.readme import METRIC_COLUMNS
+from fogen.study.rho import RhoWindow, rho_analysis, theta_values
+from fogen.study.runs import (
+    EPS_MIN_MORE, EX1, MODES, OUTSIDE_THEOREM_1, QUICK_T_END, REFINE_H, RUNS, SOLVERS, Run, prepare, run_by_id,
+    run_spec,
 )
+from fogen.study.tables import Table, sha256_file
+from fogen.study.thresholds import BAND_MAX, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, UNSTABLE_GROWTH, ZERO_TOL
+from fogen.study.verdicts import FAILS, HOLDS, NOT_MEASURED, SOME, claims_table
+from support.helpers import ROOT, graded_time_grid
 
 EST = {2: ["theta_v1_1", "theta_v2_1", "theta_v2_2", "rho1", "D"],
        3: ["theta_v1_1", "theta_v2_1", "theta_v2_2", "theta_v3_1", "theta_v3_2", "theta_v3_3", "rho1", "rho2", "D"]}
@@ -29,10 +45,7 @@ H_SYN = 0.01
 
 def time_grid(T=T_SYN, h=H_SYN, graded=True):
     """Like the fixed-memory integrator: 16 graded start-up substeps in [0, 4h], then p h."""
-    tail = h * np.arange(4 if graded else 0, int(round(T / h)) + 1)
-    if not graded:
-        return tail
-    return np.concatenate([4 * h * (np.arange(16) / 16) ** 3, tail])
+    return graded_time_grid(T, h, graded)
 
 
 def columns(n):
@@ -90,14 +103,15 @@ def scenario(out: Path, kind: str) -> Path:
     z_track = decay if good else stays
     write_run(runs / "ex1_stab.csv", 2, x1=z_stab, z1=z_stab, z2=z_stab, u=smooth_u if good else chatter_u,
               alpha1=lambda t: np.sin(t), D=lambda t: 1 - np.exp(-t), rho1=lambda t: 0.1 * t)
+    # its alpha1 alternates at the step scale: rho_1 is not resolved there (the stabilisation run's is)
     write_run(runs / "ex1_track_sg.csv", 2, x1=np.sin, z1=z_track, z2=z_track, u=smooth_u if good else chatter_u,
-              r=np.sin, alpha1=np.cos)
+              r=np.sin, alpha1=lambda t: np.cos(t) + 0.3 * (-1.0) ** np.arange(t.size), rho1=lambda t: -0.1 * t)
     write_run(runs / "ex1_track_sg_epsmin.csv", 2, z1=band, z2=band, u=smooth_u)
-    for run in paper.RUNS:
+    for run in RUNS:
         if run.group in ("remedy", "refine") and run.id != "ex1_track_sg_epsmin":
             write_run(runs / f"{run.id}.csv", 2, z1=band, z2=band, u=smooth_u)
     # (3) sweep sg: mixed -> a = 0.1 smooth, others chatter
-    for run in paper.RUNS:
+    for run in RUNS:
         if run.group == "sweep" and run.robust == "sg":
             smooth = good or (kind == "mixed" and run.a == 0.1)
             write_run(runs / f"{run.id}.csv", 2, z1=decay, z2=decay, u=smooth_u if smooth else chatter_u)
@@ -124,10 +138,7 @@ def metrics_of(runs_dir: Path) -> dict:
     """run_metrics of every CSV plus the chaos entries, as analyse() builds them."""
     metrics = {p.stem: run_metrics(Table.load(p)) for p in sorted(runs_dir.glob("*.csv"))}
     a, b = Table.load(runs_dir / "chua_uncontrolled.csv"), Table.load(runs_dir / "chua_uncontrolled_perturbed.csv")
-    c = chaos_check(a.t, a.X, b.t, b.X)
-    metrics["chua_uncontrolled"].update(chaos_max_separation=c.max_separation, chaos_t_max_separation=c.t_max_separation,
-                                        chaos_initial_separation=c.initial_separation, chaos_max_norm=c.max_norm,
-                                        chaos_bounded=float(c.bounded))
+    metrics["chua_uncontrolled"].update(chaos_metrics(chaos_check(a.t, a.X, b.t, b.X)))
     return metrics
 
 
@@ -157,7 +168,7 @@ def test_total_variation_of_a_square_wave_and_a_constant():
 # --- metrics against independent loops ------------------------------------------------
 
 def _loop_metrics(path: Path) -> dict:
-    """The metrics from the CSV by straightforward loops (independent of fogen.study.paper)."""
+    """The metrics from the CSV by straightforward loops (independent of fogen.study)."""
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
     head, body = rows[0], [[float(v) for v in r] for r in rows[1:]]
@@ -177,7 +188,7 @@ def _loop_metrics(path: Path) -> dict:
     for a, b in zip(lq[:-1], lq[1:]):
         tv += abs(col["u"][b] - col["u"][a])
     out["u_tv_lq"] = tv / (t[lq[-1]] - t[lq[0]])
-    half = max(int(round(0.5 * paper.RIPPLE_WINDOW / (t[-1] - t[-2]))), 1)
+    half = max(int(round(0.5 * RIPPLE_WINDOW / (t[-1] - t[-2]))), 1)
     for key, name in (("u_ripple_lq", "u"), ("zn_ripple_lq", f"z{n}")):
         y = [col[name][k] for k in lq]
         out[key] = max(abs(y[k] - sum(y[k - half:k + half + 1]) / (2 * half + 1))
@@ -204,7 +215,7 @@ def test_every_metric_matches_an_independent_loop(tmp_path, n):
     assert got["est_sup"] == pytest.approx(max(v for k, v in want.items() if k.startswith("est_sup_")))
     # the first time |x| passed UNSTABLE_GROWTH |x(0)|
     norm = np.sqrt(sum(series[f"x{i}"] ** 2 for i in range(1, n + 1)))
-    hit = [tk for tk, v in zip(t, norm) if v >= paper.UNSTABLE_GROWTH * norm[0]]
+    hit = [tk for tk, v in zip(t, norm) if v >= UNSTABLE_GROWTH * norm[0]]
     assert got["t_div"] == (hit[0] if hit else None)
 
 
@@ -213,17 +224,17 @@ def test_ripple_known_answers():
     alternating = np.where(np.arange(t.size) % 2 == 0, 1.0, -1.0)
     # slow sine plus an alternating +-A: the ripple is A (1 - (-1)^half / w), w = 2 half + 1
     # (the window holds half or half + 1 samples of the centre's sign), up to the sine's curvature
-    half = round(0.5 * paper.RIPPLE_WINDOW / 0.01)
+    half = round(0.5 * RIPPLE_WINDOW / 0.01)
     w = 2 * half + 1
-    got = paper.ripple(t, np.sin(0.5 * t) + 0.3 * alternating)
+    got = ripple(t, np.sin(0.5 * t) + 0.3 * alternating)
     assert got == pytest.approx(0.3 * (1 - (-1) ** half / w), rel=1e-3)
     # smooth: only the moving average's curvature term max|y''| h^2 (w^2 - 1) / 24
-    assert paper.ripple(t, np.sin(0.5 * t)) == pytest.approx(0.25 * 0.01**2 * (w * w - 1) / 24, rel=1e-3)
+    assert ripple(t, np.sin(0.5 * t)) == pytest.approx(0.25 * 0.01**2 * (w * w - 1) / 24, rel=1e-3)
     # halving the step keeps the ripple of the same chattering amplitude (TV per second doubles)
     t2 = np.arange(0, 10.0 + 1e-9, 0.005)
     alt2 = np.where(np.arange(t2.size) % 2 == 0, 1.0, -1.0)
-    half2 = round(0.5 * paper.RIPPLE_WINDOW / 0.005)
-    assert paper.ripple(t2, 0.3 * alt2) == pytest.approx(0.3 * (1 - (-1) ** half2 / (2 * half2 + 1)), rel=1e-12)
+    half2 = round(0.5 * RIPPLE_WINDOW / 0.005)
+    assert ripple(t2, 0.3 * alt2) == pytest.approx(0.3 * (1 - (-1) ** half2 / (2 * half2 + 1)), rel=1e-12)
     assert total_variation_rate(t2, 0.3 * alt2) == pytest.approx(2 * total_variation_rate(t, 0.3 * alternating),
                                                                 rel=0.01)
 
@@ -271,26 +282,39 @@ def test_claims_hold_only_for_some_settings(tmp_path):
 
 def test_verdicts_follow_the_thresholds_at_their_edges():
     def base():
-        return {"ex1_track_atan10": {"u_tv_lq": paper.SMOOTH_TV, "z1_lq": paper.BAND_MAX, "z2_lq": 0.0}}
+        return {"ex1_track_atan10": {"u_tv_lq": SMOOTH_TV, "z1_lq": BAND_MAX, "z2_lq": 0.0}}
 
     assert claims_table(base())[4].verdict == HOLDS                       # both at the edge: inclusive
     m = base()
-    m["ex1_track_atan10"]["u_tv_lq"] = paper.SMOOTH_TV * (1 + 1e-9)
+    m["ex1_track_atan10"]["u_tv_lq"] = SMOOTH_TV * (1 + 1e-9)
     assert claims_table(m)[4].verdict == FAILS                            # chatters
     m = base()
-    m["ex1_track_atan10"]["z1_lq"] = paper.ZERO_TOL
+    m["ex1_track_atan10"]["z1_lq"] = ZERO_TOL
     assert claims_table(m)[4].verdict == FAILS                            # reached 0: no band
     assert claims_table({})[0].verdict == NOT_MEASURED
-    z = {"z1_lq": paper.ZERO_TOL, "z2_lq": paper.ZERO_TOL}
+    z = {"z1_lq": ZERO_TOL, "z2_lq": ZERO_TOL}
     assert claims_table({"ex1_stab": z, "ex1_track_sg": z})[1].verdict == HOLDS
-    assert claims_table({"ex1_uncontrolled": {"growth": paper.UNSTABLE_GROWTH, "t_div": 1.0}})[0].verdict == HOLDS
+    assert claims_table({"ex1_uncontrolled": {"growth": UNSTABLE_GROWTH, "t_div": 1.0}})[0].verdict == HOLDS
     assert claims_table({"ex1_uncontrolled": {"growth": 99.0, "t_div": None}})[0].verdict == FAILS
+
+
+# --- one definition of the generic metrics ---------------------------------------------
+
+def test_the_study_uses_the_generic_metric_functions():
+    for name in ("last_quarter", "max_abs", "total_variation_rate", "ripple", "RIPPLE_WINDOW"):
+        assert getattr(study_metrics, name) is getattr(generic, name), name
+        assert getattr(paper, name) is getattr(generic, name), name
 
 
 # --- the rho analysis ---------------------------------------------------------------------
 
-def test_chain_rule_of_example_1_matches_the_paper_by_hand(tmp_path):
-    spec, ctrl = paper._prepare(paper.run_by_id("ex1_stab"))
+@pytest.fixture(scope="module")
+def ex1():
+    return prepare(run_by_id("ex1_stab"))
+
+
+def test_chain_rule_of_example_1_matches_the_paper_by_hand(tmp_path, ex1):
+    spec, ctrl = ex1
     t = time_grid(2.0)
     rng = np.random.default_rng(5)
     x1, x2, th = (0.5 * np.sin(t + k) + 0.1 * rng.normal(size=t.size) for k in range(3))
@@ -298,8 +322,8 @@ def test_chain_rule_of_example_1_matches_the_paper_by_hand(tmp_path):
     z1 = x1 - r          # CR is a function of the base columns (x, r, dr, estimates, u, d): z1 = x1 - r
     alpha1 = np.sin(t) + t
     path = write_run(tmp_path / "ex1_stab.csv", 2, t, x1=x1, x2=x2, r=r, theta_v1_1=th, alpha1=alpha1,
-                     rho1=lambda t: 0.2 * t)
-    (series,) = paper.rho_analysis(ctrl, paper.theta_values(spec.simulation), Table.load(path))
+                     rho1=lambda t: 0.2 * t - 0.1)
+    (series,) = rho_analysis(ctrl, theta_values(spec.simulation), Table.load(path))
     # alpha_1 = -c1 (x1 - r) - phi1 th + D^a r, phi1 = -0.4 x1^2; D^a x1 = x2 + phi1 theta1 (theta1 = 1);
     # D^a th = Gamma1 z1 phi1 (Gamma1 = 2)
     phi1 = -0.4 * x1 ** 2
@@ -308,9 +332,40 @@ def test_chain_rule_of_example_1_matches_the_paper_by_hand(tmp_path):
     np.testing.assert_allclose(series.caputo, caputo_l1(t, alpha1, 0.95))
     np.testing.assert_allclose(series.rho[1:], (cr - series.caputo)[1:])
     assert np.isnan(series.rho[0])
-    np.testing.assert_allclose(series.rho_hat, 0.2 * t)
+    np.testing.assert_allclose(series.rho_hat, 0.2 * t - 0.1)
     s = series.summary()
-    assert s["sup_rho_hat"] == pytest.approx(0.4)
+    assert s["sup_rho_hat"] == pytest.approx(0.3) and s["min_rho_hat"] == pytest.approx(-0.1)
+    assert "covered_lq" not in s                       # no |rho| <= rho_hat test: rho_hat is no bound
+    # smooth alpha1: the L1 error is far below rho, which is resolved and reported over both windows
+    lq = generic.last_quarter(t)
+    assert s["resolved"] and s["resolved_lq"]
+    assert s["sup_rho"] == pytest.approx(np.max(np.abs(series.rho[16:])))    # from the first uniform node
+    assert s["sup_rho_lq"] == pytest.approx(np.max(np.abs(series.rho[lq])))
+    assert s["l1_error_ratio_lq"] == pytest.approx(s["l1_error_lq"] / s["sup_rho_lq"])
+
+
+def test_rho_of_a_chattering_alpha_is_not_resolved(tmp_path, ex1):
+    spec, ctrl = ex1
+    t = time_grid(2.0)
+    alternating = 0.3 * (-1.0) ** np.arange(t.size)
+    path = write_run(tmp_path / "ex1_stab.csv", 2, t, x1=0.5 * np.sin(t), x2=0.5 * np.cos(t),
+                     alpha1=np.sin(t) + alternating)
+    (series,) = rho_analysis(ctrl, theta_values(spec.simulation), Table.load(path))
+    s = series.summary()
+    assert not s["resolved"] and not s["resolved_lq"]
+    assert s["sup_rho"] is None and s["sup_rho_lq"] is None
+    assert s["l1_error_ratio_lq"] > RHO_RESOLVED
+    # the error estimate is what the rule compares: the same window, measured directly
+    w = series.window(generic.last_quarter(t))
+    assert w.l1_error == s["l1_error_lq"] and not w.resolved
+
+
+def test_rho_resolution_rule_at_its_edge():
+    assert RhoWindow(2.0, RHO_RESOLVED * 2.0).resolved                   # inclusive
+    assert not RhoWindow(2.0, RHO_RESOLVED * 2.0 * (1 + 1e-9)).resolved
+    assert not RhoWindow(2.0, math.nan).resolved and not RhoWindow(math.nan, 0.0).resolved
+    assert RhoWindow(0.0, 0.0).resolved                                  # rho = 0 exactly, no error
+    assert not RhoWindow(0.0, 1e-300).resolved and RhoWindow(0.0, 1e-300).ratio == math.inf
 
 
 # --- figures and README --------------------------------------------------------------------
@@ -319,14 +374,14 @@ def test_chain_rule_of_example_1_matches_the_paper_by_hand(tmp_path):
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
     scenario(out, "paper")
-    return paper.analyse(out, paper.RUNS)
+    return analyse(out, RUNS)
 
 
 def test_every_figure_is_a_png_naming_its_csv_files(study):
     import matplotlib.image as mpimg
 
     assert study.ok, study.problems
-    assert {f.fig.id for f in study.figures} == {f.id for f in paper.FIGURES}
+    assert {f.fig.id for f in study.figures} == {f.id for f in FIGURES}
     assert sum(1 for f in study.figures if f.fig.paper) == 15          # the paper's 15 figure captions
     for f in study.figures:
         raw = f.path.read_bytes()
@@ -335,11 +390,11 @@ def test_every_figure_is_a_png_naming_its_csv_files(study):
         sources = parse_source(png_text(f.path)["Source"])
         assert set(sources) == {f"{r}.csv" for r in f.fig.runs}, f.fig.id
         for name, digest in sources.items():
-            assert digest == paper.sha256_file(study.out_dir / "runs" / name)
+            assert digest == sha256_file(study.out_dir / "runs" / name)
 
 
 def test_regenerating_a_figure_after_changing_its_csv_changes_the_hash(study, tmp_path):
-    fig_def = next(f for f in paper.FIGURES if f.id == "fig02_yz2_d")
+    fig_def = next(f for f in FIGURES if f.id == "fig02_yz2_d")
     csv_path = tmp_path / "ex1_stab.csv"
     write_run(csv_path, 2, z1=decay, z2=decay)
     first = draw_figure(fig_def, {"ex1_stab": csv_path}, tmp_path / "f.png")
@@ -347,26 +402,147 @@ def test_regenerating_a_figure_after_changing_its_csv_changes_the_hash(study, tm
     write_run(csv_path, 2, z1=decay, z2=lambda t: 2 * decay(t))
     second = draw_figure(fig_def, {"ex1_stab": csv_path}, tmp_path / "f.png")
     after = parse_source(png_text(second.path)["Source"])["ex1_stab.csv"]
-    assert before != after == paper.sha256_file(csv_path)
+    assert before != after == sha256_file(csv_path)
 
 
-def test_readme_has_every_claim_and_embeds_every_figure(study):
+def test_drawing_a_figure_leaves_matplotlib_global_state_alone(tmp_path):
+    """No pyplot, no backend switch: a fresh interpreter draws one figure."""
+    csv_path = write_run(tmp_path / "ex1_stab.csv", 2, z1=decay, z2=decay)
+    code = (
+        "import sys, matplotlib\n"
+        "matplotlib.use = lambda *a, **k: sys.exit('matplotlib.use called')\n"
+        "from pathlib import Path\n"
+        "from fogen.study.figures import FIGURES, draw_figure\n"
+        "f = next(f for f in FIGURES if f.id == 'fig02_yz2_d')\n"
+        f"draw_figure(f, {{'ex1_stab': Path({str(csv_path)!r})}}, Path({str(tmp_path / 'f.png')!r}))\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot imported'\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "f.png").exists()
+
+
+# README parsing: sections -> tables, by the Markdown the generator writes (md_row escapes '|')
+
+def _cells(line: str) -> list[str]:
+    inner = line.strip()[1:-1]
+    return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", inner)]
+
+
+def readme_tables(text: str) -> dict[str, list[list[str]]]:
+    """Heading -> the rows of the table under it (header first, separator dropped)."""
+    out: dict[str, list[list[str]]] = {}
+    heading = ""
+    for line in text.splitlines():
+        if line.startswith("#"):
+            heading = line.lstrip("#").strip()
+        elif line.startswith("| ") and not line.startswith("| ---"):
+            out.setdefault(heading, []).append(_cells(line))
+    return out
+
+
+def _same_number(cell: str, value) -> bool:
+    """The cell shows value to 3 significant digits ('-' for None)."""
+    if value is None:
+        return cell == "-"
+    x = float(cell)
+    if not math.isfinite(value):
+        return str(x) == str(float(value))
+    return x == pytest.approx(value, rel=5.1e-3, abs=1e-300)
+
+
+def check_readme_against_metrics(text: str, data: dict) -> None:
+    """The README's numbers are the metrics.json numbers; its claims table is the
+    verdict functions applied to those metrics."""
+    tables = readme_tables(text)
+    metrics = data["metrics"]
+    # claims: from the metrics as stored, and as stored
+    want = claims_table(metrics, RUNS)
+    rows = tables["Claims of section 5"][1:]
+    assert [int(r[0]) for r in rows] == [c.number for c in want]
+    for row, c, stored in zip(rows, want, data["claims"], strict=True):
+        assert row[1:] == [c.claim, c.metric, c.value, f"**{c.verdict}**"], c.number
+        assert stored == {"number": c.number, "claim": c.claim, "metric": c.metric, "value": c.value,
+                          "verdict": c.verdict}
+    # the metrics table
+    head, *rows = tables["Metrics of every run"]
+    assert head == ["run"] + [h for _, h in METRIC_COLUMNS]
+    assert [r[0] for r in rows] == [run.id for run in RUNS if run.id in metrics]
+    for row in rows:
+        for cell, (key, _) in zip(row[1:], METRIC_COLUMNS, strict=True):
+            assert _same_number(cell, metrics[row[0]].get(key)), (row[0], key, cell)
+    # the rho table, and the resolution rule behind its cells
+    head, *rows = tables["The approximation error rho"]
+    summaries = {(run_id, f"rho_{s['index']}"): s for run_id, series in data["rho"].items() for s in series}
+    assert sorted((r[0], r[1]) for r in rows) == sorted(summaries)
+    for row in rows:
+        run_id, s = row[0], summaries[(row[0], row[1])]
+        for cell, key in zip(row[2:], ("sup_chain_rule", "sup_caputo", None, "l1_error", None, "l1_error_lq",
+                                       "min_rho_hat", "rho_hat_final")):
+            if key is not None:
+                assert _same_number(cell, s[key]), (run_id, key, cell)
+        for cell, sfx in ((row[4], ""), (row[6], "_lq")):
+            assert s[f"resolved{sfx}"] == (s[f"l1_error_ratio{sfx}"] <= RHO_RESOLVED)
+            if s[f"resolved{sfx}"]:
+                assert _same_number(cell, s[f"sup_rho{sfx}"]) and s[f"l1_error{sfx}"] <= RHO_RESOLVED * float(cell) * 1.01
+            else:
+                m = re.fullmatch(r"not resolved \((\d+)%\)", cell)
+                assert m and abs(int(m.group(1)) - 100 * s[f"l1_error_ratio{sfx}"]) <= 0.5, cell
+                assert s[f"sup_rho{sfx}"] is None
+    # the thresholds: stored, and listed with their values
+    assert data["thresholds"] == {k: v for k, (v, _) in THRESHOLDS.items()}
+    for name, value in data["thresholds"].items():
+        assert f"- `{name}` = {value:g}: " in text, name
+
+
+def test_readme_numbers_are_the_metrics_json_numbers(study):
+    data = json.loads((study.out_dir / "metrics.json").read_text())
+    check_readme_against_metrics(study.readme.read_text(), data)
+    # both branches of the rho rule are exercised by the synthetic runs
+    flags = {s["resolved_lq"] for series in data["rho"].values() for s in series}
+    assert flags == {True, False}
+
+
+def test_committed_docs_paper_readme_agrees_with_its_metrics_json():
+    readme, metrics = ROOT / "docs" / "paper" / "README.md", ROOT / "docs" / "paper" / "metrics.json"
+    if not (readme.exists() and metrics.exists()):
+        pytest.skip("docs/paper not generated")
+    check_readme_against_metrics(readme.read_text(), json.loads(metrics.read_text()))
+
+
+def test_every_figure_in_the_readme_exists_and_names_its_csv_sha256(study):
     text = study.readme.read_text()
-    assert text == paper.render_readme(study)
-    for row in study.claims:
-        line = next(ln for ln in text.splitlines() if ln.startswith(f"| {row.number} | "))
-        assert row.claim in line and f"**{row.verdict}**" in line
-    for f in study.figures:
-        assert f"![{f.fig.id}](figures/{f.fig.id}.png)" in text
-    assert "## Where we differ from the paper" in text
+    images = re.findall(r"!\[([\w\-]+)\]\(([^)]+)\)", text)
+    assert {fid for fid, _ in images} == {f.id for f in FIGURES}
+    by_id = {f.id: f for f in FIGURES}
+    for fid, rel in images:
+        png = study.out_dir / rel
+        assert png.is_file(), rel
+        sources = parse_source(png_text(png)["Source"])
+        assert set(sources) == {f"{r}.csv" for r in by_id[fid].runs}, fid
+        block = text.split(f"![{fid}]({rel})")[1].split("\n### ")[0]
+        for name, digest in sources.items():
+            assert digest == sha256_file(study.out_dir / "runs" / name), (fid, name)
+            assert f"`{name}` (sha256 {digest[:12]}...)" in block, (fid, name)
+
+
+def test_readme_sections_and_runs(study):
+    text = study.readme.read_text()
+    for heading in ("## Claims of section 5", "## Where we differ from the paper", "## Runs",
+                    "## Metrics of every run", "## The approximation error rho", "## Chaos check", "## Figures"):
+        assert heading in text
     assert "robust-term variant" in text and "liu" not in text.lower()
-    assert paper.OUTSIDE_THEOREM_1 in text
-    for run in paper.RUNS:
-        assert f"| {run.id} |" in text
+    assert OUTSIDE_THEOREM_1 in text
+    head, *rows = readme_tables(text)["Runs"]
+    assert head[:5] == ["run", "what", "example", "mode", "solver"]
+    assert [(r[0], r[3], r[4]) for r in rows] == [(run.id, run.mode, run.solver) for run in RUNS]
+    differ = text.split("## Where we differ from the paper")[1].split("\n## ")[0]
+    assert "docs/method.md#rho-hat-is-not-a-bound" in differ and "docs/method.md#sign-of-z-in-the-proof" in differ
+    assert "abs(rho) <= rho_hat" not in readme_tables(text)["The approximation error rho"][0]
 
 
 def test_readme_lists_every_claim_not_confirmed(tmp_path):
-    study = paper.analyse(tmp_path, paper.RUNS[:2])        # only two runs: most claims not measured
+    study = analyse(tmp_path, RUNS[:2])        # only two runs: most claims not measured
     text = study.readme.read_text()
     differ = text.split("## Where we differ from the paper")[1].split("\n## ")[0]
     for row in study.claims:
@@ -377,45 +553,56 @@ def test_readme_lists_every_claim_not_confirmed(tmp_path):
 # --- the study as data -------------------------------------------------------------------
 
 def test_the_runs_cover_the_study():
-    ids = {r.id for r in paper.RUNS}
+    ids = {r.id for r in RUNS}
     assert {"ex1_uncontrolled", "ex1_stab", "ex1_track_sg", "ex1_track_sign", "ex1_track_atan10",
             "chua_uncontrolled", "chua_controlled"} <= ids
-    assert len(ids) == len(paper.RUNS)
-    sweep = {(r.a, r.h) for r in paper.RUNS if r.group == "sweep" and r.robust == "sg"}
+    assert len(ids) == len(RUNS)
+    sweep = {(r.a, r.h) for r in RUNS if r.group == "sweep" and r.robust == "sg"}
     assert sweep == {(a, h) for a in (0.1, 0.5, 1.0, 2.0) for h in (0.01, 0.005)}
-    remedy = [r for r in paper.RUNS if r.eps_min]
-    assert [r.eps_min for r in remedy] == [1e-3, *paper.EPS_MIN_MORE]
-    assert all(paper.OUTSIDE_THEOREM_1 in r.label for r in remedy)
-    refine = [r for r in paper.RUNS if r.group == "refine"]
-    assert [r.h for r in refine] == list(paper.REFINE_H) and all(r.robust == "sg" and not r.eps_min for r in refine)
-    for run in paper.RUNS:
+    remedy = [r for r in RUNS if r.eps_min]
+    assert [r.eps_min for r in remedy] == [1e-3, *EPS_MIN_MORE]
+    assert all(OUTSIDE_THEOREM_1 in r.label for r in remedy)
+    refine = [r for r in RUNS if r.group == "refine"]
+    assert [r.h for r in refine] == list(REFINE_H) and all(r.robust == "sg" and not r.eps_min for r in refine)
+    assert {(r.mode, r.solver) for r in RUNS} == {("joint", "pece")}
+    for run in RUNS:
         assert "liu" not in run.label.lower()
-        spec = paper.run_spec(run)
+        spec = run_spec(run)
         assert spec.design.robust == (run.robust or "sg")
-    for f in paper.FIGURES:
+    for f in FIGURES:
         assert "liu" not in f.caption.lower()
         assert set(f.runs) <= ids
 
 
+def test_run_mode_and_solver_are_checked():
+    assert (MODES, SOLVERS) == (("joint",), ("pece",))
+    with pytest.raises(ValueError, match="mode 'sampled'"):
+        Run("x", EX1, mode="sampled")
+    with pytest.raises(ValueError, match="solver 'implicit'"):
+        Run("x", EX1, solver="implicit")
+
+
 def test_overrides_are_applied():
-    s = paper.run_spec(paper.run_by_id("sweep_sg_a0p1_h0p005"))
+    s = run_spec(run_by_id("sweep_sg_a0p1_h0p005"))
     assert (float(s.design.a), float(s.simulation.h), s.design.robust) == (0.1, 0.005, "sg")
     if getattr(s, "integrator", None) is not None:
         assert float(s.integrator.h) == 0.005
         from fogen.design.model import build_model
 
         assert build_model(s).h == 0.005
-    s = paper.run_spec(paper.run_by_id("chua_uncontrolled_perturbed"))
+    s = run_spec(run_by_id("chua_uncontrolled_perturbed"))
     assert float(s.simulation.x0[0]) == pytest.approx(0.8 + 1e-8, abs=1e-15)
-    s = paper.run_spec(paper.Run("x", paper.EX1, r="sin(2*t)", robust="atan10", eps_min=1e-3))
+    s = run_spec(Run("x", EX1, r="sin(2*t)", robust="atan10", eps_min=1e-3))
     assert str(s.simulation.r) == "sin(2*t)" and s.design.robust == "atan10" and float(s.design.eps_min) == 1e-3
 
 
 def test_quick_study_through_the_simulator(tmp_path):
-    """End to end through fogen.simulation.simulate and the emitted C driver."""
-    runs = [paper.run_by_id("ex1_stab"), paper.run_by_id("ex1_uncontrolled")]
-    study = paper.run_study(tmp_path, quick=True, runs=runs, progress=False)
+    """End to end through fogen.simulation.simulate and the emitted C driver (the CLI's
+    import path, fogen.study.paper.run_study, is the same function)."""
+    assert paper.run_study is run_study
+    runs = [run_by_id("ex1_stab"), run_by_id("ex1_uncontrolled")]
+    study = run_study(tmp_path, quick=True, runs=runs, progress=False)
     errors = [o.error for o in study.outcomes.values() if o.error]
     assert not errors, errors
-    assert study.metrics["ex1_stab"]["t_last"] == pytest.approx(paper.QUICK_T_END, abs=0.02)
+    assert study.metrics["ex1_stab"]["t_last"] == pytest.approx(QUICK_T_END, abs=0.02)
     assert "Quick mode" in study.readme.read_text()

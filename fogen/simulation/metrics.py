@@ -1,8 +1,7 @@
 """Metrics of one closed-loop run, as pure functions on sampled arrays.
 
-One definition for the paper's study (fogen/study/paper.py, which has its own
-copies of the first four until the lead dedupes them) and for robustness
-sweeps (fogen/sweep/). With samples (t_k, y_k), k = 0..K, of one run:
+One definition for the paper's study (fogen/study/metrics.py) and for
+robustness sweeps (fogen/sweep/). With samples (t_k, y_k), k = 0..K, of one run:
 
     last_quarter(t)             mask of t_k >= t_0 + 3/4 (t_K - t_0)
     max_abs(y, mask)            max_k |y_k| over the mask

@@ -1,0 +1,159 @@
+"""The paper's simulation study (section sec:simulation): `fogen paper`, `make paper`.
+
+Data flows one way, one module per stage:
+
+    runs.py        RUNS (data) --simulate_runs--> <out>/runs/<run>.csv
+    tables.py      CSV files --read back--> Table (with the sha256 of the bytes read)
+    metrics.py     Table --> run_metrics, chaos check, sweep rows
+    rho.py         Table + derived controller --> rho_{i-1} = CR_{i-1} - D^a alpha_{i-1}, resolved or not
+    verdicts.py    metrics --> claims table (thresholds.py: the constants that decide)
+    figures.py     CSV files --> <out>/figures/*.png (PNG text chunk "Source": CSV names + sha256)
+    readme.py      all of it --> <out>/README.md (generated, never typed)
+
+run_study() simulates and then calls analyse(); analyse() works from the CSV files on
+disk only, so no figure and no number can come from stale data, and it also writes
+<out>/metrics.json (the numbers the README prints). fogen/study/paper.py re-exports
+the public names (the CLI imports run_study from there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fogen.study.figures import FIGURES, FigureOut, draw_figure, drawable
+from fogen.study.metrics import ChaosCheck, chaos_check, chaos_metrics, run_metrics, sweep_rows
+from fogen.study.readme import render_readme
+from fogen.study.rho import RHO_RUNS, rho_analysis, theta_values
+from fogen.study.runs import RUNS, Run, RunOutcome, prepare, run_by_id, simulate_runs
+from fogen.study.tables import Table
+from fogen.study.thresholds import THRESHOLDS
+from fogen.study.verdicts import ClaimRow, claims_table
+
+__all__ = ["StudyResult", "analyse", "run_study"]
+
+
+@dataclass
+class StudyResult:
+    out_dir: Path
+    quick: bool
+    runs: tuple[Run, ...]
+    outcomes: dict[str, RunOutcome]
+    metrics: dict[str, dict]
+    claims: list[ClaimRow]
+    sweep: list[dict]
+    rho: dict[str, list[dict]]          # run id -> one RhoSeries.summary() (with "index") per rho_{i-1}
+    chaos: ChaosCheck | None
+    figures: list[FigureOut]
+    readme: Path | None = None
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Sequence[Run] | None = None,
+              progress: bool = True) -> StudyResult:
+    """Simulate every run (runs.simulate_runs: one CSV per run under out_dir/runs), then
+    analyse(): metrics, figures, claims, metrics.json, README.md. quick cuts every horizon
+    to QUICK_T_END (for tests: the verdicts are then not meaningful). A run that fails is
+    recorded (README and StudyResult.problems); the others go on."""
+    runs = tuple(RUNS if runs is None else runs)
+    outcomes = simulate_runs(Path(out_dir), runs, quick=quick, progress=progress)
+    return analyse(out_dir, runs, quick=quick, outcomes=outcomes)
+
+
+def _collect(csv_dir: Path, runs: tuple[Run, ...], outcomes: dict[str, RunOutcome],
+             problems: list[str]) -> dict[str, Path]:
+    """The CSV file of every run that has one; the others are reported in problems."""
+    csv_paths: dict[str, Path] = {}
+    for run in runs:
+        path = csv_dir / f"{run.id}.csv"
+        out = outcomes.get(run.id)
+        if out is not None and out.error:
+            problems.append(f"{run.id}: {out.error}")
+        elif path.exists():
+            csv_paths[run.id] = path
+            if out is None:
+                outcomes[run.id] = RunOutcome(run, path)
+        else:
+            problems.append(f"{run.id}: no CSV ({path})")
+            outcomes.setdefault(run.id, RunOutcome(run, None, error="no CSV"))
+    return csv_paths
+
+
+def _rho(tables: dict[str, Table], runs: tuple[Run, ...], problems: list[str]) -> tuple[dict, dict]:
+    """(run id -> (controller, true theta), run id -> rho summaries) for the RHO_RUNS present."""
+    ctrls, rho = {}, {}
+    for run_id in RHO_RUNS:
+        if run_id not in tables:
+            continue
+        try:
+            spec, ctrl = prepare(run_by_id(run_id, runs))
+            ctrls[run_id] = (ctrl, theta_values(spec.simulation))
+            rho[run_id] = [s.summary() | {"index": s.index} for s in rho_analysis(ctrl, ctrls[run_id][1], tables[run_id])]
+        except Exception as exc:          # reported, the rest of the study goes on
+            problems.append(f"rho analysis of {run_id}: {type(exc).__name__}: {exc}")
+    return ctrls, rho
+
+
+def _json_default(v):
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    if isinstance(v, np.bool_):
+        return bool(v)
+    raise TypeError(type(v))
+
+
+def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
+            outcomes: dict[str, RunOutcome] | None = None) -> StudyResult:
+    """Everything after the simulations, from the CSV files in out_dir/runs: metrics,
+    chaos check, rho analysis, figures (out_dir/figures), claims, metrics.json, README.md.
+    Runs without a CSV are reported as missing."""
+    out_dir = Path(out_dir)
+    runs = tuple(runs)
+    outcomes = dict(outcomes or {})
+    problems: list[str] = []
+    csv_paths = _collect(out_dir / "runs", runs, outcomes, problems)
+
+    tables = {run_id: Table.load(p) for run_id, p in csv_paths.items()}
+    metrics = {}
+    for run_id, tab in tables.items():
+        metrics[run_id] = run_metrics(tab, outcomes[run_id].planned_t_end)
+        if outcomes[run_id].stopped:
+            metrics[run_id]["stopped_early"] = 1.0
+
+    chaos = None
+    if "chua_uncontrolled" in tables and "chua_uncontrolled_perturbed" in tables:
+        a, b = tables["chua_uncontrolled"], tables["chua_uncontrolled_perturbed"]
+        chaos = chaos_check(a.t, a.X, b.t, b.X)
+        metrics["chua_uncontrolled"].update(chaos_metrics(chaos))
+
+    ctrls, rho = _rho(tables, runs, problems)
+
+    figures = []
+    ctx = {"ctrl": ctrls, "runs": runs}
+    for fig_def in FIGURES:
+        if not drawable(fig_def, set(csv_paths), set(ctrls)):
+            continue                      # its runs are missing: reported above
+        try:
+            figures.append(draw_figure(fig_def, csv_paths, out_dir / "figures" / f"{fig_def.id}.png", ctx))
+        except Exception as exc:          # reported, the other figures go on
+            problems.append(f"figure {fig_def.id}: {type(exc).__name__}: {exc}")
+
+    study = StudyResult(out_dir, quick, runs, outcomes, metrics, claims_table(metrics, runs),
+                        sweep_rows(tables, runs), rho, chaos, figures, problems=problems)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "metrics.json").write_text(json.dumps(
+        {"quick": quick, "thresholds": {k: v for k, (v, _) in THRESHOLDS.items()}, "metrics": metrics,
+         "rho": rho, "claims": [dataclasses.asdict(c) for c in study.claims]}, indent=1, sort_keys=True,
+        default=_json_default) + "\n")
+    study.readme = out_dir / "README.md"
+    study.readme.write_text(render_readme(study))
+    return study

@@ -1,0 +1,145 @@
+"""Per-run metrics of the study, from the CSV tables.
+
+The generic measures (last_quarter, max_abs, total_variation_rate, ripple) are the
+ones of fogen.simulation.metrics, shared with `fogen sweep`. Here: what the study
+measures on one run (run_metrics), the divergence of an uncontrolled run, the chaos
+check on two runs, and the rows of the chattering sweep.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fogen.simulation.metrics import RIPPLE_WINDOW, last_quarter, max_abs, ripple, total_variation_rate
+from fogen.study.runs import RUNS, Run
+from fogen.study.tables import Table
+from fogen.study.thresholds import BOUNDED_MAX, CHAOS_SEPARATION, UNSTABLE_GROWTH
+
+__all__ = ["RIPPLE_WINDOW", "ChaosCheck", "chaos_check", "chaos_metrics", "divergence", "last_quarter", "max_abs",
+           "ripple", "run_metrics", "separation", "state_norm", "sweep_rows", "total_variation_rate"]
+
+
+def state_norm(X: np.ndarray) -> np.ndarray:
+    """Euclidean norm |x(t_k)| of every row of X (samples x states)."""
+    return np.sqrt(np.sum(np.asarray(X, dtype=float) ** 2, axis=1))
+
+
+def divergence(t: np.ndarray, X: np.ndarray, growth: float = UNSTABLE_GROWTH) -> tuple[float, float | None]:
+    """(max_t |x(t)| / |x(0)|, the first t at which |x(t)| >= growth |x(0)| or None).
+    A run the simulator stopped early (beyond its divergence bound) ends at its last sample."""
+    norm = state_norm(X)
+    x0 = max(norm[0], np.finfo(float).tiny)
+    ratio = float(np.max(norm) / x0)
+    hit = np.flatnonzero(norm >= growth * x0)
+    return ratio, (float(np.asarray(t)[hit[0]]) if hit.size else None)
+
+
+@dataclass(frozen=True)
+class ChaosCheck:
+    max_separation: float      # max_t |x_a(t) - x_b(t)|
+    t_max_separation: float
+    initial_separation: float
+    max_norm: float            # max over both runs of max_t |x(t)|
+    t_end: float               # end of the common horizon
+    complete: bool             # both runs reached the same end time
+
+    @property
+    def bounded(self) -> bool:
+        return bool(np.isfinite(self.max_norm) and self.max_norm <= BOUNDED_MAX and self.complete)
+
+    @property
+    def chaotic(self) -> bool:
+        return self.bounded and self.max_separation >= CHAOS_SEPARATION
+
+
+def separation(t_a: np.ndarray, X_a: np.ndarray, t_b: np.ndarray, X_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, |x_a(t) - x_b(t)|) on the nodes of run a within the common horizon; run b is
+    linearly interpolated onto them when its nodes differ."""
+    t_a, t_b = np.asarray(t_a, float), np.asarray(t_b, float)
+    X_a, X_b = np.asarray(X_a, float), np.asarray(X_b, float)
+    if t_a.shape == t_b.shape and np.allclose(t_a, t_b, rtol=0, atol=1e-12 * max(1.0, abs(t_a[-1]))):
+        return t_a, state_norm(X_a - X_b)
+    keep = t_a <= t_b[-1]
+    tt = t_a[keep]
+    Xb = np.column_stack([np.interp(tt, t_b, X_b[:, j]) for j in range(X_b.shape[1])])
+    return tt, state_norm(X_a[keep] - Xb)
+
+
+def chaos_check(t_a: np.ndarray, X_a: np.ndarray, t_b: np.ndarray, X_b: np.ndarray) -> ChaosCheck:
+    """Two uncontrolled runs from initial states CHAOS_DELTA apart: the largest separation
+    within their common horizon, and whether both stayed bounded (BOUNDED_MAX) over it."""
+    tt, sep = separation(t_a, X_a, t_b, X_b)
+    k = int(np.nanargmax(sep))
+    norms = np.concatenate([state_norm(X_a), state_norm(X_b)])
+    end_a, end_b = float(np.asarray(t_a)[-1]), float(np.asarray(t_b)[-1])
+    complete = abs(end_a - end_b) <= 1e-9 * max(1.0, end_a)
+    return ChaosCheck(float(sep[k]), float(tt[k]), float(sep[0]), float(np.max(norms)),
+                      float(tt[-1]), complete)
+
+
+def chaos_metrics(check: ChaosCheck) -> dict[str, float]:
+    """The chaos_* entries the study adds to the metrics of chua_uncontrolled."""
+    return dict(chaos_max_separation=check.max_separation, chaos_t_max_separation=check.t_max_separation,
+                chaos_initial_separation=check.initial_separation, chaos_max_norm=check.max_norm,
+                chaos_bounded=float(check.bounded))
+
+
+def run_metrics(table: Table, planned_t_end: float | None = None) -> dict[str, float | None]:
+    """Every metric of one run. `_lq`: over the last quarter of the horizon; the others
+    over the whole run. Keys:
+        t_last, stopped_early       last sample; 1.0 if it ended before planned_t_end
+        z{i}_lq                     max |z_i|                    (last quarter)
+        x_lq                        max |x|                      (last quarter)
+        x_final                     |x(t_last)|
+        z1_trend                    max |z1| last quarter / max |z1| third quarter
+        u_sup                       sup |u|                      (whole run)
+        u_tv_lq                     total variation of u per second (last quarter)
+        u_ripple_lq, zn_ripple_lq   ripple(): amplitude of the fast part of u and z_n (last quarter)
+        est_sup_<name>, est_sup     sup |estimate|, and the largest of them (whole run)
+        D_final                     D_hat(t_last)
+        growth, t_div               divergence(): max |x|/|x(0)| and the time it passed UNSTABLE_GROWTH
+    """
+    t, X = table.t, table.X
+    lq = last_quarter(t)
+    third = (t >= t[0] + 0.5 * (t[-1] - t[0])) & ~lq
+    m: dict[str, float | None] = {"t_last": float(t[-1])}
+    if planned_t_end is not None:
+        h_last = float(t[-1] - t[-2]) if t.size > 1 else 0.0
+        m["stopped_early"] = float(t[-1] < planned_t_end - 1.5 * h_last - 1e-9)
+    for i in range(1, table.n + 1):
+        m[f"z{i}_lq"] = max_abs(table.col(f"z{i}"), lq)
+    m["x_lq"] = max_abs(state_norm(X), lq)
+    m["x_final"] = float(state_norm(X[-1:])[0])
+    z1_third = max_abs(table.col("z1"), third)
+    m["z1_trend"] = (m["z1_lq"] / z1_third) if z1_third and np.isfinite(z1_third) else None
+    u = table.col("u")
+    m["u_sup"] = max_abs(u)
+    m["u_tv_lq"] = total_variation_rate(t[lq], u[lq])
+    m["u_ripple_lq"] = ripple(t[lq], u[lq])
+    m["zn_ripple_lq"] = ripple(t[lq], table.col(f"z{table.n}")[lq])
+    sups = []
+    for name in table.est_names:
+        m[f"est_sup_{name}"] = max_abs(table.col(name))
+        sups.append(m[f"est_sup_{name}"])
+    m["est_sup"] = float(max(sups)) if sups else None
+    m["D_final"] = float(table.col("D")[-1]) if "D" in table.columns else None
+    m["growth"], m["t_div"] = divergence(t, X)
+    return m
+
+
+def sweep_rows(tables: dict[str, Table], runs: Sequence[Run] = RUNS) -> list[dict]:
+    """One row per sweep run present in `tables`: robust, a, h, TV/s of u and max |z1|,
+    max |z2| (last quarter)."""
+    rows = []
+    for run in runs:
+        if run.group != "sweep" or run.id not in tables:
+            continue
+        tab = tables[run.id]
+        lq = last_quarter(tab.t)
+        rows.append(dict(id=run.id, robust=run.robust or "sg", a=run.a, h=run.h,
+                         u_tv_lq=total_variation_rate(tab.t[lq], tab.col("u")[lq]),
+                         z1_lq=max_abs(tab.col("z1"), lq), z2_lq=max_abs(tab.col("z2"), lq)))
+    return rows

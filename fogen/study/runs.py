@@ -1,0 +1,205 @@
+"""The runs of the study (data), the spec each one simulates, and their execution.
+
+A Run names an example spec and the overrides it applies; run_spec() turns it into a
+validated PlantSpec through fogen.frontend.spec.simulation_overrides, the rule the
+CLI's `fogen simulate` uses too. simulate_runs() simulates every run on the emitted C
+(fogen.simulation.simulate) and writes <out_dir>/runs/<run>.csv; everything after
+that reads those files back (fogen.study.tables).
+
+The comparison runs swap only the robust term of the proposed design (sign(z_n) or
+arctan(10 z_n) in place of sg(z_n, eps), in u and in the D_hat law): they are
+"robust-term variants", not the fuzzy controller of the paper's reference
+(docs/method.md#robust-term-variants).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fogen.core.resources import examples_dir
+from fogen.study.thresholds import CHAOS_DELTA
+
+EXAMPLES = examples_dir()
+QUICK_T_END = 2.0          # quick mode: every run is cut to this horizon (tests; verdicts not meaningful)
+OUTSIDE_THEOREM_1 = "outside Theorem 1"
+
+#: how the loop is closed: "joint" = controller and plant integrated together by one scheme
+MODES = ("joint",)
+#: the fractional integrator of the closed loop: "pece" = the fixed-memory PECE scheme
+SOLVERS = ("pece",)
+
+PROPOSED = "proposed sg(z2, eps)"
+VARIANT = {"sign": "robust-term variant sign(z2)", "atan10": "robust-term variant arctan(10 z2)"}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of the study. None means: as in the example file."""
+
+    id: str                        # file stem of its CSV
+    example: str                   # spec file under examples/
+    r: str | None = None           # reference r(t) override (spec expression text)
+    robust: str | None = None      # robust term override: sg | sign | atan10
+    uncontrolled: bool = False     # u = 0
+    t_end: float | None = None     # horizon override
+    eps_min: float | None = None   # floor on epsilon (outside Theorem 1)
+    a: float | None = None         # epsilon = exp(-a t) override (sweep)
+    h: float | None = None         # step override (sweep)
+    x0_shift: tuple[float, ...] | None = None   # added to x(0) (chaos check)
+    group: str = "paper"           # paper | chaos | sweep | remedy | refine
+    label: str = ""
+    mode: str = "joint"            # one of MODES
+    solver: str = "pece"           # one of SOLVERS
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"run {self.id}: mode {self.mode!r} is not one of {', '.join(MODES)}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"run {self.id}: solver {self.solver!r} is not one of {', '.join(SOLVERS)}")
+
+    @property
+    def outside_theorem(self) -> bool:
+        return bool(self.eps_min)
+
+
+EX1 = "paper_second_order.yaml"
+EX1_TRACK = "paper_second_order_tracking.yaml"
+CHUA = "chua_hartley.yaml"
+CHUA_T_UNCONTROLLED = 100.0      # our choice (the paper's figure label fig:nx1x2x3nou100_d suggests 100 s)
+
+SWEEP_A = (0.1, 0.5, 1.0, 2.0)
+SWEEP_H = (0.01, 0.005)
+EPS_MIN_MORE = (1e-2, 5e-2)     # further eps_min floors of the remedy study (1e-3 is the main one)
+REFINE_H = (2e-3, 1e-3)         # smaller steps for the proposed design (h = 0.01 is the example's)
+
+
+def _num(v: float) -> str:
+    return f"{v:g}".replace(".", "p").replace("-", "m")
+
+
+RUNS: tuple[Run, ...] = (
+    Run("ex1_uncontrolled", EX1, uncontrolled=True, label="Example 1, no control (u = 0)"),
+    Run("ex1_stab", EX1, label="Example 1, stabilisation r = 0, proposed sg(z2, eps)"),
+    Run("ex1_track_sg", EX1_TRACK, robust="sg", label="Example 1, tracking r = sin(0.5 t), proposed sg(z2, eps)"),
+    Run("ex1_track_sign", EX1_TRACK, robust="sign",
+        label="Example 1, tracking r = sin(0.5 t), robust-term variant sign(z2)"),
+    Run("ex1_track_atan10", EX1_TRACK, robust="atan10",
+        label="Example 1, tracking r = sin(0.5 t), robust-term variant arctan(10 z2)"),
+    Run("chua_uncontrolled", CHUA, uncontrolled=True, t_end=CHUA_T_UNCONTROLLED,
+        label="Chua-Hartley, no control (u = 0)"),
+    Run("chua_uncontrolled_perturbed", CHUA, uncontrolled=True, t_end=CHUA_T_UNCONTROLLED,
+        x0_shift=(CHAOS_DELTA, 0.0, 0.0), group="chaos",
+        label=f"Chua-Hartley, no control, x1(0) + {CHAOS_DELTA:g} (chaos check)"),
+    Run("chua_controlled", CHUA, label="Chua-Hartley, proposed control"),
+    *(Run(f"sweep_sg_a{_num(a)}_h{_num(h)}", EX1_TRACK, robust="sg", a=a, h=h, group="sweep",
+          label=f"sweep: tracking, proposed sg(z2, eps), a = {a:g}, h = {h:g}")
+      for h in SWEEP_H for a in SWEEP_A),
+    *(Run(f"sweep_sign_h{_num(h)}", EX1_TRACK, robust="sign", h=h, group="sweep",
+          label=f"sweep: tracking, robust-term variant sign(z2), h = {h:g}")
+      for h in SWEEP_H),
+    Run("ex1_track_sg_epsmin", EX1_TRACK, robust="sg", eps_min=1e-3, group="remedy",
+        label=f"Example 1, tracking, sg with eps = max(exp(-a t), 1e-3) ({OUTSIDE_THEOREM_1})"),
+    *(Run(f"ex1_track_sg_epsmin_{_num(e)}", EX1_TRACK, robust="sg", eps_min=e, group="remedy",
+          label=f"Example 1, tracking, sg with eps = max(exp(-a t), {e:g}) ({OUTSIDE_THEOREM_1})")
+      for e in EPS_MIN_MORE),
+    # the same design at smaller steps: does the chattering of sg move with h (a discretisation effect)?
+    *(Run(f"refine_sg_h{_num(h)}", EX1_TRACK, robust="sg", h=h, group="refine",
+          label=f"Example 1, tracking, proposed sg(z2, eps), h = {h:g} (step refinement)")
+      for h in REFINE_H),
+)
+
+
+def run_by_id(run_id: str, runs: Sequence[Run] = RUNS) -> Run:
+    for run in runs:
+        if run.id == run_id:
+            return run
+    raise KeyError(run_id)
+
+
+def _rational(v: float):
+    import sympy as sp
+
+    return sp.Rational(repr(float(v)))
+
+
+def run_spec(run: Run, examples: Path = EXAMPLES):
+    """The example's PlantSpec with the run's overrides, validated again
+    (fogen.frontend.spec.simulation_overrides: the CLI's rule)."""
+    from fogen.frontend.spec import load_spec, simulation_overrides
+
+    spec = load_spec(examples / run.example)
+    extra = {}
+    if run.eps_min is not None:
+        extra["design.eps_min"] = _rational(run.eps_min)
+    if run.a is not None:
+        extra["design.a"] = _rational(run.a)
+    if run.r is not None:
+        extra["simulation.r"] = run.r
+    if run.x0_shift is not None:
+        extra["simulation.x0"] = [x + _rational(s) for x, s in zip(spec.simulation.x0, run.x0_shift, strict=True)]
+    return simulation_overrides(spec, t_end=None if run.t_end is None else _rational(run.t_end),
+                                h=None if run.h is None else _rational(run.h), robust=run.robust, extra=extra)
+
+
+def horizon(run: Run, spec, quick: bool) -> float:
+    t_end = float(spec.simulation.t_end)
+    return min(t_end, QUICK_T_END) if quick else t_end
+
+
+def prepare(run: Run):
+    """(spec with overrides, derived controller)."""
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
+
+    spec = run_spec(run)
+    return spec, derive(build_model(spec))
+
+
+@dataclass
+class RunOutcome:
+    run: Run
+    csv: Path | None
+    planned_t_end: float | None = None
+    stopped: str | None = None
+    wall_time: float = 0.0
+    notes: list[str] = field(default_factory=list)
+    error: str | None = None
+
+
+def simulate_runs(out_dir: Path, runs: Sequence[Run], quick: bool = False,
+                  progress: bool = True) -> dict[str, RunOutcome]:
+    """Simulate every run (fogen.simulation.simulate.simulate on the emitted C, mode
+    "joint", solver "pece") into out_dir/runs/<run>.csv; one controller build per
+    distinct spec. quick cuts every horizon to QUICK_T_END. A run that fails is
+    recorded in its RunOutcome (error) and the others go on."""
+    from fogen.codegen.emit import emit
+    from fogen.simulation.simulate import simulate, write_csv
+
+    outcomes: dict[str, RunOutcome] = {}
+    builds: dict = {}
+    for k, run in enumerate(runs, start=1):
+        print(f"fogen paper: [{k}/{len(runs)}] {run.id}: {run.label} ...", flush=True)
+        t0 = time.perf_counter()
+        try:
+            spec = run_spec(run)
+            if spec not in builds:
+                from fogen.design.derive import derive
+                from fogen.design.model import build_model
+
+                ctrl = derive(build_model(spec))
+                builds[spec] = (ctrl, emit(ctrl))
+            ctrl, code = builds[spec]
+            t_end = horizon(run, spec, quick)
+            res = simulate(ctrl, code, t_end=t_end, uncontrolled=run.uncontrolled, progress=progress)
+            path = write_csv(res, Path(out_dir) / "runs" / f"{run.id}.csv")
+            outcomes[run.id] = RunOutcome(run, path, t_end, res.stopped, time.perf_counter() - t0,
+                                          [n for n in [res.dr_method, *res.notes] if n])
+            print(f"fogen paper:     {res.summary()}", flush=True)
+        except Exception as exc:          # one failed run must not lose the others; reported below
+            outcomes[run.id] = RunOutcome(run, None, error=f"{type(exc).__name__}: {exc}")
+            print(f"fogen paper:     FAILED: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+    return outcomes
