@@ -121,6 +121,9 @@ def test_auto_boundary_layer_puts_the_fast_mode_at_the_margin():
     assert S.auto_boundary_layer(a, h / 10, D_max, k0) < eps
     with pytest.raises(ValueError):
         S.auto_boundary_layer(a, 0.1, D_max, k0)      # k0 h^a = 3.6 > lambda*/2
+    s_max = S.robust_slope_bound(a, h, k0)
+    assert math.isclose((k0 + s_max) * h ** a, 0.5 * S.sampled_limit(a), rel_tol=1e-12)
+    assert math.isclose(D_max / s_max, eps, rel_tol=1e-12)
 
 
 def test_onset_time_is_where_the_gain_reaches_the_limit():

@@ -7,7 +7,9 @@ inside the graded block).  The explicit PECE evaluates F once at the
 predictor; here the corrector equation itself is solved,
 
     G(y) = y - C_{n+1} - c_0 F(t_{n+1}, y) = 0,
-    y <- y - (I - c_0 J(t_{n+1}, y))^{-1} G(y),      J = dF/dY (user-supplied),
+    y <- y - s (I - c_0 J(t_{n+1}, y))^{-1} G(y),    J = dF/dY (user-supplied),
+
+(s = 1, halved while |G| does not decrease),
 
 from the predictor y^P = C_{n+1} + c_0 F_n, and the converged y and F(t_{n+1}, y)
 are committed.  Same grid, weights and memory as the explicit scheme; only
@@ -30,6 +32,9 @@ RHS = Callable[[float, np.ndarray], np.ndarray]
 JAC = Callable[[float, np.ndarray], np.ndarray]
 
 
+MAX_HALVINGS = 60
+
+
 class NewtonFailure(RuntimeError):
     """The corrector equation was not solved within max_iter Newton steps."""
 
@@ -48,21 +53,35 @@ class ImplicitFixedMemoryIntegrator(FixedMemoryIntegrator):
 
     def solve_corrector(self, t: float, F: RHS, J: JAC, tol: float = 1e-12,
                         max_iter: int = 20) -> tuple[np.ndarray, int]:
-        """y with y = C + c_0 F(t, y), by Newton from the predictor.
-        Stops when |dy|_inf <= tol (1 + |y|_inf); returns (y, Newton steps)."""
+        """y with y = C + c_0 F(t, y), by Newton from the predictor, the step halved (up to
+        MAX_HALVINGS times) while it does not reduce |G|_2 (needed for steep F, e.g. a
+        smooth sign with a thin layer).  Stops when a full step has |dy|_inf <= tol (1 + |y|_inf);
+        returns (y, Newton steps)."""
         C = self.C
         w = self.implicit_weight()
-        y = self.predict()
         eye = np.eye(self.dim)
+
+        def residual(y):
+            return y - C - w * np.asarray(F(t, y), dtype=float).ravel()
+
+        y = self.predict()
+        g = residual(y)
         for it in range(1, max_iter + 1):
-            g = y - C - w * np.asarray(F(t, y), dtype=float).ravel()
             A = eye - w * np.atleast_2d(np.asarray(J(t, y), dtype=float))
             dy = np.linalg.solve(A, -g)
-            y = y + dy
-            if not np.all(np.isfinite(y)):
-                break
             if np.max(np.abs(dy)) <= tol * (1.0 + np.max(np.abs(y))):
-                return y, it
+                return y + dy, it
+            norm = np.linalg.norm(g)
+            step = 1.0
+            for _ in range(MAX_HALVINGS):
+                g_new = residual(y + step * dy)
+                if np.all(np.isfinite(g_new)) and np.linalg.norm(g_new) < norm:
+                    break
+                step *= 0.5
+            y = y + step * dy
+            g = residual(y)
+            if not np.all(np.isfinite(g)):
+                break
         raise NewtonFailure(f"implicit corrector at t = {t:g}: no convergence in {max_iter} Newton steps")
 
     def step(self, F: RHS, J: JAC, tol: float = 1e-12, max_iter: int = 20) -> tuple[float, np.ndarray, int]:

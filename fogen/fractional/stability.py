@@ -40,9 +40,11 @@ on long runs of the actual integrators and are the check of both formulas
 ZOH loop whose plant is integrated by the PECE on h/M).
 
 Design rule for the sampled loop (docs/sampled_design.md): the fast mode of
-the closed loop is x_n with gain k = k_0 + D_hat/eps (k_0 = -du/dx_n with
-D_hat = 0, about c_n + |d alpha_{n-1}/d x_{n-1}|; D_hat/eps = slope of the
-robust term at z_n = 0), so the loop needs k h^a < lambda*_ZOH.
+the closed loop is x_n with gain k = k_0 + D_hat/eps, where
+k_0 = -g du/dx_n at D_hat = 0 = c_1 + ... + c_n + sum_i theta_hat_{v,i}' d phi_{v,i}/d x_i
+(c_1 + ... + c_n at zero estimates) and D_hat/eps is the slope of the robust
+term at z_n = 0; the loop needs k h^a < lambda*_ZOH and is designed for
+k h^a <= margin lambda* (margin 1/2).
 """
 
 from __future__ import annotations
@@ -228,16 +230,23 @@ def loop_gain_product(alpha: float, h: float, k0: float, D_max: float, eps_inf: 
     return (k0 + D_max / eps_inf) * h ** alpha
 
 
-def auto_boundary_layer(alpha: float, h: float, D_max: float, k0: float,
-                        margin: float = DEFAULT_MARGIN) -> float:
-    """eps_inf = D_max h^a / (margin lambda* - k0 h^a): the smallest floor of eps(t) that
-    keeps the fast mode at (k0 + D_max/eps_inf) h^a = margin lambda*.
+def robust_slope_bound(alpha: float, h: float, k0: float, margin: float = DEFAULT_MARGIN) -> float:
+    """s_max = (margin lambda* - k0 h^a) / h^a: the largest slope D_hat/eps of the robust
+    term at z_n = 0 that keeps the fast mode at (k0 + s) h^a <= margin lambda*.
     Raises ValueError when k0 h^a >= margin lambda* (h too long for the gains c_i)."""
     room = margin * sampled_limit(alpha) - k0 * h ** alpha
     if not room > 0.0:
         raise ValueError(f"k0 h^alpha = {k0 * h ** alpha:.3g} leaves no room below "
                          f"{margin:g} lambda* = {margin * sampled_limit(alpha):.3g}: shorten h or lower c_i")
-    return D_max * h ** alpha / room
+    return room / h ** alpha
+
+
+def auto_boundary_layer(alpha: float, h: float, D_max: float, k0: float,
+                        margin: float = DEFAULT_MARGIN) -> float:
+    """eps_inf = D_max / s_max = D_max h^a / (margin lambda* - k0 h^a): the smallest floor of
+    eps(t) that keeps the fast mode at (k0 + D_max/eps_inf) h^a = margin lambda*.
+    (With the current D_hat in place of D_max it is the adaptive layer eps >= D_hat/s_max.)"""
+    return D_max / robust_slope_bound(alpha, h, k0, margin)
 
 
 def onset_time(alpha: float, h: float, D_hat: float, decay: float, k0: float = 0.0,
