@@ -35,6 +35,7 @@ from functools import lru_cache
 
 import mpmath
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fogen.fractional.kernel import SOE, design_soe
 from fogen.fractional.product_integration import (
@@ -175,7 +176,28 @@ def design_scheme(alpha: float, h: float, horizon: float, tol: float = 1e-9,
     margin x horizon (default 10x); the exact end of validity is
     `valid_horizon` and the C integrator reports passing it
     (beyond_horizon).  With graded_startup the graded start-up tables are
-    generated too (the C init then chooses at run time)."""
+    generated too (the C init then chooses at run time).
+
+    The result is cached on disk (fogen.fractional.scheme_cache: the user
+    cache dir, keyed by every argument, fogen's version and the source of
+    fogen/fractional), and is bit-identical to `design_scheme_fresh`."""
+    from fogen.fractional.scheme_cache import cached_scheme
+
+    return cached_scheme(alpha, h, horizon, tol, graded_startup, window, margin)
+
+
+def design_scheme_fresh(alpha: float, h: float, horizon: float, tol: float = 1e-9,
+                        graded_startup: bool = True, window: int = DEFAULT_WINDOW,
+                        margin: float = DEFAULT_MARGIN) -> FixedMemoryScheme:
+    """`design_scheme` without any cache; the BLAS/LAPACK calls of the design run
+    single-threaded (a scoped threadpool limit: the matrices are small, and
+    threads contending for busy cores made it 10-50x slower), which also makes
+    the result independent of the machine's thread count."""
+    with threadpool_limits(limits=1):
+        return _design(alpha, h, horizon, tol, graded_startup, window, margin)
+
+
+def _design(alpha, h, horizon, tol, graded_startup, window, margin) -> FixedMemoryScheme:
     alpha = float(alpha)
     h = float(h)
     horizon = float(horizon)

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,8 @@ class SOE:
 
 
 def _lsq(mu, xs, g):
+    import scipy.linalg              # here, not at import: a cached design never needs it
+
     A = np.exp(-np.outer(xs, mu)) / g[:, None]
     s = np.abs(A).max(axis=0)
     s[s == 0] = 1.0
@@ -123,6 +125,11 @@ def design_soe(alpha: float, tau_min: float, tau_max: float, tol: float,
     with max relative error <= tol."""
     if not (0.0 < alpha < 1.0):
         raise ValueError("design_soe: need 0 < alpha < 1")
+    with threadpool_limits(limits=1):         # small least-squares problems: one BLAS thread
+        return _design_soe(alpha, tau_min, tau_max, tol, min_modes, max_modes)
+
+
+def _design_soe(alpha, tau_min, tau_max, tol, min_modes, max_modes) -> SOE:
     X = tau_max / tau_min
     M = max(min_modes, braess_estimate(X, tol))
     mu, w, err = fit_unit(alpha, X, M)

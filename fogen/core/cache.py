@@ -1,0 +1,94 @@
+"""The user's fogen cache directory: one rule for everything that caches.
+
+    $FOGEN_CACHE                   if set
+    $XDG_CACHE_HOME/fogen          else, if XDG_CACHE_HOME is set (and absolute)
+    ~/.cache/fogen                 else
+
+`cache_dir("schemes")` is a subfolder of it. Every folder fogen creates there
+is mode 0700; an existing one is used only if it is a directory owned by the
+current user and not writable by group or others (a cache whose entries
+someone else can plant is refused: CacheDirError, exit 2, one line).
+Writers use `write_atomic` (a temporary name in the same folder, then
+os.replace), so a reader never sees half an entry and concurrent writers of
+the same entry are safe.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import tempfile
+from pathlib import Path
+
+from fogen.core.errors import FogenError
+
+
+class CacheDirError(FogenError):
+    """The cache directory cannot be used safely."""
+
+
+def cache_root() -> Path:
+    """The cache root by the rule above (not created)."""
+    env = os.environ.get("FOGEN_CACHE")
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    if xdg and Path(xdg).is_absolute():      # the XDG spec: relative values are ignored
+        return Path(xdg) / "fogen"
+    return Path.home() / ".cache" / "fogen"
+
+
+def _check(path: Path) -> None:
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise CacheDirError(f"cache directory {path}: {exc.strerror}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise CacheDirError(f"cache directory {path} is not a directory (set FOGEN_CACHE to another folder)")
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise CacheDirError(f"cache directory {path} is owned by uid {st.st_uid}, not by you "
+                            f"(uid {os.getuid()}): set FOGEN_CACHE to a folder of your own")
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        raise CacheDirError(f"cache directory {path} is writable by group or others "
+                            f"(mode {stat.S_IMODE(st.st_mode):04o}): chmod go-w {path}, or set FOGEN_CACHE")
+
+
+def _make(path: Path) -> None:
+    """mkdir -p with mode 0700 for every folder created here."""
+    if path.is_dir():
+        return
+    if not path.parent.is_dir() and path.parent != path:
+        _make(path.parent)
+    try:
+        os.mkdir(path, 0o700)
+    except FileExistsError:
+        pass                                # created concurrently: checked by the caller
+    except OSError as exc:
+        raise CacheDirError(f"cannot create cache directory {path}: {exc.strerror}") from None
+
+
+def cache_dir(*parts: str) -> Path:
+    """The cache root (or its subfolder `parts`), created 0700 and checked."""
+    root = cache_root()
+    _make(root)
+    _check(root)
+    path = root.joinpath(*parts)
+    if path != root:
+        _make(path)
+        _check(path)
+    return path
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write `data` to `path` all at once: a temporary file beside it, then os.replace."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
