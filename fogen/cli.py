@@ -5,6 +5,7 @@
     fogen show SPEC [--latex]
     fogen paper [-o DIR] [--quick]
     fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [-h H] [--robust sg|sign|atan10]
+    fogen examples [NAME]
     fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
     fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]
 
@@ -175,6 +176,19 @@ def cmd_tune(args) -> int:
     return run(args)
 
 
+def cmd_examples(args) -> int:
+    from fogen.core.examples import copy_example, examples
+
+    if args.name is None:
+        listed = examples()
+        width = max(len(e.name) for e in listed)
+        for e in listed:
+            print(f"{e.name:<{width}}  {e.description}")
+        return 0
+    print(f"wrote {copy_example(args.name, Path.cwd())}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     from fogen import __version__
 
@@ -220,6 +234,10 @@ def make_parser() -> argparse.ArgumentParser:
     pp.add_argument("-o", "--output", default="docs/paper", help="output folder (default docs/paper)")
     pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
     pp.set_defaults(func=cmd_paper)
+
+    e = sub.add_parser("examples", help="list the bundled example specs, or copy one to the current folder")
+    e.add_argument("name", nargs="?", help="example to copy as NAME.yaml (never overwrites)")
+    e.set_defaults(func=cmd_examples)
 
     s = sub.add_parser("show", help="print the derived design")
     s.add_argument("spec")

@@ -1,0 +1,16 @@
+"""Package layout only (metadata: pyproject.toml).
+
+The C templates and the example specs stay at the top of the repository
+(templates/, examples/) and ship inside the package as fogen/templates and
+fogen/examples; fogen.core.resources finds them in either place.
+"""
+
+from setuptools import find_packages, setup
+
+DATA = {"fogen.templates": "templates", "fogen.examples": "examples"}
+
+setup(
+    packages=find_packages(include=["fogen", "fogen.*"]) + sorted(DATA),
+    package_dir=DATA,
+    package_data={"fogen.templates": ["*.j2"], "fogen.examples": ["*.yaml"]},
+)
