@@ -1,6 +1,12 @@
 """fogen: adaptive backstepping controllers for fractional-order
 strict-feedback systems (Li, Wen, Zou), generated as C from a YAML spec.
 
+Python API (fogen/api.py; stable names):
+
+    load_spec(path | dict) -> PlantSpec
+    build(spec, out=None, precision=None) -> Build        (.controller() -> Controller)
+    simulate(spec, t_end=None, ...) -> Result             (.t, .x, .u, .z, .estimates, .to_pandas(), .plot())
+
 Data flows one way, one module per stage:
 
     spec.py      YAML text      -> PlantSpec        (validated, exact numbers; expr.py parses)
@@ -15,3 +21,23 @@ target.py (Cortex-M4 under QEMU), paper.py (the paper's study), show.py.
 """
 
 __version__ = "0.1.0"
+
+#: the API, imported on first use (`import fogen` stays cheap: the CLI needs only the version)
+_API = ("load_spec", "build", "simulate", "Build", "Controller", "ControllerStepError", "Result")
+__all__ = ["__version__", *_API, "FogenError", "SpecError"]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        from fogen import api
+
+        return getattr(api, name)
+    if name in ("FogenError", "SpecError"):
+        from fogen.core import errors
+
+        return getattr(errors, name)
+    raise AttributeError(f"module 'fogen' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

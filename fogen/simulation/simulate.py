@@ -200,49 +200,13 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path]:
-    """PNG plots: states and reference; z_i; u; estimates."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """PNG plots: states and reference; z_i; u; estimates (figures: fogen.simulation.figures)."""
+    from fogen.simulation.figures import figures
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    t = result.t
-    n = result.n
-    figs = []
-
-    def save(fig, name):
+    paths = []
+    for name, fig in figures(result).items():
         path = out_dir / f"{result.name}{suffix}_{name}.png"
-        fig.tight_layout()
         fig.savefig(path, dpi=110)
-        plt.close(fig)
-        figs.append(path)
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for i in range(1, n + 1):
-        ax.plot(t, result.column(f"x{i}"), label=f"$x_{i}$")
-    ax.plot(t, result.column("r"), "k--", lw=1, label="$r$")
-    ax.set(xlabel="t [s]", title=f"{result.name}: states and reference")
-    ax.legend(); ax.grid(alpha=0.3)
-    save(fig, "states")
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for i in range(1, n + 1):
-        ax.plot(t, result.column(f"z{i}"), label=f"$z_{i}$")
-    ax.set(xlabel="t [s]", title="virtual errors")
-    ax.legend(); ax.grid(alpha=0.3)
-    save(fig, "errors")
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(t, result.column("u"), lw=1)
-    ax.set(xlabel="t [s]", ylabel="u", title="control input")
-    ax.grid(alpha=0.3)
-    save(fig, "control")
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for name in result.est_names:
-        ax.plot(t, result.column(name), label=name)
-    ax.set(xlabel="t [s]", title="estimates")
-    ax.legend(ncol=2, fontsize="small"); ax.grid(alpha=0.3)
-    save(fig, "estimates")
-    return figs
+        paths.append(path)
+    return paths

@@ -1,0 +1,378 @@
+"""fogen's Python API (stable names, re-exported by `fogen`).
+
+    spec = fogen.load_spec("plant.yaml")            # or a dict with the same keys
+    b = fogen.build(spec, out="generated/plant")    # derive + emit (+ write)
+    ctrl = b.controller()                           # the emitted C, compiled and bound
+    u = ctrl.step(t, x, r, dr)                      # one sample of <name>_step
+    res = fogen.simulate(spec, t_end=20)            # closed loop through the emitted C
+    res.t, res.x, res.u, res.z, res.estimates["D"]; res.to_pandas(); res.plot()
+
+Errors in the input (spec, options) raise fogen.FogenError (SpecError for the
+spec, with file, key and line). A controller sample that the C step refuses
+raises ControllerStepError (status name, the held u); see Controller.step.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping
+
+import numpy as np
+
+from fogen.core.errors import FogenError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from fogen.codegen.binding import Library
+    from fogen.codegen.emit import EmittedCode
+    from fogen.codegen.manifest import Manifest
+    from fogen.design.derive import Controller as Derivation
+    from fogen.frontend.spec import PlantSpec
+    from fogen.simulation.simulate import SimulationResult
+
+    SpecLike = PlantSpec | str | os.PathLike[str] | Mapping[str, Any]
+
+
+#: manifest function names that read the controller's estimates (C accessor), first match wins
+ESTIMATE_ACCESSORS = ("estimates", "get_estimates", "read_estimates", "ctrl_estimates")
+
+
+class ControllerStepError(RuntimeError):
+    """The C step refused a sample (status != OK): u is the held last u, the
+    estimates are unchanged."""
+
+    def __init__(self, name: str, status: str, code: int, t: float, u: float):
+        self.status, self.code, self.t, self.u = status, code, t, u
+        super().__init__(f"{name}_step at t = {t:.6g}: {status} ({code}); u held at {u:.6g}")
+
+
+# -- spec ------------------------------------------------------------------------------
+
+def load_spec(source: SpecLike) -> PlantSpec:
+    """A validated PlantSpec from a YAML file path, or from a dict with the file's keys
+    (dumped to YAML text and read by the same reader, so it gets the same checks and
+    messages). A PlantSpec is returned as it is."""
+    from fogen.frontend.spec import PlantSpec, load_spec as read_file, parse_spec
+
+    if isinstance(source, PlantSpec):
+        return source
+    if isinstance(source, Mapping):
+        import yaml
+
+        text = yaml.safe_dump(_plain(source), sort_keys=False, allow_unicode=True)
+        return parse_spec(text, source="<dict>")
+    if isinstance(source, (str, os.PathLike)):
+        return read_file(source)
+    raise TypeError(f"load_spec: expected a path, a dict or a PlantSpec, got {type(source).__name__}")
+
+
+def _plain(value: Any) -> Any:
+    """YAML-safe values: numpy scalars and arrays as Python ones, exact numbers as text."""
+    from fractions import Fraction
+
+    import sympy as sp
+
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    if isinstance(value, (Fraction, sp.Rational)):
+        return str(value)                    # "1/100": read exactly, as in a YAML string
+    if isinstance(value, sp.Basic):
+        return str(value)
+    return value
+
+
+# -- build -----------------------------------------------------------------------------
+
+@dataclass
+class Build:
+    """One derived and emitted controller."""
+
+    spec: PlantSpec
+    derivation: Derivation                   # fogen.design.derive.Controller: the derived design
+    code: EmittedCode
+    out_dir: Path | None = None
+    written: list[Path] = field(default_factory=list)
+
+    @property
+    def manifest(self) -> Manifest:
+        return self.code.manifest
+
+    @property
+    def name(self) -> str:
+        return self.code.name
+
+    def controller(self, est0=None, raise_on_error: bool = True) -> Controller:
+        """The emitted `<name>_step` compiled for this host and bound from the manifest."""
+        return Controller(self, est0=est0, raise_on_error=raise_on_error)
+
+
+def build(spec: SpecLike, out: str | os.PathLike[str] | None = None, precision: str | None = None,
+          history: str | None = None) -> Build:
+    """Derive the controller of `spec` and emit its C (precision: double | float, default the
+    spec's); with `out`, write the files there (only those that changed, all or none)."""
+    from fogen.codegen.emit import emit, write
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
+
+    spec = load_spec(spec)
+    if precision is not None and precision not in ("double", "float"):
+        raise FogenError(f"precision must be double or float, not {precision!r}")
+    ctrl = derive(build_model(spec))
+    code = emit(ctrl, precision or spec.precision, history)
+    result = Build(spec=spec, derivation=ctrl, code=code)
+    if out is not None:
+        result.out_dir = Path(out)
+        result.written = write(code, result.out_dir)
+    return result
+
+
+# -- the emitted controller --------------------------------------------------------------
+
+def _library(code: EmittedCode) -> Library:
+    from fogen.codegen.binding import bind
+    from fogen.toolchain.cbuild import compile_shared, load
+
+    return bind(load(compile_shared(code.files, code.manifest.files["source"])), code.manifest)
+
+
+def _estimate_groups(manifest: Manifest) -> dict[str, list[int]]:
+    """theta_v1_1, theta_v1_2 -> theta_v1; rho1, rho2 -> rho; D -> D (indices in layout order)."""
+    groups: dict[str, list[int]] = {}
+    for slot in sorted(manifest.estimates, key=lambda s: s.index):
+        if re.search(r"_\d+$", slot.name):
+            key = re.sub(r"_\d+$", "", slot.name)
+        elif re.fullmatch(r"[A-Za-z]+\d+", slot.name):
+            key = re.sub(r"\d+$", "", slot.name)
+        else:
+            key = slot.name
+        groups.setdefault(key, []).append(slot.index)
+    return groups
+
+
+class Controller:
+    """The emitted controller object `<name>_ctrl` with `<name>_init` / `<name>_step`.
+
+    step(t, x, r, dr) -> u takes one sample (t: time since init, x: the measured
+    state, r and dr = D^alpha r at t) and returns the control to hold until the next
+    sample. `status` is the name of the last status code ("OK", "ERR_INPUT",
+    "ERR_GAIN", "ERR_NONFINITE"; see the manifest). A refused sample raises
+    ControllerStepError (with raise_on_error=False it returns the held u instead
+    and only sets `status`). Sizes, signatures and codes come from the manifest."""
+
+    def __init__(self, build: Build, est0=None, raise_on_error: bool = True):
+        manifest = build.manifest
+        if manifest is None or not manifest.has("step"):
+            raise FogenError(f"{build.name}: no controller step was emitted (the spec gives no sampling "
+                             "period: set integrator.h or simulation.h)")
+        self.build = build
+        self.manifest = manifest
+        self.name = manifest.name
+        self.h = float(manifest.h)
+        self.raise_on_error = raise_on_error
+        self._lib = _library(build.code)
+        self._struct = self._lib.struct("ctrl")
+        self._codes = {v: k for k, v in manifest.status.items()}
+        self._x = np.zeros(manifest.sizes["NX"], dtype=self._lib.dtype)
+        self._u = np.zeros(1, dtype=self._lib.dtype)
+        self._accessor = next((a for a in ESTIMATE_ACCESSORS if manifest.has(a)), None)
+        self._groups = _estimate_groups(manifest)
+        self.status = "OK"
+        self.reset(est0)
+
+    @property
+    def n(self) -> int:
+        return self.manifest.sizes["NX"]
+
+    @property
+    def n_est(self) -> int:
+        return self.manifest.sizes["NEST"]
+
+    def default_est0(self) -> np.ndarray:
+        """The spec's initial estimates (simulation section), else zeros."""
+        sim = self.build.derivation.model.simulation
+        if sim is not None:
+            return np.array([float(v) for v in sim.est0])
+        return np.zeros(self.n_est)
+
+    def reset(self, est0=None) -> None:
+        """`<name>_init` again: estimates est0 (NEST values in the manifest's layout;
+        default default_est0()), the history emptied, the next sample is sample 0."""
+        values = self.default_est0() if est0 is None else np.asarray(est0, dtype=float).ravel()
+        if values.size != self.n_est:
+            raise ValueError(f"{self.name}: est0 needs {self.n_est} values, got {values.size}")
+        code = int(self._lib.init(self._struct, self.h, self._lib.as_array(values)))
+        self.status = self._codes.get(code, str(code))
+        if code != 0:
+            raise FogenError(f"{self.name}_init failed: {self.status} ({code})")
+
+    def step(self, t: float, x, r: float = 0.0, dr: float = 0.0) -> float:
+        """One sample of `<name>_step`; returns u."""
+        self._x[:] = np.asarray(x, dtype=float).ravel()
+        code = int(self._lib.step(self._struct, float(t), self._x, float(r), float(dr), self._u))
+        self.status = self._codes.get(code, str(code))
+        u = float(self._u[0])
+        if code != 0 and self.raise_on_error:
+            raise ControllerStepError(self.name, self.status, code, float(t), u)
+        return u
+
+    def save(self) -> bytes:
+        """A snapshot of the whole controller (the raw `<name>_ctrl` memory: integrator
+        history, estimates, last u); restore() returns to it. Valid for this build on this
+        machine only. With save/restore the controller is a pure function of (state, input),
+        as a discrete-time system library expects (see tests/test_python_control.py)."""
+        return bytes(self._struct)
+
+    def restore(self, snapshot: bytes) -> None:
+        """Continue from a save() of this build."""
+        if len(snapshot) != len(self._struct):
+            raise ValueError(f"{self.name}: a snapshot has {len(self._struct)} bytes, got {len(snapshot)}")
+        ctypes.memmove(self._struct, snapshot, len(self._struct))
+
+    @property
+    def estimates(self) -> dict[str, np.ndarray]:
+        """The estimates at the last accepted sample, by group of the manifest's layout:
+        theta_v1, theta_v2, ..., rho (n - 1 values), D."""
+        flat = self.estimate_vector()
+        return {key: flat[idx].copy() for key, idx in self._groups.items()}
+
+    def estimate_vector(self) -> np.ndarray:
+        """All NEST estimates in the manifest's layout (through the C accessor)."""
+        if self._accessor is None:
+            # TODO(lead): the C rewrite adds an accessor of the controller's estimates; once
+            # signatures.py declares it, add its name to ESTIMATE_ACCESSORS if it is not there.
+            raise NotImplementedError(
+                f"{self.name}: this build has no C accessor for the controller's estimates "
+                f"(none of {', '.join(ESTIMATE_ACCESSORS)} in the manifest); the emitted C of this "
+                "fogen version keeps them private to <name>_ctrl")
+        out = np.zeros(self.n_est, dtype=self._lib.dtype)
+        getattr(self._lib, self._accessor)(self._struct, out)
+        return out.astype(float)
+
+
+# -- simulation --------------------------------------------------------------------------
+
+@dataclass
+class Result:
+    """A closed-loop run through the emitted C: one row per integrator node."""
+
+    raw: SimulationResult
+    build: Build
+
+    @property
+    def name(self) -> str:
+        return self.raw.name
+
+    @property
+    def columns(self) -> list[str]:
+        return list(self.raw.columns)
+
+    @property
+    def data(self) -> np.ndarray:
+        return self.raw.data
+
+    def column(self, name: str) -> np.ndarray:
+        return self.raw.column(name)
+
+    def _block(self, prefix: str, count: int) -> np.ndarray:
+        return np.column_stack([self.column(f"{prefix}{i}") for i in range(1, count + 1)]) if count else \
+            np.zeros((len(self.t), 0))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.column("t")
+
+    @property
+    def x(self) -> np.ndarray:
+        """states, shape (nodes, n)"""
+        return self._block("x", self.raw.n)
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.column("u")
+
+    @property
+    def r(self) -> np.ndarray:
+        return self.column("r")
+
+    @property
+    def dr(self) -> np.ndarray:
+        return self.column("dr")
+
+    @property
+    def d(self) -> np.ndarray:
+        return self.column("d")
+
+    @property
+    def z(self) -> np.ndarray:
+        """virtual errors z_1..z_n, shape (nodes, n)"""
+        return self._block("z", self.raw.n)
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """virtual controls alpha_1..alpha_{n-1}, shape (nodes, n - 1)"""
+        return self._block("alpha", self.raw.n - 1)
+
+    @property
+    def est(self) -> np.ndarray:
+        """every estimate in the manifest's layout, shape (nodes, NEST)"""
+        return np.column_stack([self.column(name) for name in self.raw.est_names])
+
+    @property
+    def estimates(self) -> dict[str, np.ndarray]:
+        """theta_v1, ..., rho, D: arrays of shape (nodes, size of the group)"""
+        est = self.est
+        return {key: est[:, idx] for key, idx in _estimate_groups(self.build.manifest).items()}
+
+    @property
+    def stopped(self) -> str | None:
+        return self.raw.stopped
+
+    @property
+    def notes(self) -> list[str]:
+        return list(self.raw.notes)
+
+    def summary(self) -> str:
+        return self.raw.summary()
+
+    def to_pandas(self):
+        """The run as a pandas DataFrame (the CSV's columns; needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Result.to_pandas needs pandas (pip install pandas)") from None
+        return pd.DataFrame(self.data, columns=self.columns)
+
+    def plot(self) -> dict[str, Figure]:
+        """matplotlib Figures (states, errors, control, estimates); no pyplot state is touched."""
+        from fogen.simulation.figures import figures
+
+        return figures(self.raw)
+
+
+def simulate(spec: SpecLike, t_end: float | None = None, *, h: float | None = None, robust: str | None = None,
+             uncontrolled: bool = False, precision: str | None = None, progress: bool = False,
+             **options: Any) -> Result:
+    """The spec's closed loop (its `simulation` section) through the emitted C, as
+    `fogen simulate` runs it: t_end, h and robust override the spec (validated as YAML
+    values are), the controller is built for that simulation. Extra keyword options
+    go to fogen.simulation.simulate.simulate."""
+    from fogen.frontend.spec import simulation_overrides
+    from fogen.simulation.simulate import simulate as run
+
+    spec = simulation_overrides(load_spec(spec), t_end=t_end, h=h, robust=robust)
+    b = build(spec, precision=precision)
+    raw = run(b.derivation, b.code, uncontrolled=uncontrolled, progress=progress, **options)
+    return Result(raw=raw, build=b)

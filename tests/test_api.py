@@ -1,0 +1,206 @@
+"""The Python API (fogen/api.py): load_spec, build, Build.controller, simulate."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import fogen
+from fogen.api import _estimate_groups
+from fogen.simulation.simulate import read_csv
+from support.helpers import EXAMPLES, run
+
+ROOT = Path(__file__).resolve().parents[1]
+SECOND = EXAMPLES / "paper_second_order.yaml"
+
+
+@pytest.fixture(scope="module")
+def second():
+    return fogen.build(SECOND)
+
+
+def test_exports():
+    for name in ("load_spec", "build", "simulate", "Build", "Controller", "ControllerStepError", "Result",
+                 "FogenError", "SpecError", "__version__"):
+        assert hasattr(fogen, name)
+    with pytest.raises(AttributeError):
+        fogen.no_such_name  # noqa: B018
+
+
+def test_import_fogen_is_cheap():
+    """`import fogen` loads no numerical package (the CLI's --version, the API on first use)."""
+    proc = run([sys.executable, "-c", "import sys, fogen; print(fogen.__version__); "
+                "print(sorted(m for m in ('numpy', 'sympy', 'casadi', 'matplotlib') if m in sys.modules))"])
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[1] == "[]"
+
+
+def test_load_spec_dict_is_read_like_the_file():
+    from_file = fogen.load_spec(SECOND)
+    from_dict = fogen.load_spec(yaml.safe_load(SECOND.read_text()))
+    assert from_dict.spec_hash == from_file.spec_hash
+    for field in ("name", "alpha", "phi", "g", "design", "precision", "simulation", "integrator"):
+        assert getattr(from_dict, field) == getattr(from_file, field)
+    assert fogen.load_spec(from_file) is from_file
+
+
+def test_load_spec_dict_takes_numpy_and_exact_numbers():
+    from fractions import Fraction
+
+    data = yaml.safe_load(SECOND.read_text())
+    data["alpha"] = np.float64(0.95)
+    data["design"]["c"] = np.array([2, 2])
+    data["simulation"]["h"] = Fraction(1, 100)
+    spec = fogen.load_spec(data)
+    assert str(spec.alpha) == "19/20" and spec.design.c == (2, 2)
+    assert str(spec.simulation.h) == "1/100"
+
+
+def test_load_spec_dict_errors_name_the_key():
+    data = yaml.safe_load(SECOND.read_text())
+    data["alpha"] = 1.5
+    with pytest.raises(fogen.SpecError) as err:
+        fogen.load_spec(data)
+    assert err.value.key == "alpha" and err.value.file == "<dict>"
+    with pytest.raises(TypeError):
+        fogen.load_spec(42)
+
+
+def test_build_writes_only_with_out(second, tmp_path):
+    assert second.out_dir is None and second.written == []
+    assert second.manifest is second.code.manifest and second.manifest.name == "paper_second_order"
+    b = fogen.build(SECOND, out=tmp_path / "g")
+    assert {p.name for p in b.written} == set(b.code.files)
+    for name, text in b.code.files.items():
+        assert (tmp_path / "g" / name).read_text() == text
+    assert fogen.build(SECOND, out=tmp_path / "g").written == []          # up to date
+    assert fogen.build(SECOND, precision="float").manifest.precision == "float"
+    with pytest.raises(fogen.FogenError):
+        fogen.build(SECOND, precision="half")
+
+
+def test_first_sample_is_the_control_law(second):
+    """Sample 0 uses the initial estimates: u = control_law(t, x, r, dr, est0)."""
+    law = next(f for f in second.code.functions if f.name == "control_law").function
+    ctrl = second.controller()
+    est0 = np.array([0.3, -0.2, 0.1, 0.05, 0.4])
+    for x, r, dr in (([0.5, -0.5], 0.0, 0.0), ([0.1, 0.7], 0.2, -0.3)):
+        ctrl.reset(est0)
+        u = ctrl.step(0.0, x, r, dr)
+        expected = float(law(0.0, x, r, dr, est0)[0])
+        assert ctrl.status == "OK"
+        assert abs(u - expected) <= 1e-12 * max(1.0, abs(expected))
+
+
+def test_refused_sample_raises_or_holds(second):
+    ctrl = second.controller()
+    u0 = ctrl.step(0.0, [0.5, -0.5], 0.0, 0.0)
+    with pytest.raises(fogen.ControllerStepError) as err:
+        ctrl.step(0.01, [np.nan, 0.0], 0.0, 0.0)
+    assert err.value.status == "ERR_INPUT" and ctrl.status == "ERR_INPUT" and err.value.u == u0
+    soft = second.controller(raise_on_error=False)
+    u0 = soft.step(0.0, [0.5, -0.5], 0.0, 0.0)
+    assert soft.step(0.01, [0.5, np.inf], 0.0, 0.0) == u0 and soft.status == "ERR_INPUT"
+    assert soft.step(0.01, [0.5, -0.5], 0.0, 0.0) != u0 and soft.status == "OK"
+    with pytest.raises(ValueError):
+        ctrl.reset([0.0, 1.0])
+
+
+def test_no_step_without_sampling_period():
+    spec = {"name": "bare", "alpha": 0.9, "phi": [["x1"]], "g": "1",
+            "design": {"c": [2], "Gamma": [1], "eta": 1, "a": 1}}
+    b = fogen.build(spec)
+    assert not b.manifest.has("step")
+    with pytest.raises(fogen.FogenError, match="sampling period"):
+        b.controller()
+
+
+def test_estimates_through_the_accessor_or_not_implemented(second):
+    ctrl = second.controller()
+    est0 = np.arange(1.0, 6.0) / 10
+    ctrl.reset(est0)
+    if ctrl._accessor is None:
+        with pytest.raises(NotImplementedError, match="accessor"):
+            ctrl.estimates  # noqa: B018
+        return
+    got = ctrl.estimates
+    assert list(got) == ["theta_v1", "theta_v2", "rho", "D"]
+    assert np.array_equal(np.concatenate(list(got.values())), est0)
+
+
+@pytest.mark.parametrize("spec", ["paper_second_order", "chua_hartley", "fourth_order_vector"])
+def test_estimate_groups_partition_the_layout(spec):
+    b = fogen.build(EXAMPLES / f"{spec}.yaml")
+    m = b.derivation.model
+    groups = _estimate_groups(b.manifest)
+    assert list(groups) == [f"theta_v{i}" for i in range(1, m.n + 1)] + (["rho"] if m.n > 1 else []) + ["D"]
+    assert [len(groups[f"theta_v{i}"]) for i in range(1, m.n + 1)] == list(m.q)
+    assert len(groups.get("rho", [])) == m.n - 1 and len(groups["D"]) == 1
+    assert sum(groups.values(), []) == list(range(b.manifest.sizes["NEST"]))
+
+
+def test_simulate_equals_the_cli(tmp_path):
+    res = fogen.simulate(SECOND, t_end=1.0)
+    proc = run([sys.executable, "-m", "fogen.cli", "simulate", SECOND, "--t-end", "1", "--no-plots",
+                "-o", tmp_path])
+    assert proc.returncode == 0, proc.stderr
+    columns, data = read_csv(tmp_path / "paper_second_order.csv")
+    assert columns == res.columns
+    assert np.array_equal(data, res.data)
+    n = 2
+    assert res.x.shape == (len(res.t), n) and res.z.shape == (len(res.t), n)
+    assert res.alpha.shape == (len(res.t), n - 1) and res.est.shape == (len(res.t), 5)
+    assert np.array_equal(res.x[:, 1], res.column("x2")) and np.array_equal(res.u, res.column("u"))
+    assert np.array_equal(res.estimates["theta_v2"], np.column_stack([res.column("theta_v2_1"),
+                                                                      res.column("theta_v2_2")]))
+    assert res.t[-1] == pytest.approx(1.0) and res.stopped is None
+
+
+def test_simulate_options_are_validated():
+    with pytest.raises(fogen.FogenError):
+        fogen.simulate(SECOND, t_end=-1.0)
+    with pytest.raises(fogen.FogenError):
+        fogen.simulate(SECOND, robust="nope")
+
+
+def test_to_pandas():
+    pd = pytest.importorskip("pandas")
+    res = fogen.simulate(SECOND, t_end=0.2)
+    frame = res.to_pandas()
+    assert isinstance(frame, pd.DataFrame) and list(frame.columns) == res.columns
+    assert np.array_equal(frame.to_numpy(), res.data)
+
+
+def test_plot_returns_figures_without_pyplot(tmp_path):
+    """In a fresh process: Figures come back, pyplot is never imported, the backend setting is
+    untouched (read raw: matplotlib.get_backend() itself imports pyplot to resolve it)."""
+    code = (
+        "import sys, matplotlib; raw = lambda: dict.__getitem__(matplotlib.rcParams, 'backend'); "
+        "before = raw(); import fogen; "
+        f"res = fogen.simulate({str(SECOND)!r}, t_end=0.2); figs = res.plot(); "
+        "from matplotlib.figure import Figure; "
+        "assert sorted(figs) == ['control', 'errors', 'estimates', 'states'], figs; "
+        "assert all(isinstance(f, Figure) and f.axes for f in figs.values()); "
+        "assert 'matplotlib.pyplot' not in sys.modules; "
+        "assert raw() is before or raw() == before, (before, raw()); "
+        f"figs['states'].savefig({str(tmp_path / 's.png')!r}); print('ok')")
+    proc = run([sys.executable, "-c", code])
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+    assert (tmp_path / "s.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_readme_example_runs(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"## Python API.*?```python\n(.*?)```", text, re.S)
+    assert block, "README has a Python API example"
+    shutil.copytree(EXAMPLES, tmp_path / "examples")
+    proc = run([sys.executable, "-c", block.group(1)], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "api" / "states.png").is_file()
+    assert (tmp_path / "out" / "api" / "paper_second_order" / "paper_second_order.c").is_file()
