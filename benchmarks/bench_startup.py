@@ -35,9 +35,9 @@ from fogen.design.model import build_model
 from fogen.fractional.fixed_memory import design_scheme
 import scipy.linalg        # imported before the clock in both trees (this tree imports it lazily)
 m = build_model(simulation_overrides(load_spec({SPEC!r}), t_end={T_END}))
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
-print(time.perf_counter() - t0)
+print(time.perf_counter() - t0, time.process_time() - c0)
 """
 
 
@@ -45,14 +45,17 @@ def env_for(source: Path, cache: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(source), "FOGEN_CACHE": str(cache)}
 
 
-def cold_design(source: Path, runs: int) -> list[float]:
-    out = []
+def cold_design(source: Path, runs: int) -> tuple[list[float], list[float]]:
+    """(wall, CPU of all threads) of the design in a fresh process with an empty cache."""
+    wall, cpu = [], []
     for _ in range(runs):
         with tempfile.TemporaryDirectory(prefix="fogen-bench-") as cache:
             proc = subprocess.run([sys.executable, "-c", DESIGN], cwd=source, env=env_for(source, Path(cache)),
                                   capture_output=True, text=True, check=True)
-            out.append(float(proc.stdout.split()[-1]))
-    return out
+            w, c = proc.stdout.split()[-2:]
+            wall.append(float(w))
+            cpu.append(float(c))
+    return wall, cpu
 
 
 def warm_simulate(source: Path, runs: int) -> list[float]:
@@ -71,7 +74,7 @@ def warm_simulate(source: Path, runs: int) -> list[float]:
 
 def report(label: str, values: list[float]) -> float:
     med = statistics.median(values)
-    print(f"  {label:<34} median {med:7.3f} s   runs: {' '.join(f'{v:.3f}' for v in values)}")
+    print(f"  {label:<38} median {med:7.3f} s   runs: {' '.join(f'{v:.3f}' for v in values)}")
     return med
 
 
@@ -84,8 +87,10 @@ def main() -> None:
     medians = {}
     for label, source in trees:
         print(f"{label}: {source}")
-        medians[label] = (report("cold design (design only)", cold_design(source, args.runs)),
+        wall, cpu = cold_design(source, args.runs)
+        medians[label] = (report("cold design, wall (design only)", wall),
                           report(f"warm simulate --t-end {T_END} (process)", warm_simulate(source, args.runs)))
+        report("cold design, CPU of all threads", cpu)
     if args.before:
         (d1, s1), (d0, s0) = medians["this tree"], medians["before"]
         print(f"ratios before/this tree: cold design {d0 / d1:.1f}x, warm simulate {s0 / s1:.1f}x")
