@@ -9,12 +9,23 @@
    chain-rule value, computed here as a directional derivative (CasADi
    forward AD) of alpha_{i-1} along the closed-loop vector field,
        D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_{v,i}' (th_{v,i} - th_hat_{v,i}) - rho_hat_{i-1}
-   (plus -s(z_n) D_hat + d for i = n).
+   (plus -s(z_n) D_bar + d for i = n; D_bar = D_hat, or its clamp to [0, D_max]), and the
+   Lyapunov identity of the laws (docs/method.md#lyapunov-identity):
+       sum_i z_i D^a z_i - sum_i th_tilde_i' Gamma_i^{-1} D^a th_hat_i
+         - sum_i (rho_bar_{i-1} - rho_hat_{i-1}) D^a rho_hat_{i-1} / lambda_{i-1} - (D - D_hat) D^a D_hat / eta
+       = -sum_i c_i z_i^2 - sum_i rho_bar_{i-1} z_i + z_n d - D z_n s(z_n) + Delta,
+   Delta = the terms of the deployable modifications (zero for the paper's design).
+4. Sampled data (docs/method.md#sampled-data-check): lambda*, the stability limit of the
+   sampled loop at the spec's alpha and h (bisection on runs of the test equation through
+   the emitted integrator and through the zero-order hold), against the gain
+   (k0 + slope of the robust term at z_n = 0) h^alpha of the fast mode.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import mpmath
@@ -24,6 +35,8 @@ import sympy as sp
 from fogen.codegen.casadi_graph import SympyToCasadi
 from fogen.core.functions import SPEC_FUNCTIONS
 from fogen.design.vocabulary import SmoothSign
+from fogen.fractional import stability
+from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode
@@ -31,6 +44,9 @@ from fogen.codegen.emit import EmittedCode
 REL_TOL_PARTIALS = 1e-6
 REL_TOL_C = {"double": 1e-12, "float": 1e-4}
 REL_TOL_IDENTITY = 1e-9
+SAMPLED_MARGIN = 0.5            # the sampled loop must keep its fast mode below SAMPLED_MARGIN lambda*
+SAMPLED_STEPS = 2048            # length of the stability runs (periods)
+SAMPLED_RTOL = 1e-4             # resolution of the bisection on lambda*
 
 
 @dataclass(frozen=True)
@@ -51,6 +67,22 @@ class CheckResult:
         return (f"{mark} {self.name}: {self.count} comparisons, worst relative error "
                 f"{self.worst:.2e} (tolerance {self.tol:.0e})" + (f"; {self.note}" if self.note else "")
                 + ("" if self.passed else " at " + self.where))
+
+
+@dataclass(frozen=True)
+class SampledCheck(CheckResult):
+    """A check with a verdict rather than an error: ok, WARN (passes), FAIL or skip (passes)."""
+
+    status: str = "ok"
+    message: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return self.status != "FAIL"
+
+    def line(self) -> str:
+        mark = {"ok": "ok  ", "skip": "--  "}.get(self.status, self.status)
+        return f"{mark} {self.name}: {self.message}"
 
 
 @dataclass(frozen=True)
@@ -97,6 +129,8 @@ class _Sampler:
               m.d: rng.uniform(-1, 1), m.u: rng.uniform(-1, 1)}
         pt.update({x: rng.uniform(-1.5, 1.5) for x in m.x})
         pt.update({s.symbol: rng.uniform(-2, 2) for s in m.estimates})
+        if m.D_max is not None:    # both sides of both ends of the projection's range [0, D_max]
+            pt[m.D_hat] = rng.uniform(-0.25, 1.25) * float(m.D_max)
         pt.update({s.symbol: rng.uniform(0.5, 1.5) for s in m.theta_slots})
         return pt
 
@@ -109,6 +143,23 @@ def _numeric(ctrl: Controller, exprs: list[sp.Expr]) -> tuple[ca.Function, list[
     for s in ctrl.dag.needed(exprs):
         conv(s)
     return ca.Function("probe", [sym], [ca.vertcat(*[conv(e) for e in exprs])]), base
+
+
+_NON_SMOOTH = (sp.Abs, sp.sign, sp.Heaviside, sp.Max, sp.Min)
+
+
+def _switches(ctrl: Controller, exprs: list[sp.Expr]) -> list[sp.Expr]:
+    """The switching functions of the non-smooth pieces `exprs` contain (the e-modification's
+    |z_i|, ...): the argument of Abs, sign and U; every pairwise difference of the arguments of
+    Max and Min. The expressions are smooth wherever none of these changes sign."""
+    out: list[sp.Expr] = []
+    for sym in ctrl.dag.needed(exprs):
+        for f in sorted(ctrl.dag.defs[sym].atoms(*_NON_SMOOTH), key=sp.default_sort_key):
+            if isinstance(f, (sp.Max, sp.Min)):
+                out += [a - b for k, a in enumerate(f.args) for b in f.args[k + 1:]]
+            else:
+                out.append(f.args[0])
+    return out
 
 
 def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
@@ -125,17 +176,24 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
     alphas = list(ctrl.virtual_control)
     fa, base = _numeric(ctrl, alphas)
     fd_derived, _ = _numeric(ctrl, [c[2] for c in cases])
+    switches = _switches(ctrl, alphas)
+    fsw = _numeric(ctrl, switches)[0] if switches else None
     index = {b: k for k, b in enumerate(base)}
     sampler = _Sampler(ctrl, seed)
     acc = _Worst()
+    skipped = 0
     for _ in range(points):
         pt = sampler.point()
         v = np.array([pt[b] for b in base])
         derived = np.array(fd_derived(v)).ravel()
         alpha_at_v = np.array(fa(v)).ravel()
+        side = np.sign(np.array(fsw(v)).ravel()) if fsw is not None else None
         for (k_alpha, var, _e, label), d in zip(cases, derived):
             k = index[var]
             h = 1e-3 * max(1.0, abs(v[k]))
+            if fsw is not None and _crosses(fsw, v, k, h, side):
+                skipped += 1      # a kink inside the stencil: no finite difference there
+                continue
 
             def central(step):
                 vp, vm = v.copy(), v.copy()
@@ -150,8 +208,20 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
             fd = (16 * r2 - r1) / 15
             scale = 1e-6 * max(1.0, abs(alpha_at_v[k_alpha - 1]))
             acc.add(_rel(fd - d, d, scale), lambda: f"{label} (derived {d:.12g}, finite difference {fd:.12g})")
+    note = f"{skipped} skipped: a kink of |.|, max or min within the stencil" if skipped else ""
     return acc.result("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
-                      REL_TOL_PARTIALS)
+                      REL_TOL_PARTIALS, note)
+
+
+def _crosses(fsw: ca.Function, v: np.ndarray, k: int, h: float, side: np.ndarray) -> bool:
+    """True when a switching function changes sign between v and v +- h e_k (the widest
+    points of the central-difference stencil)."""
+    for step in (h, -h):
+        w = v.copy()
+        w[k] += step
+        if np.any(np.sign(np.array(fsw(w)).ravel()) != side):
+            return True
+    return False
 
 
 class _MpEvaluator:
@@ -178,7 +248,7 @@ class _MpEvaluator:
             env = {k: mpmath.mpf(v) for k, v in pt.items()}
             for target, args, f in self.steps:
                 env[target] = f(*[env[a] for a in args])
-            return [f(*[env[a] for a in args]) for _t, args, f in self.outs]
+            return [mpmath.mpf(f(*[env[a] for a in args])) for _t, args, f in self.outs]
 
 
 def _condition_scales(f) -> ca.Function:
@@ -222,7 +292,48 @@ def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> Chec
                       note=f"plain relative error {worst_plain:.1e}")
 
 
+def robust_value(robust: str, z: float, eps: float) -> float:
+    """s(z) of the robust term in use, in floating point (independent of the derivation)."""
+    if robust == "sg":
+        return z / math.hypot(z, eps) if z != 0.0 else 0.0
+    if robust == "sign":
+        return float(np.sign(z))
+    return math.atan(10.0 * z)
+
+
+class _Modifications:
+    """The deployable modifications as the check computes them from the model's parameters,
+    independently of the derivation (docs/method.md#deployable-modifications)."""
+
+    def __init__(self, m):
+        self.m = m
+        self.eps_min = float(m.eps_min)
+        self.D_max = None if m.D_max is None else float(m.D_max)
+        self.sigma = (float(m.sigma_theta), float(m.sigma_rho), float(m.sigma_D))
+
+    def eps(self, t: float) -> float:
+        return max(math.exp(-float(self.m.a) * t), self.eps_min)
+
+    def D_bar(self, D_hat: float) -> float:
+        return D_hat if self.D_max is None else min(max(D_hat, 0.0), self.D_max)
+
+    def drive(self, z_n: float, eps: float) -> float:
+        """e_n: z_n, or z_Delta = z_n - sat_eps(z_n) with the dead zone."""
+        return z_n - min(max(z_n, -eps), eps) if self.m.dead_zone else z_n
+
+    def weight(self, z_i: float) -> float:
+        return 1.0 if self.m.leakage_kind == "sigma" else abs(z_i)
+
+    def projected(self, f: float, D_hat: float) -> float:
+        if self.D_max is not None and D_hat >= self.D_max and f > 0.0:
+            return 0.0
+        return f
+
+
 def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
+    """The design identity of D^a z_i (with D_bar where u uses the projected D_hat) and the
+    Lyapunov identity of the laws, both against values the check computes itself from the
+    model's parameters (docs/method.md#design-identity, docs/method.md#lyapunov-identity)."""
     m = ctrl.model
     n = m.n
     u_sym = m.u
@@ -231,9 +342,10 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     theta_hat = {s for vec in m.theta_hat_v for s in vec}
     rho_hat = set(m.rho_hat)
     extended = m.chain_rule == "extended"
+    mods = _Modifications(m)
     phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i) - m.theta_hat_v[i - 1]))[0]) for i in range(1, n + 1)]
     probe_exprs = (list(ctrl.z) + list(ctrl.virtual_control) + rhs + phi_v_th_tilde
-                   + list(ctrl.adaptive_law) + [ctrl.robust])
+                   + list(ctrl.adaptive_law) + list(ctrl.phi_v[n]))
     fprobe, base = _numeric(ctrl, probe_exprs)
     index = {b: k for k, b in enumerate(base)}
     # directional derivative of alpha_1..alpha_{n-1} by CasADi's forward AD: an
@@ -242,7 +354,14 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     dirn = ca.SX.sym("v", len(base))
     alpha_sx = fprobe(b_sym)[n:2 * n - 1]
     fjvp = ca.Function("jvp", [b_sym, dirn], [ca.jtimes(alpha_sx, b_sym, dirn)])
+    # est layout: theta_hat_{v,1..n}, rho_hat_1..n-1, D_hat
+    offsets = np.cumsum([0, *m.q])
+    gamma_inv = [np.linalg.inv(np.array(G.tolist(), dtype=float)) for G in m.Gamma]
+    lam = [float(v) for v in m.lam]
+    c = [float(v) for v in m.c]
+    eta = float(m.eta)
     sampler = _Sampler(ctrl, seed)
+    bounds = np.random.default_rng(seed + 1000)     # the true rho_bar and D of the Lyapunov function
     acc = _Worst()
     for _ in range(points):
         pt = sampler.point()
@@ -253,7 +372,11 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         dx = vals[ofs:ofs + n]
         ptt = vals[ofs + n:ofs + 2 * n]
         dest = vals[ofs + 2 * n:ofs + 2 * n + len(est_syms)]
-        s_n = vals[-1]
+        phi_vn = vals[ofs + 2 * n + len(est_syms):]
+        D_hat = v[index[m.D_hat]]
+        d = v[index[m.d]]
+        eps = mods.eps(v[index[m.t]])
+        s_n = robust_value(m.robust, z[n - 1], eps)
         # the paper's chain rule: alpha_{i-1} moves along D^a x and D^a theta_hat_{v,j} only;
         # the rho_hat, r and D^a r terms belong to the approximation error rho (docs/method.md#terms-left-to-rho).
         # The "extended" design also moves it along D^a rho_hat and D^a r.
@@ -265,22 +388,158 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
                 direction[index[s]] = dest[k]
         if extended:
             direction[index[m.r]] = v[index[m.dr]]
+        lhs_z = []
         for i in range(1, n + 1):
             if i == 1:
                 chain = v[index[m.dr]]
             else:
                 chain = float(fjvp(v, direction)[i - 2])
             lhs = dx[i - 1] - chain
-            rhs_i = (z[i] if i < n else 0.0) - (z[i - 2] if i > 1 else 0.0) - float(m.c[i - 1]) * z[i - 1] + ptt[i - 1]
+            lhs_z.append(lhs)
+            rhs_i = (z[i] if i < n else 0.0) - (z[i - 2] if i > 1 else 0.0) - c[i - 1] * z[i - 1] + ptt[i - 1]
             if i > 1:
                 rhs_i -= v[index[m.rho_hat[i - 2]]]
             if i == n:
-                rhs_i += -s_n * v[index[m.D_hat]] + v[index[m.d]]
+                rhs_i += -s_n * mods.D_bar(D_hat) + d
             err = _rel(lhs - rhs_i, rhs_i, max(1.0, abs(dx[i - 1]), abs(chain)))   # vs the largest term
             acc.add(err, lambda: f"i = {i} (D^a z_i = {lhs:.12g}, identity gives {rhs_i:.12g})")
+        # Lyapunov identity (docs/method.md#lyapunov-identity)
+        rho_bar = bounds.uniform(0.5, 1.5, n - 1)
+        D_true = bounds.uniform(0.5, 1.5)
+        est = np.array([pt[s] for s in est_syms])
+        terms_lhs = [z[i] * lhs_z[i] for i in range(n)]
+        th_tilde = []
+        for i in range(1, n + 1):
+            lo, hi = offsets[i - 1], offsets[i]
+            tt = np.array([pt[s] for s in m.theta_v(i)]) - est[lo:hi]
+            th_tilde.append(tt)
+            terms_lhs.append(-tt @ gamma_inv[i - 1] @ dest[lo:hi])
+        r0 = offsets[n]
+        for i in range(2, n + 1):
+            terms_lhs.append(-(rho_bar[i - 2] - est[r0 + i - 2]) * dest[r0 + i - 2] / lam[i - 2])
+        terms_lhs.append(-(D_true - D_hat) * dest[-1] / eta)
+        e_n = mods.drive(z[n - 1], eps)
+        s_th, s_rho, s_D = mods.sigma
+        w = [mods.weight(zi) for zi in z]
+        f_free = eta * e_n * s_n - s_D * w[n - 1] * D_hat
+        terms_rhs = [-c[i] * z[i] ** 2 for i in range(n)]
+        terms_rhs += [-rho_bar[i - 2] * z[i - 1] for i in range(2, n + 1)]
+        terms_rhs += [z[n - 1] * d, -D_true * z[n - 1] * s_n,
+                      z[n - 1] * s_n * (D_hat - mods.D_bar(D_hat)),                        # clamp in u
+                      (D_true - D_hat) * (f_free - mods.projected(f_free, D_hat)) / eta]     # projection
+        dead = th_tilde[n - 1] @ phi_vn + (D_true - D_hat) * s_n
+        if n > 1:
+            dead += rho_bar[n - 2] - est[r0 + n - 2]
+        terms_rhs.append(-(e_n - z[n - 1]) * dead)                                           # dead zone
+        terms_rhs += [s_th * w[i - 1] * th_tilde[i - 1] @ gamma_inv[i - 1] @ est[offsets[i - 1]:offsets[i]]
+                      for i in range(1, n + 1)]                                              # leakage
+        terms_rhs += [s_rho * w[i - 1] * (rho_bar[i - 2] - est[r0 + i - 2]) * est[r0 + i - 2] / lam[i - 2]
+                      for i in range(2, n + 1)]
+        terms_rhs.append(s_D * w[n - 1] * (D_true - D_hat) * D_hat / eta)
+        W, W_ref = math.fsum(terms_lhs), math.fsum(terms_rhs)
+        scale = max(1.0, *(abs(t) for t in terms_lhs + terms_rhs))
+        acc.add(_rel(W - W_ref, W_ref, scale), lambda: f"Lyapunov identity (W = {W:.12g}, identity gives {W_ref:.12g})")
     return acc.result("design identity D^a z_i = z_{i+1} - z_{i-1} - c_i z_i + phi_v' theta_tilde - rho_hat "
-                      "(docs/method.md#design-identity)",
+                      "and the Lyapunov identity of the laws (docs/method.md#design-identity)",
                       REL_TOL_IDENTITY)
+
+
+@lru_cache(maxsize=32)
+def sampled_limits(alpha: float, h: float, horizon: float, tol: float,
+                   steps: int = SAMPLED_STEPS) -> tuple[float, float]:
+    """(lambda*_ZOH, lambda*_PECE) by bisection on runs of D^a y = -lambda y (fogen.fractional.stability):
+    the sampled loop with the exact plant and u held over each period, and the emitted controller
+    integrator (the scheme emit designs for alpha, h, horizon, tol; plain start-up, as the target
+    starts it), stepped as `<name>_step` steps it. Both depend on lambda h^alpha only."""
+    scheme = design_scheme(alpha, h, horizon, tol, graded_startup=True)
+    steps = int(min(steps, scheme.horizon_steps))
+
+    def pece_grows(z: np.ndarray) -> np.ndarray:
+        lam = z / h ** alpha
+        y = np.ones(z.size)
+        it = FixedMemoryIntegrator(scheme, y, -lam * y, graded_startup=False)
+        out = np.empty((steps + 1, z.size))
+        out[0] = y
+        with np.errstate(invalid="ignore", over="ignore"):
+            for k in range(1, steps + 1):
+                y = it.correct(-lam * it.predict())
+                it.commit(y, -lam * y)
+                out[k] = y
+        return stability.grows(out)
+
+    zoh = stability.zoh_stability_limit(alpha, steps=steps, rtol=SAMPLED_RTOL)
+    pece = stability.limit_by_runs(pece_grows, SAMPLED_RTOL)
+    return zoh, pece
+
+
+def onset_time(lam_star: float, k0: float, h_alpha: float, D_hat: float, decay: float) -> float:
+    """t* with (k0 + D_hat e^{decay t}) h^alpha = lambda*: where eps(t) = exp(-a t) takes the
+    fast mode out of the stability region (0: already at t = 0)."""
+    room = lam_star - k0 * h_alpha
+    if room <= 0.0:
+        return 0.0
+    return max(0.0, math.log(room / (D_hat * h_alpha)) / decay)
+
+
+def check_sampled(ctrl: Controller) -> SampledCheck:
+    """The sampled-data check (docs/method.md#sampled-data-check). The fast mode of the loop at
+    z_n = 0 is D^a z_n = -(k0 + slope) z_n, k0 = c_1 + ... + c_n (-du/dx_n at zero estimates),
+    slope = D_hat/eps for sg (10 D_hat for atan10); sampled at h it is stable for
+    (k0 + slope) h^alpha < lambda*. With a boundary layer and D_max the slope is at most
+    D_max/eps_inf: FAIL unless (k0 + D_max/eps_inf) h^alpha <= lambda*/2. The paper's
+    eps(t) -> 0: WARN with the predicted onset t*."""
+    m = ctrl.model
+    name = "sampled-data stability (docs/method.md#sampled-data-check)"
+    if m.h is None:
+        return SampledCheck(name, 0, 0.0, 0.0, "", status="skip",
+                            message="no sampling period (integrator.h or simulation.h)")
+    alpha, h = float(m.alpha), float(m.h)
+    zoh, pece = sampled_limits(alpha, h, float(m.horizon), float(m.tol))
+    lam = min(zoh, pece)
+    ha = h ** alpha
+    k0 = float(sum(m.c))
+    limits = (f"lambda* = {lam:.4f} (zero-order hold {zoh:.4f}, emitted PECE {pece:.4f}; "
+              f"alpha = {alpha:g}, h = {h:g}), k0 = c_1+...+c_n = {k0:g}")
+    per_D = {"sg": None, "atan10": 10.0, "sign": math.inf}[m.robust]   # slope per unit D_hat, None: 1/eps
+    eps_inf = float(m.eps_min)
+    D_max = None if m.D_max is None else float(m.D_max)
+
+    def result(status: str, text: str, gain: float = math.nan) -> SampledCheck:
+        return SampledCheck(name, 0, gain, SAMPLED_MARGIN * lam, "", status=status, message=f"{limits}; {text}")
+
+    if per_D == math.inf:
+        return result("WARN", "robust term sign: its slope at z_n = 0 is infinite, the sampled loop "
+                              "chatters at every h (docs/method.md#robust-term-variants)")
+    slope_per_D = per_D if per_D is not None else (1.0 / eps_inf if eps_inf > 0 else None)
+    if slope_per_D is None:
+        # the paper's eps(t) = exp(-a t) -> 0: the slope D_hat e^{a t} grows without bound
+        a = float(m.a)
+        D0 = float(m.simulation.est0[-1]) if m.simulation is not None else 0.0
+        cases = [(D0 if D0 > 0 else 1.0, f"D_hat = D_hat(0) = {D0:g}" if D0 > 0 else "D_hat = 1 (D_hat(0) = 0)")]
+        if D_max is not None:
+            cases.append((D_max, f"D_hat = D_max = {D_max:g}"))
+        onsets = ", ".join(f"{onset_time(lam, k0, ha, D, a):.3g} s for {label}" for D, label in cases)
+        return result("WARN", "eps(t) = exp(-a t) -> 0: the fast-mode gain (k0 + D_hat/eps(t)) h^alpha passes "
+                              "lambda* at t* = ln((lambda* - k0 h^alpha)/(D_hat h^alpha))/a: "
+                              f"{onsets}; the paper's law never lets D_hat fall below D_hat(0), and each doubling "
+                              f"of D_hat brings t* forward by ln(2)/a = {math.log(2) / a:.3g} s; from then on the "
+                              "sampled loop chatters and can diverge (docs/method.md#chattering); "
+                              "design.boundary_layer with D_max bounds the gain")
+    kind = "boundary layer" if per_D is None else f"robust term {m.robust}"
+    slope_text = "D_max/eps_inf" if per_D is None else f"{per_D:g} D_max"
+    if D_max is None:
+        D_half = (SAMPLED_MARGIN * lam - k0 * ha) / (ha * slope_per_D)
+        D_full = (lam - k0 * ha) / (ha * slope_per_D)
+        return result("WARN", f"{kind} without D_max: D_hat is not bounded, and the fast mode passes lambda*/2 "
+                              f"once D_hat > {D_half:.4g} and lambda* once D_hat > {D_full:.4g}; give design.D_max")
+    gain = (k0 + slope_per_D * D_max) * ha
+    bound = SAMPLED_MARGIN * lam
+    text = (f"{kind}: (k0 + {slope_text}) h^alpha = ({k0:g} + {slope_per_D * D_max:.4g}) x {ha:.4g} = {gain:.4f}")
+    # within the resolution of the bisection, lambda* from runs is the closed form the auto rule uses
+    if gain <= bound * (1.0 + SAMPLED_RTOL):
+        return result("ok", f"{text} <= lambda*/2 = {bound:.4f}", gain)
+    return result("FAIL", f"{text} > lambda*/2 = {bound:.4f}: too close to (or beyond) the stability limit of the "
+                          "sampled loop; use boundary_layer: auto, a smaller D_max or a shorter h", gain)
 
 
 def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
@@ -288,5 +547,6 @@ def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1
         check_partials(ctrl, points, seed),
         check_c(ctrl, code, points, seed + 1),
         check_identity(ctrl, points, seed + 2),
+        check_sampled(ctrl),
     )
     return VerifyReport(ctrl.model.name, points, checks)

@@ -85,6 +85,12 @@ class ExprDAG:
                 return p * b ** (p - 1) * db
             # b^p = exp(p log b): d(b^p) = b^p (p' log b + p b'/b)
             return e * (self._diff(p, var) * sp.log(b) + p * db / b)
+        # the non-smooth functions of the deployable modifications: derivatives almost everywhere
+        # (|a|' = sign(a) a'; sign, U: 0 off their jump), never the complex-argument forms of sympy
+        if isinstance(e, sp.Abs):
+            return sp.sign(e.args[0]) * self._diff(e.args[0], var)
+        if isinstance(e, (sp.sign, sp.Heaviside)):
+            return sp.Integer(0)
         # any other function f(a_1, ..., a_k): chain rule through each argument POSITION
         # (two equal arguments are two terms: xreplace of the value would merge them)
         terms = []

@@ -20,6 +20,17 @@ eps(t) = exp(-a t) (floored at eps_min when given) for the paper's design, or
 one of the robust-term variants sign(z), atan(10 z). Every quantity is a
 named intermediate of an ExprDAG (see dag.py), so the derivation scales to
 high n.
+
+The deployable modifications (modifications.py, docs/method.md#deployable-modifications),
+all off by default:
+
+    eps     = max(exp(-a t), eps_inf)                       boundary layer
+    u       = [... - s(z_n) D_bar ...] / g(x),  D_bar = min(max(D_hat, 0), D_max)
+    D^a th_{v,i} = Gamma_i phi_{v,i} e_i - sigma_theta w_i th_{v,i}
+    D^a rho_{i-1} = lambda_{i-1} e_i - sigma_rho w_i rho_{i-1}
+    D^a D   = Proj_[0, D_max](eta e_n s(z_n) - sigma_D w_n D)
+    e_i = z_i, except e_n = z_Delta = z_n - min(max(z_n, -eps), eps) with the dead zone;
+    w_i = 1 (sigma-modification) or |z_i| (e-modification).
 """
 
 from __future__ import annotations
@@ -30,6 +41,7 @@ import sympy as sp
 
 from fogen.design.dag import ExprDAG
 from fogen.design.model import PlantModel
+from fogen.design.modifications import dead_zone_error, leakage_weight, projected, saturate
 from fogen.design.vocabulary import ChainRule, Label, OneBased, RobustTerm
 
 
@@ -51,6 +63,7 @@ class Controller:
     robust: sp.Expr                                  # s(z_n)
     u: sp.Expr                                       # the control (eq:equn)
     plant_rhs: tuple[sp.Expr, ...]                   # D^alpha x (eq:eqPro), in x, u, theta, d
+    D_used: sp.Expr | None = None                    # the D_hat u uses: D_hat, or D_bar with D_max
 
     @property
     def controller_inputs(self) -> tuple[sp.Symbol, ...]:
@@ -79,6 +92,7 @@ def derive(model: PlantModel) -> Controller:
     theta_law: list[sp.ImmutableMatrix] = []
     u = sp.Integer(0)
     s_n = sp.Integer(0)
+    D_used: sp.Expr = m.D_hat
 
     def named(name: str, expr, kind: str, latex: str, *index: int) -> sp.Expr:
         return dag.define(name, expr, Label(name, latex, kind, index))
@@ -87,6 +101,16 @@ def derive(model: PlantModel) -> Controller:
         """Entries prefix_1.. of a vector; latex has a {k} slot for the entry."""
         return sp.ImmutableMatrix([named(f"{prefix}_{k}", e, kind, latex.format(k=k), i, k)
                                    for k, e in enumerate(vec, start=1)])
+
+    drive = {}   # e_i: the error that drives the step-i laws (z_i; z_Delta at i = n with the dead zone)
+
+    def leak(sigma, i: int, estimate):
+        """-sigma w_i est (docs/method.md#leakage); 0 without leakage."""
+        return -sigma * leakage_weight(m.leakage_kind, z[i - 1]) * estimate if sigma > 0 else sp.Integer(0)
+
+    def rho_law(i: int) -> sp.Expr:
+        """D^a rho_hat_{i-1}, driven by z_i (eq:eqALi; leakage)."""
+        return m.lam[i - 2] * drive[i] + leak(m.sigma_rho, i, m.rho_hat[i - 2])
 
     for i in range(1, n + 1):
         th = m.theta_hat_v[i - 1]
@@ -112,24 +136,36 @@ def derive(model: PlantModel) -> Controller:
             if m.chain_rule == ChainRule.EXTENDED:
                 # the known terms the paper leaves to rho_{i-1}: D^a rho_hat_j = lambda_j z_{j+1}
                 # and D^a r (D^a D^a r is not known: d alpha/d D^a r stays in rho)
-                zeta_i -= sum((dag.diff(a_prev, m.rho_hat[j - 1]) * m.lam[j - 1] * z[j] for j in range(1, i - 1)),
+                zeta_i -= sum((dag.diff(a_prev, m.rho_hat[j - 1]) * rho_law(j + 1) for j in range(1, i - 1)),
                               sp.Integer(0))
                 zeta_i -= dag.diff(a_prev, m.r) * m.dr
             zeta.append(named(f"zeta{i}", zeta_i, "zeta", rf"\zeta_{{{i}}}", i))    # eq:eqzder_vars
             core = (-z[i - 2] - m.c[i - 1] * z[i - 1] - (phi_v[i - 1].T * th)[0]
                     - zeta[i - 2] - m.rho_hat[i - 2])                                 # eq:eqai
-        theta_law.append(named_vector(f"law_theta_v{i}", m.Gamma[i - 1] * phi_v[i - 1] * z[i - 1], "law",
+        drive[i] = z[i - 1]
+        if i == n and m.dead_zone:
+            drive[i] = named("z_dz", dead_zone_error(z[n - 1], eps), "dead_zone", rf"z_{{\Delta}}", n)
+        law_i = m.Gamma[i - 1] * phi_v[i - 1] * drive[i]
+        if m.sigma_theta > 0:
+            law_i = law_i + sp.ImmutableMatrix([leak(m.sigma_theta, i, s) for s in th])
+        theta_law.append(named_vector(f"law_theta_v{i}", law_i, "law",
                                       rf"D^{{{{\alpha}}}}\hat{{{{\theta}}}}_{{{{v,{i},{{k}}}}}}", i))
         if i < n:
             alpha.append(named(f"alpha{i}", core, "alpha", rf"\alpha_{{{i}}}", i))
         else:
             s_n = named("s_robust", RobustTerm(m.robust).expression(z[n - 1], eps), "robust", "s")
-            u = named("u_ctrl", (core - s_n * m.D_hat) / m.g, "u", "u")                  # eq:equn
+            if m.D_max is not None:     # the projected value u uses (docs/method.md#d-max-projection)
+                D_used = named("D_bar", saturate(m.D_hat, 0, m.D_max), "projection", r"\bar{D}")
+            u = named("u_ctrl", (core - s_n * D_used) / m.g, "u", "u")                   # eq:equn
 
-    rho_law = [named(f"law_rho{i}", m.lam[i - 1] * z[i], "law", rf"D^{{\alpha}}\hat{{\rho}}_{{{i}}}", i)
-               for i in range(1, n)]                                                    # eq:eqALi
-    D_law = named("law_D", m.eta * z[n - 1] * s_n, "law", r"D^{\alpha}\hat{D}")        # eq:eqALn
-    laws = tuple([e for v in theta_law for e in v] + rho_law + [D_law])
+    rho_laws = [named(f"law_rho{i}", rho_law(i + 1), "law", rf"D^{{\alpha}}\hat{{\rho}}_{{{i}}}", i)
+                for i in range(1, n)]                                                   # eq:eqALi
+    D_law = m.eta * drive[n] * s_n + leak(m.sigma_D, n, m.D_hat)                        # eq:eqALn
+    if m.D_max is not None:     # the free law, then its projection onto [0, D_max]
+        D_law = named("law_D_free", D_law, "law_free", r"f_{\hat{D}}")
+        D_law = projected(D_law, m.D_hat, m.D_max)
+    D_law = named("law_D", D_law, "law", r"D^{\alpha}\hat{D}")
+    laws = tuple([e for v in theta_law for e in v] + rho_laws + [D_law])
 
     rhs = [m.x[i] + (m.phi[i - 1].T * m.theta[i - 1])[0] for i in range(1, n)]
     rhs.append(m.g * m.u + (m.phi[n - 1].T * m.theta[n - 1])[0] + m.d)                 # eq:eqPro
@@ -137,5 +173,5 @@ def derive(model: PlantModel) -> Controller:
     return Controller(
         model=m, dag=dag, z=OneBased(z), virtual_control=OneBased(alpha), phi_v=OneBased(phi_v),
         zeta=OneBased(zeta, first=2), dalpha_dx=dalpha_dx, dalpha_dtheta=dalpha_dtheta,
-        adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs),
+        adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs), D_used=D_used,
     )

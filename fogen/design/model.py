@@ -88,6 +88,21 @@ class PlantModel:
     horizon: float | None                      # design horizon of its tables [s]
     tol: float | None                          # relative kernel tolerance
     simulation: SimulationModel | None = None  # the spec's simulation section, in model layouts
+    # deployable modifications (docs/method.md#deployable-modifications); defaults: the paper's design
+    preset: str = "paper"
+    boundary_layer: str | None = None          # None | "fixed" | "auto"; the floor itself is eps_min
+    D_max: sp.Rational | None = None           # D_hat projected to [0, D_max], the clamped value in u
+    sigma_theta: sp.Rational = sp.Integer(0)   # leakage rates of the theta_hat, rho_hat, D_hat laws
+    sigma_rho: sp.Rational = sp.Integer(0)
+    sigma_D: sp.Rational = sp.Integer(0)
+    leakage_kind: str = "sigma"                # sigma: w = 1; e: w = |z_i| (the law's own error)
+    dead_zone: bool = False                    # z_n-driven laws use z_Delta = z_n - sat_eps(z_n)
+
+    @property
+    def modified(self) -> bool:
+        """True when any deployable modification is on (the design is not the paper's)."""
+        return (self.eps_min > 0 or self.D_max is not None or self.dead_zone
+                or any(s > 0 for s in (self.sigma_theta, self.sigma_rho, self.sigma_D)))
 
     @property
     def n_est(self) -> int:
@@ -154,6 +169,9 @@ def build_model(spec: PlantSpec) -> PlantModel:
         precision=spec.precision, spec_hash=spec.spec_hash,
         **_integrator_fields(spec),
         simulation=_simulation(spec),
+        preset=design.preset, boundary_layer=design.boundary_layer, D_max=design.D_max,
+        sigma_theta=design.leakage.sigma_theta, sigma_rho=design.leakage.sigma_rho,
+        sigma_D=design.leakage.sigma_D, leakage_kind=design.leakage.kind, dead_zone=design.dead_zone,
     )
 
 

@@ -9,17 +9,50 @@ small); nothing is expanded. What a symbol is comes from its Label
 from __future__ import annotations
 
 import sympy as sp
+from sympy.printing.latex import LatexPrinter
 
 from fogen.design.derive import Controller
+from fogen.design.model import PlantModel
 from fogen.design.vocabulary import Label
 
 
-def _heading(label: Label) -> str | None:
+def _heading(label: Label, m: PlantModel) -> str | None:
     if label.kind == "eps":
+        if m.boundary_layer is not None:
+            return (f"## Smoothing function eps(t) (Lemma 6) with the boundary layer eps_inf = {m.eps_min} "
+                    f"({m.boundary_layer}; docs/method.md#boundary-layer)")
         return "## Smoothing function eps(t) (Lemma 6)"
     if label.kind == "z":
         return f"## Step {label.index[0]}"
     return None
+
+
+def modification_lines(m: PlantModel) -> list[str]:
+    """One comment line per deployable modification in force (none for the paper's design)."""
+    out = []
+    if m.preset != "paper":
+        out.append(f"# preset {m.preset} (docs/method.md#deployable-modifications)")
+    if m.boundary_layer is not None:
+        out.append(f"# boundary layer: eps = max(exp(-a t), eps_inf), eps_inf = {m.eps_min} ({m.boundary_layer})")
+    elif m.eps_min > 0:
+        out.append(f"# epsilon floor eps_min = {m.eps_min} (docs/method.md#epsilon-floor)")
+    if m.D_max is not None:
+        out.append(f"# D_max = {m.D_max}: u uses D_bar = min(max(D_hat, 0), D_max); the D_hat law is projected")
+    sigmas = [(k, v) for k, v in (("theta", m.sigma_theta), ("rho", m.sigma_rho), ("D", m.sigma_D)) if v > 0]
+    if sigmas:
+        kind = "sigma-modification (w = 1)" if m.leakage_kind == "sigma" else "e-modification (w = |z_i|)"
+        out.append(f"# leakage {kind}: " + ", ".join(f"sigma_{k} = {v}" for k, v in sigmas))
+    if m.dead_zone:
+        out.append("# dead zone: the z_n-driven laws use z_dz = z_n - min(max(z_n, -eps), eps)")
+    return out
+
+
+class _DesignLatex(LatexPrinter):
+    """LaTeX as the design is written: U(.) for the unit step (U(0) = 1), as in the spec."""
+
+    def _print_Heaviside(self, expr, exp=None):
+        tex = rf"U\left({self._print(expr.args[0])}\right)"
+        return tex if exp is None else rf"{tex}^{{{exp}}}"
 
 
 def render_text(ctrl: Controller) -> str:
@@ -28,8 +61,9 @@ def render_text(ctrl: Controller) -> str:
            f"{m.n_est} estimates, robust term {m.robust}, chain rule {m.chain_rule}",
            f"# g(x) = {sp.sstr(m.g)}"]
     out += [f"# phi_{i} = {sp.sstr(list(f))}" for i, f in enumerate(m.phi, start=1)]
+    out += modification_lines(m)
     for sym, expr in ctrl.dag.defs.items():
-        head = _heading(ctrl.dag.label(sym))
+        head = _heading(ctrl.dag.label(sym), m)
         if head:
             out += ["", head]
         out.append(f"{sym.name} = {sp.sstr(expr)}")
@@ -42,9 +76,10 @@ def render_text(ctrl: Controller) -> str:
 def render_latex(ctrl: Controller) -> str:
     dag = ctrl.dag
     names = {s: dag.label(s).latex for s in (*dag.defs, *dag.base)}
+    latex = _DesignLatex(dict(symbol_names=names)).doprint
     lines = [r"\begin{align*}"]
-    rows = [f"{names[s]} &= {sp.latex(e, symbol_names=names)}" for s, e in dag.defs.items()]
-    rows += [rf"D^{{\alpha}}{dag.label(s.symbol).latex} &= {sp.latex(law, symbol_names=names)}"
+    rows = [f"{names[s]} &= {latex(e)}" for s, e in dag.defs.items()]
+    rows += [rf"D^{{\alpha}}{dag.label(s.symbol).latex} &= {latex(law)}"
              for s, law in zip(ctrl.model.estimates, ctrl.adaptive_law)
              if law not in dag.defs]   # the others are rows above already
     lines.append(" \\\\\n".join(rows))

@@ -30,6 +30,23 @@ from fogen.core.symbols import TIME, states
 ROBUST_TERMS = ("sg", "sign", "atan10")
 CHAIN_RULES = ("paper", "extended")     # terms of zeta_i; see DesignSpec.chain_rule
 PRECISIONS = ("double", "float")
+PRESETS = ("paper", "sampled")          # design.preset (docs/method.md#deployable-modifications)
+LEAKAGE_KINDS = ("sigma", "e")          # design.leakage.kind: sigma- or e-modification
+
+
+@dataclass(frozen=True)
+class LeakageSpec:
+    """Leakage of the adaptive laws (docs/method.md#leakage): each law gets
+    -sigma w est, w = 1 (sigma-modification) or |z_i| of the law's own error (e-modification)."""
+
+    sigma_theta: sp.Rational = sp.Integer(0)   # theta_hat_{v,i} laws
+    sigma_rho: sp.Rational = sp.Integer(0)     # rho_hat_{i-1} laws
+    sigma_D: sp.Rational = sp.Integer(0)       # D_hat law
+    kind: str = "sigma"                        # sigma | e
+
+    @property
+    def active(self) -> bool:
+        return any(s > 0 for s in (self.sigma_theta, self.sigma_rho, self.sigma_D))
 
 
 @dataclass(frozen=True)
@@ -44,6 +61,12 @@ class DesignSpec:
     # zeta_i: "paper" = eq:eqzder_vars to the letter; "extended" also subtracts the known
     # chain-rule terms (d alpha/d rho_hat) D^a rho_hat and (d alpha/d r) D^a r (docs/method.md#terms-left-to-rho)
     chain_rule: str = "paper"
+    # deployable modifications (docs/method.md#deployable-modifications); the defaults are the paper's design
+    preset: str = "paper"                      # paper | sampled
+    boundary_layer: str | None = None          # None, "fixed" (a number; eps_min holds it) or "auto" (eps_min resolved)
+    D_max: sp.Rational | None = None           # projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)
+    leakage: LeakageSpec = LeakageSpec()       # docs/method.md#leakage
+    dead_zone: bool = False                    # z_n-driven laws use z_Delta (docs/method.md#dead-zone)
 
 
 @dataclass(frozen=True)
@@ -112,7 +135,10 @@ _MAX_SPEC_CHARS = 1_000_000
 _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
 _TOP_OPTIONAL = ("precision", "simulation", "integrator")
 _DESIGN_KEYS = ("c", "Gamma", "eta", "a")
-_DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule")
+_DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule",
+                    "preset", "boundary_layer", "D_max", "leakage", "dead_zone")
+_LEAKAGE_OPTIONAL = ("sigma_theta", "sigma_rho", "sigma_D", "kind")
+AUTO_LAYER_DIGITS = 3               # eps_inf of boundary_layer: auto, rounded up to this many digits
 _SIM_KEYS = ("theta", "x0", "t_end", "h")
 _SIM_OPTIONAL = ("d", "r", "initial_estimates")
 _INIT_OPTIONAL = ("theta_v", "rho", "D")
@@ -394,6 +420,7 @@ class _Reader:
         design = self.design(top["design"], n, q)
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
         integrator = self.integrator(top.get("integrator"), simulation)
+        design = self.boundary_layer(design, alpha, integrator)
         return PlantSpec(
             name=name, alpha=alpha, phi=phi, g=g, design=design, precision=precision,
             simulation=simulation, integrator=integrator, source=self.source, spec_hash=digest,
@@ -460,6 +487,8 @@ class _Reader:
         eps_min = self.number(design["eps_min"], "design.eps_min") if "eps_min" in design else sp.Integer(0)
         if eps_min < 0:
             self.fail("design.eps_min", f"the floor on epsilon must be >= 0, got {design['eps_min'].text}")
+        modifications = self.modifications(design, eps_min)
+        eps_min = modifications.pop("eps_min", eps_min)
         return DesignSpec(
             c=self.gains(design["c"], "design.c", "c", n),
             Gamma=tuple(self.gamma(g, i, qi) for i, (g, qi) in enumerate(zip(gammas, q), start=1)),
@@ -469,7 +498,88 @@ class _Reader:
             eps_min=eps_min,
             robust=self.option(design, "robust", "design.robust", ROBUST_TERMS),
             chain_rule=self.option(design, "chain_rule", "design.chain_rule", CHAIN_RULES),
+            **modifications,
         )
+
+    # -- design: deployable modifications (docs/method.md#deployable-modifications) --
+
+    def modifications(self, design: dict[str, Any], eps_min: sp.Rational) -> dict[str, Any]:
+        """preset, boundary_layer, D_max, leakage, dead_zone; the DesignSpec fields they set.
+        A preset gives defaults; a key written in the design overrides them. boundary_layer: auto
+        is resolved once the sampling period is known (see `boundary_layer`)."""
+        preset = self.option(design, "preset", "design.preset", PRESETS)
+        D_max = self.positive(design["D_max"], "design.D_max", "the bound D_max of D_hat") if "D_max" in design else None
+        layer = design.get("boundary_layer", _AUTO_TEXT if preset == "sampled" else None)
+        out: dict[str, Any] = dict(preset=preset, D_max=D_max, boundary_layer=None)
+        if preset == "sampled" and D_max is None:
+            # a missing key: located at the preset that asks for it
+            raise SpecError(self.source, "design.D_max", "preset sampled needs D_max, the bound the projection "
+                            "keeps D_hat in (at least the disturbance bound you design for)",
+                            self.line("design.preset"))
+        if layer is not None:
+            if "eps_min" in design:
+                self.fail("design.boundary_layer", "give either boundary_layer or eps_min (the same floor of "
+                                                   "epsilon), not both")
+            if isinstance(layer, Scalar) and layer.kind == "str" and layer.text.strip() == "auto":
+                if D_max is None:
+                    self.fail("design.boundary_layer", "boundary_layer: auto needs design.D_max (the rule "
+                                                       "eps_inf = D_max h^alpha / (lambda*/2 - (c_1+...+c_n) h^alpha) "
+                                                       "uses it)")
+                out.update(boundary_layer="auto")
+            else:
+                number = self.number(self.scalar(layer, "design.boundary_layer", "auto or a number"),
+                                     "design.boundary_layer")
+                if number <= 0:
+                    self.fail("design.boundary_layer", f"the boundary layer eps_inf must be > 0, got {layer.text}")
+                out.update(boundary_layer="fixed", eps_min=number)
+        dead_zone = self.flag(design, "dead_zone", "design.dead_zone")
+        if dead_zone and out["boundary_layer"] is None and eps_min <= 0:
+            self.fail("design.dead_zone", "the dead zone |z_n| <= eps needs a boundary layer "
+                                          "(design.boundary_layer or preset: sampled): without one eps(t) -> 0")
+        out.update(dead_zone=dead_zone, leakage=self.leakage(design.get("leakage")))
+        return out
+
+    def flag(self, section: dict[str, Any], key: str, path: str) -> bool:
+        """An optional boolean (default false)."""
+        if key not in section:
+            return False
+        value = section[key]
+        if not isinstance(value, Scalar) or value.kind != "bool":
+            self.fail(path, f"expected true or false, got {_kind(value)}")
+        return value.text.strip().lower() in ("true", "yes", "on")
+
+    def leakage(self, value: Any) -> LeakageSpec:
+        if value is None:
+            return LeakageSpec()
+        sec = self.mapping(value, "design.leakage", (), _LEAKAGE_OPTIONAL)
+        sigmas = {}
+        for key in ("sigma_theta", "sigma_rho", "sigma_D"):
+            if key in sec:
+                path = f"design.leakage.{key}"
+                sigma = self.number(sec[key], path)
+                if sigma < 0:
+                    self.fail(path, f"the leakage rate {key} must be >= 0, got {sec[key].text}")
+                sigmas[key] = sigma
+        kind = self.option(sec, "kind", "design.leakage.kind", LEAKAGE_KINDS)
+        return LeakageSpec(**sigmas, kind=kind)
+
+    def boundary_layer(self, design: DesignSpec, alpha: sp.Rational,
+                       integrator: IntegratorSpec | None) -> DesignSpec:
+        """Resolve boundary_layer: auto, eps_inf = D_max h^a / (mu lambda* - k0 h^a), rounded up
+        (docs/method.md#boundary-layer); the sampling period h is the integrator's."""
+        if design.boundary_layer != "auto":
+            return design
+        if integrator is None:
+            self.fail("design.boundary_layer", "boundary_layer: auto needs the sampling period: "
+                                               "give integrator.h (or simulation.h)")
+        from fogen.fractional.stability import auto_boundary_layer
+
+        k0 = float(sum(design.c))
+        try:
+            eps_inf = auto_boundary_layer(float(alpha), float(integrator.h), float(design.D_max), k0)
+        except ValueError as exc:
+            self.fail("design.boundary_layer", f"boundary_layer: auto at h = {integrator.h}: {exc}")
+        return dataclasses.replace(design, eps_min=_round_up(eps_inf, AUTO_LAYER_DIGITS))
 
     def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:
         """Gamma_i as a scalar (s*I), q_i diagonal entries, or a symmetric PD q_i x q_i matrix."""
@@ -553,6 +663,7 @@ class _Reader:
 
 _EMPTY: list[Any] = []
 _ZERO_TEXT = Scalar("0", TAG + "int")
+_AUTO_TEXT = Scalar("auto", TAG + "str")
 
 
 # --- helpers ----------------------------------------------------------------------------
@@ -583,6 +694,13 @@ def _indexed(symbol: str, count: int) -> str:
     if count == 0:
         return f"no {symbol} when n = 1"
     return f"{symbol}_1" if count == 1 else f"{symbol}_1..{symbol}_{count}"
+
+
+def _round_up(value: float, digits: int) -> sp.Rational:
+    """The smallest decimal with `digits` significant digits that is >= value (value > 0)."""
+    exponent = sp.floor(sp.log(sp.Rational(repr(value)), 10))
+    scale = sp.Integer(10) ** (digits - 1 - exponent)
+    return sp.ceiling(sp.Rational(repr(value)) * scale) / scale
 
 
 def _first_nonpositive_minor(matrix: sp.ImmutableMatrix) -> int | None:
