@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml
+EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml examples/paper_second_order_sampled.yaml
 
 .PHONY: demo test regen bench paper clean
 

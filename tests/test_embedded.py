@@ -29,7 +29,8 @@ import pytest
 import sympy as sp
 
 from support import qemu as target
-from support.helpers import COMPILERS, MATH_FUNCTIONS, chain_spec, make_spec, memory_violations, parallel, require_toolchain, run
+from support.helpers import (ALL_MODIFICATIONS, COMPILERS, MATH_FUNCTIONS, chain_spec, make_spec, memory_violations,
+                             parallel, require_toolchain, run, with_modifications)
 from fogen.toolchain.compilers import CXX_WARNINGS, WARNINGS
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.design.derive import derive
@@ -62,6 +63,8 @@ def _specs():
         "robsign": dataclasses.replace(chain_spec(2, robust="sign"), name="robsign"),
         "robatan": dataclasses.replace(chain_spec(2, robust="atan10"), name="robatan"),
         "epsmin": dataclasses.replace(chain_spec(2, eps_min=sp.Rational(1, 1000)), name="epsmin"),
+        # every deployable modification (docs/method.md#deployable-modifications)
+        "allmods": with_modifications(chain_spec(3), name="allmods", **ALL_MODIFICATIONS),
     }
 
 
@@ -123,7 +126,7 @@ def _compile_all(flags, sources, out_dir: Path):
 def test_warning_clean(compiler, sources, tmp_path):
     _need_compiler(compiler)
     results = _compile_all(COMPILERS[compiler], sources, tmp_path)
-    assert len(results) == 12
+    assert len(results) == 2 * len(_specs())
     bad = [f"--- {key} {prec}: exit {rc}\n{out}" for (key, prec), rc, out in results if rc or out]
     assert not bad, f"{' '.join(COMPILERS[compiler])}\n" + "\n".join(bad)
 

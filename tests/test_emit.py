@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from support.helpers import chain_spec, make_spec
+from support.helpers import ALL_MODIFICATIONS, chain_spec, make_spec, with_modifications
 from fogen.toolchain.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
 from fogen.codegen.emit import emit, write
 from fogen.core.symbols import states
@@ -50,10 +50,31 @@ def test_strict_compile(ctrl2, tmp_path, precision):
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
 
 
-def test_c_matches_casadi_graph(ctrl2):
+@pytest.fixture(scope="module")
+def ctrl_modified():
+    """chain_spec(3) with every deployable modification (docs/method.md#deployable-modifications)."""
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
+    return derive(build_model(with_modifications(chain_spec(3), name="allmods", **ALL_MODIFICATIONS)))
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_strict_compile_with_every_modification(ctrl_modified, tmp_path, precision):
+    code = emit(ctrl_modified, precision)
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    proc = subprocess.run([find_cc(), *STRICT_FLAGS, "-O2", "-c", "allmods.c"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert "fmin" in code.files["allmods.c"] and "fabs" in code.files["allmods.c"]
+
+
+@pytest.mark.parametrize("which", ["chain2", "allmods"])
+def test_c_matches_casadi_graph(ctrl2, ctrl_modified, which):
     """The printer writes what the CasADi instruction list computes."""
-    code = emit(ctrl2)
-    cf = CFunctions(load(compile_shared(code.files, "chain2.c")), "chain2", code.functions,
+    ctrl = {"chain2": ctrl2, "allmods": ctrl_modified}[which]
+    code = emit(ctrl)
+    cf = CFunctions(load(compile_shared(code.files, f"{which}.c")), which, code.functions,
                     "double", code.sizes["WORK_SIZE"])
     rng = np.random.default_rng(0)
     for f in code.functions:

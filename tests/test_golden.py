@@ -11,7 +11,7 @@ from fogen.design.model import build_model
 from fogen.frontend.spec import load_spec
 
 
-GOLDEN = ["paper_second_order", "chua_hartley"]
+GOLDEN = ["paper_second_order", "chua_hartley", "paper_second_order_sampled"]
 
 
 @pytest.mark.parametrize("name", GOLDEN)

@@ -311,7 +311,9 @@ class _Modifications:
         self.D_max = None if m.D_max is None else float(m.D_max)
         self.sigma = (float(m.sigma_theta), float(m.sigma_rho), float(m.sigma_D))
 
-    def eps(self, t: float) -> float:
+    def eps(self, t: float, D_hat: float) -> float:
+        if self.m.boundary_layer == "adaptive":
+            return max(math.exp(-float(self.m.a) * t), self.eps_min * self.D_bar(D_hat) / self.D_max)
         return max(math.exp(-float(self.m.a) * t), self.eps_min)
 
     def D_bar(self, D_hat: float) -> float:
@@ -375,7 +377,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         phi_vn = vals[ofs + 2 * n + len(est_syms):]
         D_hat = v[index[m.D_hat]]
         d = v[index[m.d]]
-        eps = mods.eps(v[index[m.t]])
+        eps = mods.eps(v[index[m.t]], D_hat)
         s_n = robust_value(m.robust, z[n - 1], eps)
         # the paper's chain rule: alpha_{i-1} moves along D^a x and D^a theta_hat_{v,j} only;
         # the rho_hat, r and D^a r terms belong to the approximation error rho (docs/method.md#terms-left-to-rho).
@@ -421,7 +423,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         e_n = mods.drive(z[n - 1], eps)
         s_th, s_rho, s_D = mods.sigma
         w = [mods.weight(zi) for zi in z]
-        f_free = eta * e_n * s_n - s_D * w[n - 1] * D_hat
+        f_free = eta * (e_n * s_n - s_D * w[n - 1] * D_hat)
         terms_rhs = [-c[i] * z[i] ** 2 for i in range(n)]
         terms_rhs += [-rho_bar[i - 2] * z[i - 1] for i in range(2, n + 1)]
         terms_rhs += [z[n - 1] * d, -D_true * z[n - 1] * s_n,
@@ -431,11 +433,11 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         if n > 1:
             dead += rho_bar[n - 2] - est[r0 + n - 2]
         terms_rhs.append(-(e_n - z[n - 1]) * dead)                                           # dead zone
-        terms_rhs += [s_th * w[i - 1] * th_tilde[i - 1] @ gamma_inv[i - 1] @ est[offsets[i - 1]:offsets[i]]
+        terms_rhs += [s_th * w[i - 1] * th_tilde[i - 1] @ est[offsets[i - 1]:offsets[i]]
                       for i in range(1, n + 1)]                                              # leakage
-        terms_rhs += [s_rho * w[i - 1] * (rho_bar[i - 2] - est[r0 + i - 2]) * est[r0 + i - 2] / lam[i - 2]
+        terms_rhs += [s_rho * w[i - 1] * (rho_bar[i - 2] - est[r0 + i - 2]) * est[r0 + i - 2]
                       for i in range(2, n + 1)]
-        terms_rhs.append(s_D * w[n - 1] * (D_true - D_hat) * D_hat / eta)
+        terms_rhs.append(s_D * w[n - 1] * (D_true - D_hat) * D_hat)
         W, W_ref = math.fsum(terms_lhs), math.fsum(terms_rhs)
         scale = max(1.0, *(abs(t) for t in terms_lhs + terms_rhs))
         acc.add(_rel(W - W_ref, W_ref, scale), lambda: f"Lyapunov identity (W = {W:.12g}, identity gives {W_ref:.12g})")
@@ -445,14 +447,16 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
 
 
 @lru_cache(maxsize=32)
-def sampled_limits(alpha: float, h: float, horizon: float, tol: float,
+def sampled_limits(alpha, h: float, horizon: float, tol: float,
                    steps: int = SAMPLED_STEPS) -> tuple[float, float]:
     """(lambda*_ZOH, lambda*_PECE) by bisection on runs of D^a y = -lambda y (fogen.fractional.stability):
     the sampled loop with the exact plant and u held over each period, and the emitted controller
-    integrator (the scheme emit designs for alpha, h, horizon, tol; plain start-up, as the target
-    starts it), stepped as `<name>_step` steps it. Both depend on lambda h^alpha only."""
+    integrator (the scheme emit designs for alpha, h, horizon, tol, with the same arguments, so
+    design_scheme's cache serves it; plain start-up, as the target starts it), stepped as
+    `<name>_step` steps it. Both depend on lambda h^alpha only."""
     scheme = design_scheme(alpha, h, horizon, tol, graded_startup=True)
     steps = int(min(steps, scheme.horizon_steps))
+    alpha, h = float(alpha), float(h)
 
     def pece_grows(z: np.ndarray) -> np.ndarray:
         lam = z / h ** alpha
@@ -494,7 +498,7 @@ def check_sampled(ctrl: Controller) -> SampledCheck:
         return SampledCheck(name, 0, 0.0, 0.0, "", status="skip",
                             message="no sampling period (integrator.h or simulation.h)")
     alpha, h = float(m.alpha), float(m.h)
-    zoh, pece = sampled_limits(alpha, h, float(m.horizon), float(m.tol))
+    zoh, pece = sampled_limits(m.alpha, m.h, m.horizon, m.tol)
     lam = min(zoh, pece)
     ha = h ** alpha
     k0 = float(sum(m.c))

@@ -24,11 +24,11 @@ high n.
 The deployable modifications (modifications.py, docs/method.md#deployable-modifications),
 all off by default:
 
-    eps     = max(exp(-a t), eps_inf)                       boundary layer
+    eps     = max(exp(-a t), eps_inf)                       boundary layer (adaptive: max(exp(-a t), eps_inf D_bar/D_max))
     u       = [... - s(z_n) D_bar ...] / g(x),  D_bar = min(max(D_hat, 0), D_max)
-    D^a th_{v,i} = Gamma_i phi_{v,i} e_i - sigma_theta w_i th_{v,i}
-    D^a rho_{i-1} = lambda_{i-1} e_i - sigma_rho w_i rho_{i-1}
-    D^a D   = Proj_[0, D_max](eta e_n s(z_n) - sigma_D w_n D)
+    D^a th_{v,i} = Gamma_i (phi_{v,i} e_i - sigma_theta w_i th_{v,i})
+    D^a rho_{i-1} = lambda_{i-1} (e_i - sigma_rho w_i rho_{i-1})
+    D^a D   = Proj_[0, D_max](eta (e_n s(z_n) - sigma_D w_n D))
     e_i = z_i, except e_n = z_Delta = z_n - min(max(z_n, -eps), eps) with the dead zone;
     w_i = 1 (sigma-modification) or |z_i| (e-modification).
 """
@@ -78,8 +78,13 @@ def derive(model: PlantModel) -> Controller:
     base = frozenset([m.t, *m.x, m.r, m.dr, *est_syms, *(s.symbol for s in m.theta_slots), m.d, m.u])
     dag = ExprDAG(base, labels=dict(m.base_labels))
 
+    D_used: sp.Expr = m.D_hat
+    if m.D_max is not None:     # the projected value u uses (docs/method.md#d-max-projection)
+        D_used = dag.define("D_bar", saturate(m.D_hat, 0, m.D_max), Label("D_bar", r"\bar{D}", "projection"))
     eps = sp.exp(-m.a * m.t)
-    if m.eps_min > 0:
+    if m.boundary_layer == "adaptive":      # eps >= D_bar / s_max, s_max = D_max / eps_inf (docs/method.md#boundary-layer)
+        eps = sp.Max(eps, m.eps_min * D_used / m.D_max)
+    elif m.eps_min > 0:
         eps = sp.Max(eps, m.eps_min)
     eps = dag.define("eps", eps, Label("eps", r"\epsilon", "eps"))
 
@@ -92,7 +97,6 @@ def derive(model: PlantModel) -> Controller:
     theta_law: list[sp.ImmutableMatrix] = []
     u = sp.Integer(0)
     s_n = sp.Integer(0)
-    D_used: sp.Expr = m.D_hat
 
     def named(name: str, expr, kind: str, latex: str, *index: int) -> sp.Expr:
         return dag.define(name, expr, Label(name, latex, kind, index))
@@ -105,12 +109,14 @@ def derive(model: PlantModel) -> Controller:
     drive = {}   # e_i: the error that drives the step-i laws (z_i; z_Delta at i = n with the dead zone)
 
     def leak(sigma, i: int, estimate):
-        """-sigma w_i est (docs/method.md#leakage); 0 without leakage."""
+        """-sigma w_i est, inside the law's gain (docs/method.md#leakage); 0 without leakage."""
         return -sigma * leakage_weight(m.leakage_kind, z[i - 1]) * estimate if sigma > 0 else sp.Integer(0)
 
     def rho_law(i: int) -> sp.Expr:
-        """D^a rho_hat_{i-1}, driven by z_i (eq:eqALi; leakage)."""
-        return m.lam[i - 2] * drive[i] + leak(m.sigma_rho, i, m.rho_hat[i - 2])
+        """D^a rho_hat_{i-1} = lambda_{i-1} (e_i - sigma_rho w_i rho_hat_{i-1}) (eq:eqALi; leakage)."""
+        if m.sigma_rho > 0:
+            return m.lam[i - 2] * (drive[i] + leak(m.sigma_rho, i, m.rho_hat[i - 2]))
+        return m.lam[i - 2] * drive[i]
 
     for i in range(1, n + 1):
         th = m.theta_hat_v[i - 1]
@@ -147,20 +153,20 @@ def derive(model: PlantModel) -> Controller:
             drive[i] = named("z_dz", dead_zone_error(z[n - 1], eps), "dead_zone", rf"z_{{\Delta}}", n)
         law_i = m.Gamma[i - 1] * phi_v[i - 1] * drive[i]
         if m.sigma_theta > 0:
-            law_i = law_i + sp.ImmutableMatrix([leak(m.sigma_theta, i, s) for s in th])
+            law_i = m.Gamma[i - 1] * (phi_v[i - 1] * drive[i] + sp.ImmutableMatrix([leak(m.sigma_theta, i, s) for s in th]))
         theta_law.append(named_vector(f"law_theta_v{i}", law_i, "law",
                                       rf"D^{{{{\alpha}}}}\hat{{{{\theta}}}}_{{{{v,{i},{{k}}}}}}", i))
         if i < n:
             alpha.append(named(f"alpha{i}", core, "alpha", rf"\alpha_{{{i}}}", i))
         else:
             s_n = named("s_robust", RobustTerm(m.robust).expression(z[n - 1], eps), "robust", "s")
-            if m.D_max is not None:     # the projected value u uses (docs/method.md#d-max-projection)
-                D_used = named("D_bar", saturate(m.D_hat, 0, m.D_max), "projection", r"\bar{D}")
             u = named("u_ctrl", (core - s_n * D_used) / m.g, "u", "u")                   # eq:equn
 
     rho_laws = [named(f"law_rho{i}", rho_law(i + 1), "law", rf"D^{{\alpha}}\hat{{\rho}}_{{{i}}}", i)
                 for i in range(1, n)]                                                   # eq:eqALi
-    D_law = m.eta * drive[n] * s_n + leak(m.sigma_D, n, m.D_hat)                        # eq:eqALn
+    D_law = m.eta * drive[n] * s_n                                                       # eq:eqALn
+    if m.sigma_D > 0:
+        D_law = m.eta * (drive[n] * s_n + leak(m.sigma_D, n, m.D_hat))
     if m.D_max is not None:     # the free law, then its projection onto [0, D_max]
         D_law = named("law_D_free", D_law, "law_free", r"f_{\hat{D}}")
         D_law = projected(D_law, m.D_hat, m.D_max)

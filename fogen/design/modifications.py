@@ -7,8 +7,9 @@ them off derive.py builds the paper's controller expression for expression.
     D_max            D_bar = min(max(D_hat, 0), D_max) in u; the D_hat law is projected:
                      its positive part is 0 where D_hat >= D_max
                                                                              (docs/method.md#d-max-projection)
-    leakage          law_i - sigma w_i est,  w_i = 1 (sigma-modification) or |z_i| (e-modification),
-                     z_i the error that drives the law                       (docs/method.md#leakage)
+    leakage          gain (driving term - sigma w_i est): Gamma_i (phi e_i - sigma w_i th), lambda (e_i - sigma
+                     w_i rho), eta (e_n s - sigma w_n D); w_i = 1 (sigma-modification) or |z_i|
+                     (e-modification), z_i the error that drives the law     (docs/method.md#leakage)
     dead zone        the z_n-driven laws use z_Delta = z_n - eps sat(z_n/eps)
                      = z_n - min(max(z_n, -eps), eps), zero for |z_n| <= eps  (docs/method.md#dead-zone)
 

@@ -17,9 +17,11 @@ from fogen.design.vocabulary import Label
 
 
 def _heading(label: Label, m: PlantModel) -> str | None:
+    if label.kind == "projection":
+        return "## Projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)"
     if label.kind == "eps":
         if m.boundary_layer is not None:
-            return (f"## Smoothing function eps(t) (Lemma 6) with the boundary layer eps_inf = {m.eps_min} "
+            return (f"## Smoothing function eps(t) (Lemma 6) with the boundary layer eps_inf = {float(m.eps_min):g} "
                     f"({m.boundary_layer}; docs/method.md#boundary-layer)")
         return "## Smoothing function eps(t) (Lemma 6)"
     if label.kind == "z":
@@ -33,15 +35,16 @@ def modification_lines(m: PlantModel) -> list[str]:
     if m.preset != "paper":
         out.append(f"# preset {m.preset} (docs/method.md#deployable-modifications)")
     if m.boundary_layer is not None:
-        out.append(f"# boundary layer: eps = max(exp(-a t), eps_inf), eps_inf = {m.eps_min} ({m.boundary_layer})")
+        floor = "eps_inf D_bar/D_max" if m.boundary_layer == "adaptive" else "eps_inf"
+        out.append(f"# boundary layer: eps = max(exp(-a t), {floor}), eps_inf = {float(m.eps_min):g} ({m.boundary_layer})")
     elif m.eps_min > 0:
-        out.append(f"# epsilon floor eps_min = {m.eps_min} (docs/method.md#epsilon-floor)")
+        out.append(f"# epsilon floor eps_min = {float(m.eps_min):g} (docs/method.md#epsilon-floor)")
     if m.D_max is not None:
-        out.append(f"# D_max = {m.D_max}: u uses D_bar = min(max(D_hat, 0), D_max); the D_hat law is projected")
+        out.append(f"# D_max = {float(m.D_max):g}: u uses D_bar = min(max(D_hat, 0), D_max); the D_hat law is projected")
     sigmas = [(k, v) for k, v in (("theta", m.sigma_theta), ("rho", m.sigma_rho), ("D", m.sigma_D)) if v > 0]
     if sigmas:
         kind = "sigma-modification (w = 1)" if m.leakage_kind == "sigma" else "e-modification (w = |z_i|)"
-        out.append(f"# leakage {kind}: " + ", ".join(f"sigma_{k} = {v}" for k, v in sigmas))
+        out.append(f"# leakage {kind}: " + ", ".join(f"sigma_{k} = {float(v):g}" for k, v in sigmas))
     if m.dead_zone:
         out.append("# dead zone: the z_n-driven laws use z_dz = z_n - min(max(z_n, -eps), eps)")
     return out

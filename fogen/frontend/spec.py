@@ -32,6 +32,7 @@ CHAIN_RULES = ("paper", "extended")     # terms of zeta_i; see DesignSpec.chain_
 PRECISIONS = ("double", "float")
 PRESETS = ("paper", "sampled")          # design.preset (docs/method.md#deployable-modifications)
 LEAKAGE_KINDS = ("sigma", "e")          # design.leakage.kind: sigma- or e-modification
+LAYER_RULES = ("auto", "adaptive")      # design.boundary_layer values that derive eps_inf from h
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,8 @@ class DesignSpec:
     chain_rule: str = "paper"
     # deployable modifications (docs/method.md#deployable-modifications); the defaults are the paper's design
     preset: str = "paper"                      # paper | sampled
-    boundary_layer: str | None = None          # None, "fixed" (a number; eps_min holds it) or "auto" (eps_min resolved)
+    boundary_layer: str | None = None          # None, "fixed" (a number; eps_min holds it), "auto" or "adaptive"
+                                               # (eps_min resolved by the rule; adaptive: eps >= eps_min D_bar/D_max)
     D_max: sp.Rational | None = None           # projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)
     leakage: LeakageSpec = LeakageSpec()       # docs/method.md#leakage
     dead_zone: bool = False                    # z_n-driven laws use z_Delta (docs/method.md#dead-zone)
@@ -520,14 +522,15 @@ class _Reader:
             if "eps_min" in design:
                 self.fail("design.boundary_layer", "give either boundary_layer or eps_min (the same floor of "
                                                    "epsilon), not both")
-            if isinstance(layer, Scalar) and layer.kind == "str" and layer.text.strip() == "auto":
+            rule = layer.text.strip() if isinstance(layer, Scalar) and layer.kind == "str" else None
+            if rule in LAYER_RULES:
                 if D_max is None:
-                    self.fail("design.boundary_layer", "boundary_layer: auto needs design.D_max (the rule "
+                    self.fail("design.boundary_layer", f"boundary_layer: {rule} needs design.D_max (the rule "
                                                        "eps_inf = D_max h^alpha / (lambda*/2 - (c_1+...+c_n) h^alpha) "
                                                        "uses it)")
-                out.update(boundary_layer="auto")
+                out.update(boundary_layer=rule)
             else:
-                number = self.number(self.scalar(layer, "design.boundary_layer", "auto or a number"),
+                number = self.number(self.scalar(layer, "design.boundary_layer", "auto, adaptive or a number"),
                                      "design.boundary_layer")
                 if number <= 0:
                     self.fail("design.boundary_layer", f"the boundary layer eps_inf must be > 0, got {layer.text}")
@@ -565,12 +568,13 @@ class _Reader:
 
     def boundary_layer(self, design: DesignSpec, alpha: sp.Rational,
                        integrator: IntegratorSpec | None) -> DesignSpec:
-        """Resolve boundary_layer: auto, eps_inf = D_max h^a / (mu lambda* - k0 h^a), rounded up
+        """Resolve boundary_layer: auto | adaptive, eps_inf = D_max h^a / (mu lambda* - k0 h^a), rounded up
         (docs/method.md#boundary-layer); the sampling period h is the integrator's."""
-        if design.boundary_layer != "auto":
+        rule = design.boundary_layer
+        if rule not in LAYER_RULES:
             return design
         if integrator is None:
-            self.fail("design.boundary_layer", "boundary_layer: auto needs the sampling period: "
+            self.fail("design.boundary_layer", f"boundary_layer: {rule} needs the sampling period: "
                                                "give integrator.h (or simulation.h)")
         from fogen.fractional.stability import auto_boundary_layer
 
@@ -578,7 +582,7 @@ class _Reader:
         try:
             eps_inf = auto_boundary_layer(float(alpha), float(integrator.h), float(design.D_max), k0)
         except ValueError as exc:
-            self.fail("design.boundary_layer", f"boundary_layer: auto at h = {integrator.h}: {exc}")
+            self.fail("design.boundary_layer", f"boundary_layer: {rule} at h = {integrator.h}: {exc}")
         return dataclasses.replace(design, eps_min=_round_up(eps_inf, AUTO_LAYER_DIGITS))
 
     def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:

@@ -7,6 +7,7 @@ inspections behind the embedded-C memory rules.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import shutil
@@ -19,7 +20,7 @@ import sympy as sp
 
 from fogen.checks.report import callgraph_info, find_cycle
 from fogen.core.symbols import states
-from fogen.frontend.spec import DesignSpec, IntegratorSpec, PlantSpec
+from fogen.frontend.spec import DesignSpec, IntegratorSpec, LeakageSpec, PlantSpec
 from fogen.toolchain.compilers import COMPILERS as _REGISTRY
 from fogen.toolchain.compilers import CROSS_CC
 from support import qemu
@@ -30,6 +31,7 @@ C_SOURCES = Path(__file__).resolve().parent / "c"     # C programs the tests com
 JOBS = max(2, os.cpu_count() or 2)
 
 #: the registry's compilers, keyed as the tests name them
+R_ = sp.Rational
 COMPILERS = {**{k: v for k, v in _REGISTRY.items() if k != CROSS_CC}, "arm-none-eabi-gcc": _REGISTRY[CROSS_CC]}
 
 
@@ -50,6 +52,27 @@ def make_spec(phi, g=1, c=None, Gamma=None, lam=None, eta=1, a=1, name="plant",
         integrator=IntegratorSpec(R(1, 100), R(100), R(1, 10**9)),
         spec_hash="0" * 64,
     )
+
+
+def with_modifications(spec: PlantSpec, *, name: str | None = None, boundary_layer=None, D_max=None,
+                       sigma_theta=0, sigma_rho=0, sigma_D=0, kind: str = "sigma",
+                       dead_zone: bool = False, layer_rule: str = "fixed") -> PlantSpec:
+    """The spec with deployable modifications (docs/method.md#deployable-modifications) set
+    directly on its DesignSpec: boundary_layer a number (eps_inf; layer_rule "adaptive" makes the
+    floor eps_inf D_bar/D_max), D_max, leakage, dead zone."""
+    R = sp.Rational
+    design = dataclasses.replace(
+        spec.design,
+        eps_min=R(boundary_layer) if boundary_layer is not None else spec.design.eps_min,
+        boundary_layer=layer_rule if boundary_layer is not None else spec.design.boundary_layer,
+        D_max=R(D_max) if D_max is not None else None,
+        leakage=LeakageSpec(R(sigma_theta), R(sigma_rho), R(sigma_D), kind), dead_zone=dead_zone)
+    return dataclasses.replace(spec, design=design, name=name or spec.name)
+
+
+#: every modification at once (e-modification, so the laws of the lower steps carry |z_i|)
+ALL_MODIFICATIONS = dict(boundary_layer=R_(1, 10), D_max=2, sigma_theta=R_(1, 100), sigma_rho=R_(1, 50),
+                         sigma_D=R_(1, 200), kind="e", dead_zone=True)
 
 
 def chain_spec(n: int, **kw) -> PlantSpec:
