@@ -40,9 +40,11 @@ on long runs of the actual integrators and are the check of both formulas
 ZOH loop whose plant is integrated by the PECE on h/M).
 
 Design rule for the sampled loop (docs/sampled_design.md): the fast mode of
-the closed loop is x_n with gain k = k_0 + D_hat/eps (k_0 = -du/dx_n with
-D_hat = 0, about c_n + |d alpha_{n-1}/d x_{n-1}|; D_hat/eps = slope of the
-robust term at z_n = 0), so the loop needs k h^a < lambda*_ZOH.
+the closed loop is x_n with gain k = k_0 + D_hat/eps, where
+k_0 = -g du/dx_n at D_hat = 0 = c_1 + ... + c_n + sum_i theta_hat_{v,i}' d phi_{v,i}/d x_i
+(c_1 + ... + c_n at zero estimates) and D_hat/eps is the slope of the robust
+term at z_n = 0; the loop needs k h^a < lambda*_ZOH and is designed for
+k h^a <= margin lambda* (margin 1/2).
 """
 
 from __future__ import annotations
