@@ -1,176 +1,342 @@
 """The `fogen` command line.
 
-    fogen build SPEC [-o DIR] [--precision double|float]
-    fogen verify SPEC [--points N] [--seed S]
+    fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--force] [--report]
+    fogen verify SPEC [--points N] [--seed S] [--precision double|float]
     fogen show SPEC [--latex]
+    fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [--step H] [--robust sg|sign|atan10]
+                   [--precision double|float] [--no-plots]
     fogen paper [-o DIR] [--quick]
-    fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [-h H] [--robust sg|sign|atan10]
 
-Every user error is one line on stderr and exit status 2.
+Common options: -h/--help, -q/--quiet (no progress), --json (build, verify,
+simulate: one JSON object on stdout, nothing else there), --debug (tracebacks).
+Progress, warnings and errors go to stderr; an error is one line.
+
+Every option that sets a spec value (--precision, --t-end, --step, --robust)
+goes through the spec's own reader (fogen.frontend.spec.with_overrides /
+simulation_overrides): the same checks and messages as the value in the YAML.
+Output folders are checked before any work.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import math
+import os
+import stat
 import sys
+import tempfile
 import time
+import traceback
 from pathlib import Path
 
-from fogen.core.errors import FogenError
+from fogen.core.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_DIVERGED,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    EXIT_VERIFY_FAILED,
+    FogenError,
+    echo,
+    one_line,
+)
+
+EXIT_CODES = f"""exit status:
+  {EXIT_OK}  ok
+  {EXIT_VERIFY_FAILED}  verification failed (verify; build's self-check)
+  {EXIT_BAD_INPUT}  bad input: spec, option or output path (one line on stderr, nothing written)
+  {EXIT_DIVERGED}  simulation diverged (simulate)
+  {EXIT_INTERNAL}  internal error (one line; run with --debug for the traceback)"""
 
 
-def _stage(msg: str, quiet: bool = False):
-    """Context manager printing `msg ... done in X s` on stderr."""
+class _Ui:
+    """Where output goes: progress and warnings on stderr (progress silenced by
+    -q), results on stdout, or with --json only one summary object there."""
 
-    class _Timer:
-        def __enter__(self):
-            self.t0 = time.perf_counter()
-            if not quiet:
-                print(f"fogen: {msg} ...", end="", file=sys.stderr, flush=True)
-            return self
+    def __init__(self, quiet: bool = False, as_json: bool = False):
+        self.quiet = quiet
+        self.as_json = as_json
+        self.summary: dict = {}
 
-        def __exit__(self, exc_type, *_):
-            if not quiet:
-                print(f" {'done' if exc_type is None else 'failed'} in "
-                      f"{time.perf_counter() - self.t0:.2f} s", file=sys.stderr)
-            return False
+    def progress(self, msg: str, end: str = "\n") -> None:
+        if not self.quiet:
+            print(msg, end=end, file=sys.stderr, flush=True)
 
-    return _Timer()
+    def warn(self, msg: str) -> None:
+        print(f"fogen: warning: {one_line(msg)}", file=sys.stderr)
+        self.summary.setdefault("warnings", []).append(one_line(msg))
+
+    def note(self, msg: str) -> None:
+        if not self.quiet:
+            print(f"fogen: note: {one_line(msg)}", file=sys.stderr)
+        self.summary.setdefault("notes", []).append(one_line(msg))
+
+    def result(self, line: str) -> None:
+        if not self.as_json:
+            print(line)
+
+    def stage(self, msg: str):
+        """Context manager printing `fogen: msg ... done in X s` on stderr."""
+        ui = self
+
+        class _Timer:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+                ui.progress(f"fogen: {msg} ...", end="")
+                return self
+
+            def __exit__(self, exc_type, *_):
+                ui.progress(f" {'done' if exc_type is None else 'failed'} in {time.perf_counter() - self.t0:.2f} s")
+                return False
+
+        return _Timer()
 
 
-def _load(spec_path: str):
-    """The validated spec; its warnings go to stderr."""
-    from fogen.frontend.spec import load_spec
+# --- spec, options and output paths (checked before any work) ---------------------------
+
+def _load(ui: _Ui, spec_path: str, overrides: dict | None = None, labels: dict | None = None):
+    """The validated spec with the options' overrides; its warnings go to stderr."""
+    from fogen.frontend.spec import load_spec, with_overrides
 
     spec = load_spec(spec_path)
+    if overrides:
+        spec = with_overrides(spec, overrides, "option", labels)
     for w in spec.warnings:
-        print(f"fogen: warning: {w}", file=sys.stderr)
+        ui.warn(w)
     return spec
 
 
-def load_and_derive(spec_path: str, quiet: bool = False):
+def _precision_override(args) -> tuple[dict, dict]:
+    if getattr(args, "precision", None):
+        return {"precision": args.precision}, {"precision": "option --precision"}
+    return {}, {}
+
+
+def check_output_dir(path: str | os.PathLike, option: str = "-o") -> Path:
+    """The output folder, checked before any work: an existing directory, or one
+    that can be created (its nearest existing ancestor is a directory in which a
+    folder can be made: probed by making and removing one). FogenError otherwise."""
+    out = Path(path)
+    shown = echo(os.fspath(out), 120)
+    probe = out
+    while True:
+        try:
+            st = os.stat(probe)
+            break
+        except (FileNotFoundError, NotADirectoryError):
+            if probe.parent == probe:
+                raise FogenError(f"{option} {shown}: no existing folder on this path") from None
+            probe = probe.parent
+        except OSError as exc:
+            raise FogenError(f"{option} {shown}: {echo(probe, 120)}: {exc.strerror or exc}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        what = "is" if probe == out else "is on the path and"
+        raise FogenError(f"{option} {shown}: {echo(probe, 120)} {what} not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".fogen-probe-", dir=probe))
+    except OSError as exc:
+        raise FogenError(f"{option} {shown}: cannot create folders in {echo(probe, 120)}: "
+                         f"{exc.strerror or exc}") from None
+    return out
+
+
+def _derive(ui: _Ui, spec, model=None):
     from fogen.design.derive import derive
     from fogen.design.model import build_model
 
-    spec = _load(spec_path)
-    with _stage(f"deriving the controller for {spec.name} (n = {spec.n})", quiet):
-        ctrl = derive(build_model(spec))
-    return spec, ctrl
+    with ui.stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
+        return derive(model if model is not None else build_model(spec))
 
 
-def cmd_build(args) -> int:
-    from fogen.design.derive import derive
+# --- commands -----------------------------------------------------------------------------
+
+def cmd_build(args, ui: _Ui) -> int:
+    from fogen.checks.self_check import self_check
     from fogen.codegen.emit import build_hash, emit, stamp_matches, write
     from fogen.design.model import build_model
 
-    spec = _load(args.spec)
-    precision = args.precision or spec.precision
-    out_dir = Path(args.output) if args.output else Path("generated") / spec.name
+    overrides, labels = _precision_override(args)
+    spec = _load(ui, args.spec, overrides, labels)
+    precision = spec.precision
+    history = args.history or precision
+    out_dir = check_output_dir(args.output if args.output else Path("generated") / spec.name)
     model = build_model(spec)
-    stamp = build_hash(model, precision, args.history or precision)
+    stamp = build_hash(model, precision, history)
+    ui.summary.update(command="build", name=spec.name, output=str(out_dir), precision=precision, history=history)
     if stamp_matches(out_dir, spec.name, stamp) and not args.report and not args.force:
-        print(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
-        return 0
-    with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
-        ctrl = derive(model)
-    with _stage(f"emitting C ({precision})"):
+        ui.result(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
+        ui.summary.update(status="ok", build_hash=stamp, up_to_date=True, written=[])
+        return EXIT_OK
+    ctrl = _derive(ui, spec, model)
+    check = self_check(ctrl)
+    ui.summary["self_check"] = dict(passed=check.passed, comparisons=check.comparisons, points=check.points,
+                                    worst=check.worst)
+    if not check.passed:
+        raise _VerificationFailed(check.line())
+    ui.progress(f"fogen: {check.line()}")
+    with ui.stage(f"emitting C ({precision})"):
         code = emit(ctrl, precision, args.history)
     if ctrl.model.h is None:
-        print(f"fogen: warning: {args.spec}: no sampling period (integrator.h or simulation.h): "
-              "the controller step and the simulation driver are not emitted", file=sys.stderr)
+        ui.warn(f"{args.spec}: no sampling period (integrator.h or simulation.h): "
+                "the controller step and the simulation driver are not emitted")
     changed = write(code, out_dir)
     if not changed:
-        print(f"{out_dir}: up to date (build {code.build_hash[:12]})")
+        ui.result(f"{out_dir}: up to date (build {code.build_hash[:12]})")
     for path in changed:
-        print(f"wrote {path}")
-    print(f"{'function':<14} {'tree ops':>10} {'graph ops':>10} {'after cse':>10} {'work':>6}")
+        ui.result(f"wrote {path}")
+    ui.result(f"{'function':<14} {'tree ops':>10} {'graph ops':>10} {'after cse':>10} {'work':>6}")
     for f in code.functions:
-        print(f"{f.name:<14} {f.ops_tree:>10} {f.ops_graph:>10} {f.ops:>10} {f.work_size:>6}")
-    print("tree ops: formulas written out without sharing; graph ops: the derivation's DAG; "
-          "after cse: emitted (casadi.cse)")
+        ui.result(f"{f.name:<14} {f.ops_tree:>10} {f.ops_graph:>10} {f.ops:>10} {f.work_size:>6}")
+    ui.result("tree ops: formulas written out without sharing; graph ops: the derivation's DAG; "
+              "after cse: emitted (casadi.cse)")
+    ui.summary.update(status="ok", build_hash=code.build_hash, up_to_date=not changed,
+                      written=[str(p) for p in changed],
+                      functions=[dict(name=f.name, ops_tree=f.ops_tree, ops_graph=f.ops_graph, ops=f.ops,
+                                      work_size=f.work_size) for f in code.functions])
     if args.report:
-        import tempfile
-
         from fogen.checks.report import build_report, format_report
 
-        with _stage("compiling for the size report (host and Cortex-M4F, double and float)"):
+        with ui.stage("compiling for the size report (host and Cortex-M4F, double and float)"):
             with tempfile.TemporaryDirectory(prefix="fogen-report-") as tmp:
                 report = build_report(ctrl, Path(tmp), precisions=(precision, _other(precision)))
-        print(format_report(report))
-    return 0
+        ui.result(format_report(report))
+        if dataclasses.is_dataclass(report):
+            ui.summary["report"] = dataclasses.asdict(report)
+    return EXIT_OK
+
+
+class _VerificationFailed(FogenError):
+    exit_code = EXIT_VERIFY_FAILED
 
 
 def _other(precision: str) -> str:
     return "float" if precision == "double" else "double"
 
 
-def cmd_verify(args) -> int:
-    from fogen.codegen.emit import emit
+def cmd_verify(args, ui: _Ui) -> int:
     from fogen.checks.verify import verify
+    from fogen.codegen.emit import emit
 
-    spec, ctrl = load_and_derive(args.spec)
-    code = emit(ctrl, args.precision or spec.precision)
-    with _stage(f"checking at {args.points} random points (seed {args.seed})"):
+    overrides, labels = _precision_override(args)
+    spec = _load(ui, args.spec, overrides, labels)
+    ctrl = _derive(ui, spec)
+    with ui.stage(f"emitting C ({spec.precision})"):
+        code = emit(ctrl, spec.precision)
+    with ui.stage(f"checking at {args.points} random points (seed {args.seed})"):
         report = verify(ctrl, code, points=args.points, seed=args.seed)
     for check in report.checks:
-        print(check.line())
-    print(f"{spec.name}: {'all checks passed' if report.passed else 'VERIFICATION FAILED'}")
-    return 0 if report.passed else 1
+        ui.result(check.line())
+    ui.result(f"{spec.name}: {'all checks passed' if report.passed else 'VERIFICATION FAILED'}")
+    ui.summary.update(
+        command="verify", name=spec.name, status="ok" if report.passed else "failed", passed=report.passed,
+        precision=spec.precision, points=args.points, seed=args.seed,
+        checks=[dict(name=c.name, applicable=c.applicable, passed=c.passed, comparisons=c.count, worst=c.worst,
+                     tolerance=c.tol, where=c.where, note=c.note) for c in report.checks])
+    return EXIT_OK if report.passed else EXIT_VERIFY_FAILED
 
 
-def cmd_simulate(args) -> int:
+def cmd_simulate(args, ui: _Ui) -> int:
     from fogen.codegen.emit import emit
-    from fogen.design.derive import derive
-    from fogen.design.model import build_model
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import plot, simulate, write_csv
 
+    overrides, labels = _precision_override(args)
+    labels.update({"simulation.t_end": "option --t-end", "simulation.h": "option --step",
+                   "design.robust": "option --robust"})
     # the options go through the spec's own validation (same checks and messages as YAML values)
-    spec = simulation_overrides(_load(args.spec), t_end=args.t_end, h=args.h, robust=args.robust)
-    with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
-        ctrl = derive(build_model(spec))
-    with _stage(f"emitting C ({args.precision or spec.precision})"):
-        code = emit(ctrl, args.precision or spec.precision)
-    result = simulate(ctrl, code, uncontrolled=args.uncontrolled)
-    out_dir = Path(args.output) if args.output else Path("out") / spec.name
+    spec = simulation_overrides(_load(ui, args.spec), t_end=args.t_end, h=args.step, robust=args.robust,
+                                extra=overrides, labels=labels)
+    out_dir = check_output_dir(args.output if args.output else Path("out") / spec.name)
+    ctrl = _derive(ui, spec)
+    with ui.stage(f"emitting C ({spec.precision})"):
+        code = emit(ctrl, spec.precision)
+    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet)
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
-    csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
-    print(f"wrote {csv_path} ({len(result.data)} rows; {result.dr_method})")
+    try:
+        csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
+        plots = [] if args.no_plots else plot(result, out_dir, suffix=tag)
+    except OSError as exc:
+        raise FogenError(f"cannot write {echo(out_dir, 120)}: {exc.strerror or exc}") from None
+    ui.result(f"wrote {csv_path} ({len(result.data)} rows; {result.dr_method})")
     for note in result.notes:
-        print(f"fogen: note: {note}", file=sys.stderr)
-    if not args.no_plots:
-        for path in plot(result, out_dir, suffix=tag):
-            print(f"wrote {path}")
-    print(result.summary())
-    return 3 if result.stopped else 0
+        ui.note(note)
+    for path in plots:
+        ui.result(f"wrote {path}")
+    ui.result(result.summary())
+    import numpy as np
+
+    ui.summary.update(
+        command="simulate", name=spec.name, status="diverged" if result.stopped else "ok",
+        stopped=result.stopped, csv=str(csv_path), plots=[str(p) for p in plots], rows=len(result.data),
+        t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
+        sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
+        dr_method=result.dr_method, precision=spec.precision)
+    return EXIT_DIVERGED if result.stopped else EXIT_OK
 
 
-def cmd_paper(args) -> int:
+def cmd_paper(args, ui: _Ui) -> int:
     from fogen.study.paper import run_study
 
-    study = run_study(out_dir=Path(args.output), quick=args.quick)
-    print(f"wrote {Path(args.output) / 'README.md'}")
-    return 0 if study.ok else 1
+    out_dir = check_output_dir(args.output)
+    study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    ui.result(f"wrote {out_dir / 'README.md'}")
+    return EXIT_OK if study.ok else EXIT_VERIFY_FAILED
 
 
-def cmd_show(args) -> int:
+def cmd_show(args, ui: _Ui) -> int:
     from fogen.design.show import render_latex, render_text
 
-    _spec, ctrl = load_and_derive(args.spec, quiet=True)
+    spec = _load(ui, args.spec)
+    ctrl = _derive(_Ui(quiet=True), spec)
     sys.stdout.write(render_latex(ctrl) if args.latex else render_text(ctrl))
-    return 0
+    return EXIT_OK
+
+
+# --- parser -------------------------------------------------------------------------------
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2) and the exit codes in every help."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
+def _count(minimum: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer ({what}), got '{echo(text)}'") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{what} must be >= {minimum}, got {value}")
+        return value
+    return parse
 
 
 def make_parser() -> argparse.ArgumentParser:
     from fogen import __version__
 
-    p = argparse.ArgumentParser(prog="fogen", description=(
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="no progress on stderr (warnings and errors still)")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of an error")
+    machine = argparse.ArgumentParser(add_help=False)
+    machine.add_argument("--json", action="store_true",
+                         help="print one JSON summary object on stdout (and nothing else there)")
+
+    kw = dict(formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EXIT_CODES)
+    p = _Parser(prog="fogen", description=(
         "Adaptive backstepping controllers for fractional-order strict-feedback "
-        "systems (Li, Wen, Zou), generated as C from a YAML plant spec."))
+        "systems (Li, Wen, Zou), generated as C from a YAML plant spec."), **kw)
     p.add_argument("--version", action="version", version=f"fogen {__version__}")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr (warnings and errors still)")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    b = sub.add_parser("build", help="derive the controller and write C to generated/<name>/")
+    b = sub.add_parser("build", parents=[common, machine], help="derive the controller and write C to generated/<name>/",
+                       **kw)
     b.add_argument("spec", help="plant spec (YAML)")
     b.add_argument("-o", "--output", help="output folder (default generated/<name>)")
     b.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's, else double)")
@@ -182,33 +348,35 @@ def make_parser() -> argparse.ArgumentParser:
                    help="also print .text/.data/.bss, stack and memory for host and Cortex-M4F, double and float")
     b.set_defaults(func=cmd_build)
 
-    v = sub.add_parser("verify", help="check partials, emitted C and the design identity")
-    v.add_argument("spec")
-    v.add_argument("--points", type=int, default=100, help="random points per check (default 100)")
-    v.add_argument("--seed", type=int, default=1)
-    v.add_argument("--precision", choices=("double", "float"))
+    v = sub.add_parser("verify", parents=[common, machine], help="check partials, emitted C and the design identity",
+                       **kw)
+    v.add_argument("spec", help="plant spec (YAML)")
+    v.add_argument("--points", type=_count(1, "the number of points"), default=100,
+                   help="random points per check, N >= 1 (default 100)")
+    v.add_argument("--seed", type=_count(0, "the seed"), default=1, help="seed of the random points, >= 0 (default 1)")
+    v.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
     v.set_defaults(func=cmd_verify)
 
-    m = sub.add_parser("simulate", add_help=False, help="run the closed loop through the emitted C; CSV and plots")
-    m.add_argument("--help", action="help", help="show this help message and exit")
-    m.add_argument("spec")
+    m = sub.add_parser("simulate", parents=[common, machine],
+                       help="run the closed loop through the emitted C; CSV and plots", **kw)
+    m.add_argument("spec", help="plant spec (YAML)")
     m.add_argument("-o", "--output", help="output folder (default out/<name>)")
     m.add_argument("--uncontrolled", action="store_true", help="u = 0 (the plant alone)")
-    m.add_argument("--t-end", type=float, help="horizon [s] (default: the spec's)")
-    m.add_argument("-h", type=float, help="integration step [s] (default: the spec's)")
+    m.add_argument("--t-end", metavar="T", help="horizon [s] (default: the spec's simulation.t_end)")
+    m.add_argument("--step", metavar="H", help="integration step [s] (default: the spec's simulation.h)")
     m.add_argument("--robust", choices=("sg", "sign", "atan10"),
                    help="robust-term variant replacing sg(z_n, eps) in u and the D_hat law")
-    m.add_argument("--precision", choices=("double", "float"))
+    m.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
     m.add_argument("--no-plots", action="store_true", help="write the CSV only")
     m.set_defaults(func=cmd_simulate)
 
-    pp = sub.add_parser("paper", help="reproduce the paper's simulation study into docs/paper/")
+    pp = sub.add_parser("paper", parents=[common], help="reproduce the paper's simulation study into docs/paper/", **kw)
     pp.add_argument("-o", "--output", default="docs/paper", help="output folder (default docs/paper)")
     pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
     pp.set_defaults(func=cmd_paper)
 
-    s = sub.add_parser("show", help="print the derived design")
-    s.add_argument("spec")
+    s = sub.add_parser("show", parents=[common], help="print the derived design", **kw)
+    s.add_argument("spec", help="plant spec (YAML)")
     s.add_argument("--latex", action="store_true", help="print as a LaTeX align* block")
     s.set_defaults(func=cmd_show)
     return p
@@ -217,14 +385,44 @@ def make_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
+    ui = _Ui(quiet=args.quiet, as_json=getattr(args, "json", False))
     try:
-        return args.func(args)
+        code = args.func(args, ui)
     except FogenError as exc:
-        print(f"fogen: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        if args.debug:
+            traceback.print_exc()
+        print(f"fogen: error: {one_line(exc)}", file=sys.stderr)
+        code = exc.exit_code
+        ui.summary.update(status="error", error=one_line(exc))
     except KeyboardInterrupt:
         print("fogen: interrupted", file=sys.stderr)
-        return 130
+        code = 130
+        ui.summary.update(status="interrupted")
+    except Exception as exc:  # a bug in fogen: one line, the traceback on request
+        if args.debug:
+            traceback.print_exc()
+        print(f"fogen: internal error: {type(exc).__name__}: {one_line(exc, 300)}"
+              + ("" if args.debug else " (run with --debug for the traceback)"), file=sys.stderr)
+        code = EXIT_INTERNAL
+        ui.summary.update(status="internal error", error=f"{type(exc).__name__}: {one_line(exc, 300)}")
+    if ui.as_json:
+        ui.summary.setdefault("command", args.command)
+        ui.summary["exit_code"] = code
+        print(json.dumps(_json_safe(ui.summary), default=str, allow_nan=False))
+    return code
+
+
+def _json_safe(value):
+    """Strict JSON: non-finite floats become the strings "nan", "inf", "-inf"."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if hasattr(value, "item") and callable(value.item):      # numpy scalars
+        return _json_safe(value.item())
+    return value
 
 
 if __name__ == "__main__":

@@ -493,7 +493,8 @@ def test_choice_sets_are_the_public_tuples() -> None:
 
 @pytest.mark.parametrize("name, fragment", [
     ("1abc", "not a C identifier"), ("my-plant", "not a C identifier"), ("int", "C keyword"),
-    ("while", "C keyword"), ("__x", "reserved"), ("_Plant", "reserved"), ("a" * 41, "too long"),
+    ("while", "C keyword"), ("__x", "reserved"), ("_Plant", "reserved"), ("_a", "reserved"), ("_", "reserved"),
+    ("a" * 41, "too long"),
     ("123", "not a C identifier"), ("'x y'", "not a C identifier"), ("null", "expected a C identifier"),
 ])
 def test_invalid_name(name: str, fragment: str) -> None:
@@ -501,7 +502,7 @@ def test_invalid_name(name: str, fragment: str) -> None:
 
 
 def test_valid_names() -> None:
-    for name in ("a", "_private", "Plant_2", "x" * 40):
+    for name in ("a", "private_", "Plant_2", "a__b", "x" * 40):
         assert parse(edit("name: demo", f"name: {name}")).name == name
 
 

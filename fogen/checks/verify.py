@@ -27,6 +27,7 @@ from fogen.design.vocabulary import SmoothSign
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode
+from fogen.core.errors import FogenError
 
 REL_TOL_PARTIALS = 1e-6
 REL_TOL_C = {"double": 1e-12, "float": 1e-4}
@@ -41,12 +42,16 @@ class CheckResult:
     tol: float
     where: str          # what the worst case was
     note: str = ""      # extra figure worth printing
+    applicable: bool = True   # False: the design has nothing of this kind (n = 1: no partials)
 
     @property
     def passed(self) -> bool:
-        return bool(np.isfinite(self.worst)) and self.worst <= self.tol
+        """At least one comparison, all within tolerance (0 comparisons never pass)."""
+        return self.applicable and self.count > 0 and bool(np.isfinite(self.worst)) and self.worst <= self.tol
 
     def line(self) -> str:
+        if not self.applicable:
+            return f"n/a  {self.name}: nothing to compare" + (f" ({self.note})" if self.note else "")
         mark = "ok  " if self.passed else "FAIL"
         return (f"{mark} {self.name}: {self.count} comparisons, worst relative error "
                 f"{self.worst:.2e} (tolerance {self.tol:.0e})" + (f"; {self.note}" if self.note else "")
@@ -61,7 +66,8 @@ class VerifyReport:
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
+        ran = [c for c in self.checks if c.applicable]
+        return bool(ran) and all(c.passed for c in ran)
 
 
 class _Worst:
@@ -121,7 +127,7 @@ def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
             cases.append((k, m.theta_hat_v[j - 1][q], e, f"d alpha{k}/d {m.theta_hat_v[j - 1][q]}"))
     if not cases:
         return CheckResult("partials d alpha_{i-1}/d x_j, d alpha_{i-1}/d theta_hat_{v,j} vs finite differences",
-                           0, 0.0, REL_TOL_PARTIALS, "")
+                           0, 0.0, REL_TOL_PARTIALS, "", note="n = 1 has no virtual control", applicable=False)
     alphas = list(ctrl.virtual_control)
     fa, base = _numeric(ctrl, alphas)
     fd_derived, _ = _numeric(ctrl, [c[2] for c in cases])
@@ -284,6 +290,8 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
 
 
 def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
+    if points < 1 or seed < 0:
+        raise FogenError(f"verify needs points >= 1 and seed >= 0, got points = {points}, seed = {seed}")
     checks = (
         check_partials(ctrl, points, seed),
         check_c(ctrl, code, points, seed + 1),

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from fogen.core.errors import FogenError
 from fogen.core.functions import libm_by_opcode
+from fogen.core.precision import Precision
 
 from fogen.codegen.ir import GraphFunction, Port
 
@@ -43,9 +45,12 @@ class CPrinter:
     def literal(self, x: float) -> str:
         """A C literal of the scalar type; exact round trip in its precision."""
         if not math.isfinite(x):
-            raise ValueError(f"non-finite constant {x!r} in generated code")
+            raise FogenError(f"a constant of the design is not finite ({x!r}): it cannot be printed in C")
         if self.precision == "float":
             x32 = struct.unpack("f", struct.pack("f", x))[0]
+            if not math.isfinite(x32):   # struct packs an out-of-range value as inf
+                raise FogenError(f"the constant {x:.6g} of the design is beyond the range of float precision "
+                                 f"(|value| <= {Precision.FLOAT.max_finite:.4g}): build in double")
             text = f"{x32:.9g}"
             suffix = "f"
         else:

@@ -16,8 +16,8 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import secrets
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -253,26 +253,70 @@ def _changed(code: EmittedCode, out_dir: Path) -> list[str]:
 
 
 def write(code: EmittedCode, out_dir: Path) -> list[Path]:
-    """Write the files that changed, all or none: each is written into a
-    temporary sibling folder first, then moved into place. Unchanged files are
-    not touched. Returns the files written (empty: up to date)."""
+    """Write the files that changed, all or none: they are written into a
+    temporary sibling folder first; a new folder is then renamed into place,
+    and in an existing one each changed file is replaced with the old one kept
+    aside, every replaced file restored if any step fails. The header (it
+    carries the build stamp) goes last, so an interrupted write never looks up
+    to date. Unchanged files and files the user put there are not touched;
+    folders follow the umask. Returns the files written (empty: up to date)."""
     out_dir = Path(out_dir)
     changed = _changed(code, out_dir)
     if not changed:
         return []
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    order = sorted(changed, key=lambda name: name == f"{code.name}.h")
+    tmp = None
     try:
-        for name in changed:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _sibling_folder(out_dir)
+        for name in order:
             (tmp / name).write_text(code.files[name])
-        if out_dir.exists():
-            # keep files the user put there (e.g. build products) but replace ours
-            for name in changed:
-                os.replace(tmp / name, out_dir / name)
-            shutil.rmtree(tmp)
-        else:
+        if not out_dir.exists():
             os.replace(tmp, out_dir)
+            tmp = None
+        else:
+            _replace_all(tmp, out_dir, order)
         return [out_dir / name for name in changed]
     except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
         raise FogenError(f"cannot write {out_dir}: {exc.strerror or exc}") from exc
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _sibling_folder(out_dir: Path) -> Path:
+    """A new empty folder beside out_dir, created with the umask's permissions
+    (tempfile.mkdtemp would make it 0700, and the build folder with it)."""
+    for _ in range(100):
+        path = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}"
+        try:
+            os.mkdir(path, 0o777)
+            return path
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {out_dir}")
+
+
+def _replace_all(tmp: Path, out_dir: Path, names: list[str]) -> None:
+    """Move tmp/name over out_dir/name for every name, or restore them all."""
+    previous = tmp / ".previous"
+    previous.mkdir()
+    done: list[str] = []
+    try:
+        for name in names:
+            target = out_dir / name
+            if target.exists():
+                try:
+                    os.link(target, previous / name)
+                except OSError:
+                    shutil.copy2(target, previous / name)
+            os.replace(tmp / name, target)
+            done.append(name)
+    except OSError:
+        for name in reversed(done):
+            kept = previous / name
+            if kept.exists():
+                os.replace(kept, out_dir / name)
+            else:
+                (out_dir / name).unlink(missing_ok=True)
+        raise

@@ -22,13 +22,17 @@ from collections.abc import Callable, Mapping
 
 import sympy as sp
 
-from fogen.core.functions import SPEC_FUNCTIONS
+from fogen.core.errors import echo, one_line
+from fogen.core.functions import BY_SYMPY, SPEC_FUNCTIONS
+from fogen.core.precision import Precision
 from fogen.core.symbols import unit_step
 
 MAX_LENGTH = 10_000          # characters of expression text
 MAX_DEPTH = 60               # nesting of parentheses, calls, unary ops and powers
 MAX_EXPONENT = 1000          # |constant exponent| allowed in a power
 MAX_NUMBER_BITS = 4096       # size of any exact number (numerator or denominator)
+MAX_LITERAL_DIGITS = 1300    # digits in one number literal (4096 bits are 1234 digits)
+DOUBLE_MAX = Precision.DOUBLE.max_finite
 
 FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {name: f.sympy for name, f in SPEC_FUNCTIONS.items()}
 STEP = "U"
@@ -39,6 +43,7 @@ NON_SMOOTH = frozenset({
 })
 
 _UNDEFINED = (sp.zoo, sp.nan, sp.oo, sp.S.NegativeInfinity)
+_DIGIT_RUN = re.compile(r"[0-9][0-9_]*")
 _FLOAT_LITERAL = re.compile(r"(\d*)(?:\.(\d*))?(?:[eE]([+-]?\d+))?")
 
 _FORBIDDEN: dict[type, str] = {
@@ -86,7 +91,7 @@ class UnknownNameError(ExprError):
 
     def __init__(self, name: str):
         self.name = name
-        super().__init__(f"unknown name '{_short(name)}'")
+        super().__init__(f"unknown name '{echo(name)}'")
 
 
 def parse_expression(text: str, names: Mapping[str, sp.Symbol], allow_step: bool = False) -> sp.Expr:
@@ -109,8 +114,8 @@ def parse_expression(text: str, names: Mapping[str, sp.Symbol], allow_step: bool
     except ExprError:
         raise
     except (ArithmeticError, ValueError) as exc:  # sympy's automatic evaluation giving up
-        raise ExprError(f"cannot evaluate expression: {_one_line(str(exc))}") from None
-    _check_result(expr)
+        raise ExprError(f"cannot evaluate expression: {one_line(exc, 120)}") from None
+    _check_result(expr, allow_step)
     return expr
 
 
@@ -118,31 +123,26 @@ def parse_number(text: str) -> sp.Rational:
     """Parse a constant such as `0.95`, `-2`, `1e-3` or `10/7` into an exact Rational."""
     value = parse_expression(text, {})
     if not isinstance(value, sp.Rational):
-        raise ExprError(f"'{_one_line(text)}' is not a rational number")
+        raise ExprError(f"'{echo(text)}' is not a rational number")
     return value
 
 
 def _parse_ast(text: str) -> ast.Expression:
     """ast.parse with every failure mode turned into an ExprError."""
+    longest = max((len(run) for run in _DIGIT_RUN.findall(text)), default=0)
+    if longest > MAX_LITERAL_DIGITS:   # before Python's own int-conversion limit speaks
+        raise ExprError(f"a number literal is too long ({longest} digits; at most {MAX_LITERAL_DIGITS})")
     try:
         with warnings.catch_warnings():  # e.g. "invalid escape sequence": the text is data, not code
             warnings.simplefilter("ignore")
             return ast.parse(text, mode="eval")
     except SyntaxError as exc:
         where = f" at column {exc.offset}" if exc.offset else ""
-        raise ExprError(f"syntax error{where}: {_one_line(exc.msg)}") from None
+        raise ExprError(f"syntax error{where}: {one_line(exc.msg, 120)}") from None
     except (MemoryError, RecursionError):
         raise ExprError("expression is too deeply nested") from None
     except ValueError as exc:
-        raise ExprError(f"syntax error: {_one_line(str(exc))}") from None
-
-
-def _one_line(message: str) -> str:
-    return " ".join(message.split())
-
-
-def _short(name: str, limit: int = 40) -> str:
-    return name if len(name) <= limit else name[: limit - 3] + "..."
+        raise ExprError(f"syntax error: {one_line(exc, 120)}") from None
 
 
 class _Builder:
@@ -197,7 +197,7 @@ class _Builder:
         _check_exponent(base, exponent)
         result = sp.Pow(base, exponent)
         if result.is_Pow and result.exp.is_Rational and abs(result.exp) > MAX_EXPONENT:
-            raise ExprError(f"exponent {result.exp} is too large (|exponent| <= {MAX_EXPONENT})")
+            raise ExprError(f"exponent {echo(result.exp)} is too large (|exponent| <= {MAX_EXPONENT})")
         return _check_size(result)
 
     def _constant(self, node: ast.Constant) -> sp.Expr:
@@ -250,7 +250,7 @@ class _Builder:
         if name in self.names:
             raise ExprError(f"'{name}' is a variable, not a function")
         allowed = ", ".join([*FUNCTIONS, *([STEP] if self.allow_step else [])])
-        raise ExprError(f"unknown function '{_short(name)}'; allowed functions: {allowed}")
+        raise ExprError(f"unknown function '{echo(name)}'; allowed functions: {allowed}")
 
 
 def _chain(node: ast.BinOp, ops: tuple[type, ...]) -> tuple[ast.AST, list[tuple[ast.operator, ast.AST]]]:
@@ -281,10 +281,10 @@ def _decimal_literal(source: str) -> sp.Rational:
     digits = source.replace("_", "")
     match = _FLOAT_LITERAL.fullmatch(digits)
     if not match:
-        raise ExprError(f"cannot read number '{source}'")
+        raise ExprError(f"cannot read number '{echo(source)}'")
     whole, frac, exp = match.group(1), match.group(2) or "", match.group(3) or "0"
     if not math.isfinite(float(digits)) or (float(digits) == 0 and (whole + frac).strip("0")):
-        raise ExprError(f"number '{source}' is outside the range of double precision")
+        raise ExprError(f"number '{echo(source)}' is outside the range of double precision")
     mantissa = int(whole + frac or "0")
     scale = int(exp) - len(frac)
     value = sp.Rational(mantissa * 10**scale) if scale >= 0 else sp.Rational(mantissa, 10**-scale)
@@ -300,11 +300,11 @@ def _check_exponent(base: sp.Expr, exponent: sp.Expr) -> None:
     except TypeError:  # a complex constant
         size = math.inf
     if not size <= MAX_EXPONENT:
-        raise ExprError(f"exponent {exponent} is too large (|exponent| <= {MAX_EXPONENT})")
+        raise ExprError(f"exponent {echo(exponent)} is too large (|exponent| <= {MAX_EXPONENT})")
     if base.is_Rational and exponent.is_Rational:
         bits = max(base.p.bit_length(), base.q.bit_length()) * size
         if bits > MAX_NUMBER_BITS:
-            raise ExprError(f"number {base}**{exponent} is too large")
+            raise ExprError(f"number {echo(base)}**{echo(exponent)} is too large")
 
 
 def _guard_sum(terms: list[sp.Expr]) -> None:
@@ -341,11 +341,73 @@ def _check_size(expr: sp.Expr) -> sp.Expr:
     return expr
 
 
-def _check_result(expr: sp.Expr) -> None:
-    """The expression must be finite and real wherever it is a constant."""
+def _check_result(expr: sp.Expr, allow_step: bool = False) -> None:
+    """The expression must be finite and real wherever it is a constant, every
+    constant must be a finite double, and it must be smooth: sympy turns an even
+    root of an even power of a real variable into Abs (sqrt(x1**2) = |x1|)."""
     if expr.has(*_UNDEFINED):
         raise ExprError("expression is undefined (division by zero, log(0) or similar)")
     if expr.has(sp.I) or any(
         p.base.is_number and p.base.is_negative and not p.exp.is_integer for p in expr.atoms(sp.Pow)
     ):
         raise ExprError("expression has a complex (non-real) constant, e.g. sqrt of a negative number")
+    _check_smooth(expr, allow_step)
+    _check_constants(expr)
+
+
+_SMOOTH_CLASSES = frozenset(BY_SYMPY)
+
+
+def _check_smooth(expr: sp.Expr, allow_step: bool) -> None:
+    """Only the whitelisted functions (and U where allowed) may remain after sympy's
+    automatic simplification."""
+    for node in sp.preorder_traversal(expr):
+        if not isinstance(node, sp.Function) or type(node) in _SMOOTH_CLASSES:
+            continue
+        if allow_step and isinstance(node, sp.Heaviside):
+            continue
+        arg = echo(node.args[0]) if node.args else ""
+        if isinstance(node, sp.Abs):
+            raise ExprError(f"the expression equals |{arg}| (sympy simplifies an even root of an even power, "
+                            f"e.g. sqrt(x1**2) = |x1|), which is not smooth at {arg} = 0; write it without "
+                            "the root (e.g. sqrt(x1**2 + 1))")
+        raise ExprError(f"the expression simplifies to {echo(type(node).__name__)}({arg}), which is not smooth "
+                        f"and is not allowed; allowed functions: {', '.join(FUNCTIONS)}")
+
+
+def _check_constants(expr: sp.Expr) -> None:
+    """Every constant (sub)expression is a finite double: C evaluates each one."""
+    node = constant_beyond(expr, DOUBLE_MAX)
+    if node is not None:
+        raise ExprError(f"the constant {show_constant(node)} is beyond the range of double precision "
+                        f"(|value| <= {DOUBLE_MAX:.4g})")
+
+
+def constant_beyond(expr: sp.Expr, bound: float) -> sp.Expr | None:
+    """The first constant subexpression of `expr` whose magnitude exceeds `bound`
+    (or is not finite in double), else None."""
+    for node in sp.preorder_traversal(expr):
+        if node.is_Symbol or not node.is_number:
+            continue
+        if node.is_Rational and max(node.p.bit_length(), node.q.bit_length()) < 64:
+            if abs(node) > bound:
+                return node
+            continue
+        try:
+            value = float(node)
+        except (TypeError, ValueError, ArithmeticError):
+            continue  # complex constants are reported by _check_result
+        if not math.isfinite(value) or abs(value) > bound:
+            return node
+    return None
+
+
+def show_constant(node: sp.Expr) -> str:
+    """A constant as a message shows it: as written if short, else its magnitude."""
+    text = str(node)
+    if len(text) <= 30:
+        return echo(text)
+    try:
+        return echo(sp.N(node, 4), 30)
+    except (TypeError, ValueError, ArithmeticError):
+        return echo(text, 30)

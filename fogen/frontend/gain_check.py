@@ -1,5 +1,9 @@
 """Can the input gain g(x) vanish? (the paper assumes g != 0; u = (...)/g)
 
+Also: |g| below G_MIN, the smallest |g| the emitted step divides by
+(fogen.core.precision): an error for a constant g, a warning where a sample
+falls below it.
+
 A heuristic, not a proof: g is evaluated at the origin and at fixed
 pseudo-random states of [-10, 10]^n; a zero, a sign change between samples,
 or an exact real root of a univariate rational g is reported as a witness.
@@ -21,18 +25,30 @@ ZERO_TOL = 1e-9              # |g| below this at every sample: ask simplify whet
 MAX_ROOT_DEGREE = 30         # exact real-root search on univariate g up to this degree
 
 
-def g_findings(g: sp.Expr, xs: tuple[sp.Symbol, ...]) -> tuple[bool, str | None]:
-    """(identically zero, a warning about where g can vanish or cannot be evaluated)."""
+def g_findings(g: sp.Expr, xs: tuple[sp.Symbol, ...], g_min: float = 0.0) -> tuple[str | None, str | None]:
+    """(an error, a warning) about g, one line each or None.
+
+    Error: g is identically zero, or a constant with |g| < g_min (the emitted
+    step refuses to divide by it: it returns ERR_GAIN and holds u on every
+    sample). Warning: g can vanish, can fall below g_min at a sampled state, or
+    cannot be evaluated anywhere."""
     points = _sample_points(len(xs)) if g.free_symbols else [(0.0,) * len(xs)]
     values = [_float_at(g, dict(zip(xs, point))) for point in points]
     if _identically_zero(g, values):
-        return True, None
+        return "the input gain g(x) is identically zero; it must be nonzero", None
     if all(v is None for v in values):
-        return False, "g cannot be evaluated (not real or not finite) at any sampled state; check its domain"
+        return None, "g cannot be evaluated (not real or not finite) at any sampled state; check its domain"
+    if not g.free_symbols and abs(values[0]) < g_min:
+        return (f"the input gain g = {values[0]:.3g} is a constant below G_MIN = {g_min:g}: the controller step "
+                "refuses to divide by |g| < G_MIN (it returns ERR_GAIN and holds u on every sample)"), None
     witness = _vanishing_witness(g, xs, points, values) if g.free_symbols else None
-    if witness is None:
-        return False, None
-    return False, f"g can vanish: {witness}; u = (...)/g(x) is undefined there (the paper assumes g != 0)"
+    if witness is not None:
+        return None, f"g can vanish: {witness}; u = (...)/g(x) is undefined there (the paper assumes g != 0)"
+    small = next(((pt, v) for pt, v in zip(points, values) if v is not None and abs(v) < g_min), None)
+    if small is not None:
+        return None, (f"|g| = {abs(small[1]):.3g} < G_MIN = {g_min:g} at {_format_point(xs, small[0])}: "
+                      "there the controller step returns ERR_GAIN and holds u")
+    return None, None
 
 
 def _sample_points(n: int) -> list[tuple[float, ...]]:

@@ -13,6 +13,7 @@ import dataclasses
 import difflib
 import hashlib
 import itertools
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -21,11 +22,14 @@ from typing import Any, NoReturn
 
 import sympy as sp
 
-from fogen.core.errors import SpecError
+from fogen.core.errors import SpecError, echo
+from fogen.core.precision import Precision
+from fogen.core.symbols import TIME, states
+from fogen.fractional.fixed_memory import DEFAULT_MARGIN, DEFAULT_WINDOW
+from fogen.fractional.kernel import braess_estimate
+from fogen.frontend.expr import ExprError, UnknownNameError, constant_beyond, parse_expression, parse_number, show_constant
 from fogen.frontend.gain_check import g_findings
 from fogen.frontend.yaml_tree import TAG, Scalar, Tree, canonical_json, compose, shorten
-from fogen.frontend.expr import ExprError, UnknownNameError, parse_expression, parse_number
-from fogen.core.symbols import TIME, states
 
 ROBUST_TERMS = ("sg", "sign", "atan10")
 CHAIN_RULES = ("paper", "extended")     # terms of zeta_i; see DesignSpec.chain_rule
@@ -88,6 +92,7 @@ class PlantSpec:
     warnings: tuple[str, ...] = field(default=())  # non-fatal findings, one line each
     lines: dict = field(default_factory=dict, compare=False, hash=False)  # "design.c" -> YAML line
     tree: Any = field(default=None, compare=False, hash=False, repr=False)  # the validated plain tree
+    overridden: dict = field(default_factory=dict, compare=False, hash=False, repr=False)  # path -> origin (with_overrides)
 
     @property
     def n(self) -> int:
@@ -119,8 +124,17 @@ _INIT_OPTIONAL = ("theta_v", "rho", "D")
 _INTEGRATOR_OPTIONAL = ("h", "horizon", "tol")
 DEFAULT_HORIZON_STEPS = 10**6       # design horizon of the integrator tables, in steps, by default
 DEFAULT_INTEGRATOR_TOL = 1e-9
+MAX_SIMULATION_STEPS = 10**6        # t_end / h of one simulation run (the run keeps every node in memory)
 
-_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+# The integrator designs fogen can build (fogen.fractional: design_soe fits the kernel on
+# [K h, margin x horizon] with at most 80 exponential modes). Measured over alpha = 0.001..0.95
+# (tol 1e-3..1e-14, horizons up to 4e9 steps): the construction needs at most 10 modes more
+# than the Braess-Hackbusch estimate, and no tolerance below ~1e-15 is reached reliably.
+TOL_MIN = 1e-13                     # smallest integrator.tol
+MAX_HORIZON_STEPS = 4 * 10**9       # integrator.horizon / h: the C node counter saturates at 2^32 - 1
+SOE_MODE_ESTIMATE_MAX = 68          # braess_estimate allowed (+ up to 10 measured <= 78 < 80 modes)
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*", re.ASCII)
 _MAX_NAME = 40
 _C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if
@@ -164,33 +178,40 @@ def parse_spec(text: str, source: str = "<string>") -> PlantSpec:
     return _validate(data, source, tree.lines, root.start_mark.line + 1)
 
 
-def _validate(data: Any, source: str, lines: dict[str, int], root_line: int) -> PlantSpec:
+def _validate(data: Any, source: str, lines: dict[str, int], root_line: int,
+              overridden: Mapping[str, str] | None = None) -> PlantSpec:
     digest = hashlib.sha256(canonical_json(data).encode("utf-8")).hexdigest()
-    spec = _Reader(source, lines, root_line).plant(data, digest)
-    return dataclasses.replace(spec, tree=copy.deepcopy(data))
+    spec = _Reader(source, lines, root_line, overridden).plant(data, digest)
+    return dataclasses.replace(spec, tree=copy.deepcopy(data), overridden=dict(overridden or {}))
 
 
-def with_overrides(spec: PlantSpec, overrides: Mapping[str, Any], origin: str = "override") -> PlantSpec:
+def with_overrides(spec: PlantSpec, overrides: Mapping[str, Any], origin: str = "override",
+                   labels: Mapping[str, str] | None = None) -> PlantSpec:
     """The spec with values replaced at dotted paths ("design.a", "simulation.x0[1]",
     "integrator.h"), validated again as a whole by the same reader as the file: an
     override gets the checks and the messages a value in the YAML gets. Values are
-    numbers (sympy Rationals stay exact), strings (expressions, names) or lists of them.
-    The spec hash is that of the new content."""
+    numbers (sympy Rationals stay exact), strings (number text such as "1e-3" or
+    "1/100" is read exactly, expressions, names) or lists of them. A message about
+    an overridden value names its origin instead of a YAML line: labels[path]
+    (e.g. "option --t-end"), else `origin`. The spec hash is that of the new content."""
     if spec.tree is None:
         raise ValueError("with_overrides needs a spec read from YAML text (load_spec / parse_spec)")
     data = copy.deepcopy(spec.tree)
+    lines = dict(spec.lines)
+    labels = dict(labels or {})
     for path, value in overrides.items():
-        _set_path(data, path, _as_tree(value))
-    source = f"{spec.source} ({origin}: {', '.join(overrides)})" if overrides else spec.source
-    return _validate(data, source, spec.lines, 1)
+        _set_path(data, path, _as_tree(value), spec.source)
+    overridden = {**spec.overridden, **{path: labels.get(path, origin) for path in overrides}}
+    return _validate(data, spec.source, lines, 1, overridden)
 
 
 def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | None = None,
-                         extra: Mapping[str, Any] | None = None) -> PlantSpec:
+                         extra: Mapping[str, Any] | None = None,
+                         labels: Mapping[str, str] | None = None) -> PlantSpec:
     """The spec a joint closed-loop simulation runs: the given simulation overrides,
     and the controller's integrator built for the simulation step (its tables are
     designed for one h) with a design horizon covering t_end. The one rule for the
-    CLI and the study."""
+    CLI and the study. labels: how messages name each override's origin (with_overrides)."""
     if spec.simulation is None:
         raise SpecError(spec.source, "simulation", "no `simulation` section: a simulation needs theta, x0, t_end and h",
                         spec.lines.get("name"))
@@ -201,11 +222,13 @@ def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | N
         overrides["simulation.h"] = h
     if robust is not None:
         overrides["design.robust"] = robust
-    staged = with_overrides(spec, overrides, "option") if overrides else spec
+    staged = with_overrides(spec, overrides, "option", labels) if overrides else spec
     sim = staged.simulation
     # the horizon is in seconds: what the spec gives (or its default), at least t_end
     final = {"integrator.h": sim.h, "integrator.horizon": max(staged.integrator.horizon, sim.t_end)}
-    return with_overrides(staged, {**overrides, **final}, "option")
+    run = {"integrator.h": "the simulation step simulation.h",
+           "integrator.horizon": "max(integrator.horizon, simulation.t_end) of the simulation run"}
+    return with_overrides(staged, final, "simulation run", run)
 
 
 def _as_tree(value: Any) -> Any:
@@ -230,14 +253,19 @@ def _as_tree(value: Any) -> Any:
 _PATH_PART = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
 
 
-def _set_path(data: Any, path: str, value: Any) -> None:
+def _set_path(data: Any, path: str, value: Any, source: str = "<override>") -> None:
     parts = [(m.group(1), m.group(2)) for m in _PATH_PART.finditer(path)]
+    rebuilt = ""
+    for key, index in parts:
+        rebuilt += f"[{index}]" if key is None else (f".{key}" if rebuilt else key)
+    if not parts or rebuilt != path:
+        raise SpecError(source, echo(path), "not a dotted path such as design.a or simulation.x0[1]")
     node = data
     for depth, (key, index) in enumerate(parts):
         last = depth == len(parts) - 1
         if key is not None:
             if not isinstance(node, dict):
-                raise SpecError("<override>", path, "not a mapping at this point of the path")
+                raise SpecError(source, path, "not a mapping at this point of the path")
             if last:
                 node[key] = value
             else:
@@ -245,11 +273,56 @@ def _set_path(data: Any, path: str, value: Any) -> None:
         else:
             k = int(index)
             if not isinstance(node, list) or k >= len(node):
-                raise SpecError("<override>", path, f"index {k} is outside the list")
+                raise SpecError(source, path, f"index {k} is outside the list")
             if last:
                 node[k] = value
             else:
                 node = node[k]
+
+
+def integrator_design_problem(alpha, h, horizon, tol) -> tuple[str, str] | None:
+    """(key, one-line message) when the fixed-memory integrator cannot be designed
+    for these values, else None. Pure and cheap (no kernel fit): the spec calls
+    it before any work, so an infeasible design fails at once instead of running
+    the kernel fit to its mode limit (minutes, gigabytes).
+
+    Feasible: TOL_MIN <= tol < 1 and, for alpha < 1, 1 <= N = horizon/h <= MAX_HORIZON_STEPS
+    with the Braess-Hackbusch mode estimate ceil(ln(16/tol) ln(8 X) / pi^2) <=
+    SOE_MODE_ESTIMATE_MAX, X = max(margin N / K, 2) the fitted range in units of K h."""
+    tol_f = float(tol)
+    if not TOL_MIN <= tol_f < 1:
+        return "integrator.tol", (f"the kernel tolerance must satisfy {TOL_MIN:g} <= tol < 1, got {_num(tol)} "
+                                  "(the kernel fit in double precision does not reach tighter relative errors)")
+    if alpha == 1:
+        return None               # Heun's method: no kernel approximation, no horizon
+    steps = float(horizon / h)
+    if steps > MAX_HORIZON_STEPS:
+        return "integrator.horizon", (f"the design horizon {_num(horizon)} is {steps:.3g} steps of h = {_num(h)}; "
+                                      f"at most {MAX_HORIZON_STEPS:.3g} steps (the C node counter saturates at 2^32)")
+    ratio = max(DEFAULT_MARGIN * steps / DEFAULT_WINDOW, 2.0)
+    if braess_estimate(ratio, tol_f) > SOE_MODE_ESTIMATE_MAX:
+        limit = max_horizon_steps(tol_f)
+        return "integrator.horizon", (
+            f"the design horizon of {steps:.3g} steps (horizon {_num(horizon)} / h {_num(h)}) at tol {tol_f:g} "
+            f"needs more than the 80 exponential modes the kernel fit allows: at this tol the horizon "
+            f"can be at most {limit:.3g} steps (or loosen integrator.tol)")
+    return None
+
+
+def max_horizon_steps(tol: float) -> float:
+    """The longest design horizon, in steps, integrator_design_problem accepts at `tol`."""
+    log_8x = SOE_MODE_ESTIMATE_MAX * math.pi ** 2 / math.log(16.0 / tol)
+    by_modes = math.exp(min(log_8x, 700.0)) / 8.0 * DEFAULT_WINDOW / DEFAULT_MARGIN
+    return min(by_modes, float(MAX_HORIZON_STEPS))
+
+
+def _num(value) -> str:
+    """An exact number as a message shows it: 1/100 as 0.01, 10^300 as 1e+300."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError, OverflowError):
+        return shorten(str(value))
+    return f"{f:g}"
 
 
 # --- validation -------------------------------------------------------------------------
@@ -282,10 +355,13 @@ class _Field:
 class _Reader:
     """Validates the plain tree section by section; the first problem raises SpecError."""
 
-    def __init__(self, source: str, lines: dict[str, int], root_line: int):
+    def __init__(self, source: str, lines: dict[str, int], root_line: int,
+                 overridden: Mapping[str, str] | None = None):
         self.source = source
         self.lines = lines
         self.root_line = root_line
+        self.overridden = dict(overridden or {})   # dotted path -> where its value came from ("option --t-end")
+        self.values: list[tuple[str, sp.Expr]] = []  # every number and expression read, for the precision check
 
     # -- plumbing --
 
@@ -299,7 +375,19 @@ class _Reader:
         return self.lines[path]
 
     def fail(self, path: str, message: str) -> NoReturn:
+        origin = self.origin(path)
+        if origin is not None:      # an overridden value has no YAML line: say where it came from
+            raise SpecError(self.source, f"{path} ({origin})", message)
+        if self.overridden:
+            message += f" (with {', '.join(sorted(set(self.overridden.values())))})"
         raise SpecError(self.source, path, message, self.line(path))
+
+    def origin(self, path: str) -> str | None:
+        """Where the value at `path` (or at an overridden parent of it) came from, if overridden."""
+        for over, origin in self.overridden.items():
+            if path == over or path.startswith((over + ".", over + "[")):
+                return origin
+        return None
 
     def mapping(self, value: Any, path: str, required: tuple[str, ...],
                 optional: tuple[str, ...]) -> dict[str, Any]:
@@ -336,7 +424,9 @@ class _Reader:
         if _INF_NAN.fullmatch(text.strip()):
             self.fail(path, f"expected a finite number, got '{text}'")
         try:
-            return parse_number(text)
+            value = parse_number(text)
+            self.values.append((path, value))
+            return value
         except UnknownNameError:
             self.fail(path, f"expected a number such as 0.5, 2, 1e-3 or 10/7, got '{shorten(text)}'")
         except ExprError as exc:
@@ -371,7 +461,9 @@ class _Reader:
         text = self.scalar(value, path, "an expression (a string or a number)").text
         names = {str(v): v for v in field.variables}
         try:
-            return parse_expression(text, names, allow_step=field.allow_step)
+            expr = parse_expression(text, names, allow_step=field.allow_step)
+            self.values.append((path, expr))
+            return expr
         except UnknownNameError as exc:
             self.fail(path, field.unknown_name(exc.name))
         except ExprError as exc:
@@ -393,14 +485,25 @@ class _Reader:
         q = tuple(itertools.accumulate(p))
         design = self.design(top["design"], n, q)
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
-        integrator = self.integrator(top.get("integrator"), simulation)
+        integrator = self.integrator(top.get("integrator"), simulation, alpha)
+        self.precision_range(Precision(precision))
         return PlantSpec(
             name=name, alpha=alpha, phi=phi, g=g, design=design, precision=precision,
             simulation=simulation, integrator=integrator, source=self.source, spec_hash=digest,
-            warnings=self.g_warnings(g, n), lines=dict(self.lines),
+            warnings=self.g_warnings(g, n, Precision(precision)), lines=dict(self.lines),
         )
 
-    def integrator(self, value: Any, simulation: SimulationSpec | None) -> IntegratorSpec | None:
+    def precision_range(self, precision: Precision) -> None:
+        """Every number and constant of the spec is finite in the build's precision
+        (the C prints it as a literal or receives it as a value of that type)."""
+        bound = precision.max_finite
+        for path, value in self.values:
+            node = constant_beyond(value, bound)
+            if node is not None:
+                self.fail(path, f"the constant {show_constant(node)} is beyond the range of {precision.value} "
+                                f"precision (|value| <= {bound:.4g})")
+
+    def integrator(self, value: Any, simulation: SimulationSpec | None, alpha: sp.Rational) -> IntegratorSpec | None:
         """The sampling period and design horizon of the fixed-memory integrator;
         None when the spec gives no sampling period at all (then only the
         expression functions are emitted)."""
@@ -416,11 +519,16 @@ class _Reader:
         horizon = (self.positive(sec["horizon"], "integrator.horizon", "the design horizon")
                    if "horizon" in sec else h * DEFAULT_HORIZON_STEPS)
         if horizon < h:
-            self.fail("integrator.horizon", f"the design horizon {horizon} is shorter than one step h = {h}")
+            self.fail("integrator.horizon", f"the design horizon {_num(horizon)} is shorter than one step "
+                                            f"h = {_num(h)}")
         tol = (self.positive(sec["tol"], "integrator.tol", "the kernel tolerance")
                if "tol" in sec else sp.Rational(str(DEFAULT_INTEGRATOR_TOL)))
-        if not tol < 1:
-            self.fail("integrator.tol", "the kernel tolerance must be below 1")
+        problem = integrator_design_problem(alpha, h, horizon, tol)
+        if problem is not None:
+            key, message = problem
+            if key == "integrator.horizon" and "horizon" not in sec and "tol" in sec:
+                key = "integrator.tol"        # the default horizon: the tolerance is what was chosen
+            self.fail(key, message)
         return IntegratorSpec(h=h, horizon=horizon, tol=tol)
 
     def c_name(self, value: Any) -> str:
@@ -433,8 +541,9 @@ class _Reader:
             self.fail("name", f"'{shorten(name)}' is too long ({len(name)} characters; at most {_MAX_NAME})")
         if name in _C_KEYWORDS:
             self.fail("name", f"'{name}' is a C keyword")
-        if name.startswith("__") or re.match(r"_[A-Z]", name):
-            self.fail("name", f"'{name}' is reserved in C (starts with '__' or '_' and a capital)")
+        if name.startswith("_"):
+            self.fail("name", f"'{name}' starts with '_': the emitted identifiers and macros (e.g. "
+                              f"{name.upper()}_NX, {name}_real) would be reserved in C; start with a letter")
         return name
 
     def phi(self, value: Any) -> tuple[tuple[sp.Expr, ...], ...]:
@@ -508,7 +617,12 @@ class _Reader:
         t_end = self.positive(sim["t_end"], "simulation.t_end", "t_end")
         h = self.positive(sim["h"], "simulation.h", "the step h")
         if h > t_end:
-            self.fail("simulation.h", f"the step h = {sim['h'].text} is larger than t_end = {sim['t_end'].text}")
+            self.fail("simulation.h", f"the step h = {shorten(sim['h'].text)} is larger than "
+                                      f"t_end = {shorten(sim['t_end'].text)}")
+        if t_end / h > MAX_SIMULATION_STEPS:
+            self.fail("simulation.h", f"t_end / h = {_num(t_end)} / {_num(h)} = {float(t_end / h):.3g} steps; "
+                                      f"a simulation run takes at most {MAX_SIMULATION_STEPS:.0e} steps "
+                                      "(it keeps every node in memory): increase h or shorten t_end")
         return SimulationSpec(
             theta=tuple(self.numbers(theta, f"simulation.theta[{i}]", f"theta_{i + 1}, p_{i + 1} = {pi}", pi)
                         for i, (theta, pi) in enumerate(zip(thetas, p))),
@@ -543,11 +657,12 @@ class _Reader:
 
     # -- g --
 
-    def g_warnings(self, g: sp.Expr, n: int) -> tuple[str, ...]:
-        """Error if g is identically zero; a warning if it can vanish on the state space."""
-        zero, message = g_findings(g, states(n))
-        if zero:
-            self.fail("g", "the input gain g(x) is identically zero; it must be nonzero")
+    def g_warnings(self, g: sp.Expr, n: int, precision: Precision) -> tuple[str, ...]:
+        """Error if g is identically zero or a constant below G_MIN; a warning if it can
+        vanish or fall below G_MIN on the state space (fogen.frontend.gain_check)."""
+        error, message = g_findings(g, states(n), precision.g_min)
+        if error is not None:
+            self.fail("g", error)
         return () if message is None else (str(SpecError(self.source, "g", message, self.line("g"))),)
 
 

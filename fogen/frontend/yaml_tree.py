@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-from fogen.core.errors import SpecError
+from fogen.core.errors import ECHO_LIMIT, SpecError, echo, one_line
 
 TAG = "tag:yaml.org,2002:"
 MAX_YAML_DEPTH = 16
@@ -110,10 +110,6 @@ def canonical_json(data: Any) -> str:
     return json.dumps(plain(data), sort_keys=True, separators=(",", ":"))
 
 
-def one_line(message: str) -> str:
-    return " ".join(str(message).split())
-
-
-def shorten(text: str, limit: int = 40) -> str:
-    text = one_line(text)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+def shorten(text: str, limit: int = ECHO_LIMIT) -> str:
+    """User text quoted in a message (fogen.core.errors.echo)."""
+    return echo(text, limit)

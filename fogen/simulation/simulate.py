@@ -144,6 +144,12 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
     data = np.column_stack([times, x, u, inputs, zs, alphas, est])
     notes = []
+    low_gain = _below_g_min(code, x)
+    if low_gain.size and not uncontrolled:
+        # the firmware's <name>_step returns ERR_GAIN there and holds u; the joint driver does not (yet)
+        notes.append(f"|g(x)| < G_MIN = {code.manifest.g_min:g} at {low_gain.size} nodes from t = "
+                     f"{times[low_gain[0]]:.6g}: the controller step would return ERR_GAIN and hold u there, "
+                     "while this simulation divided by g")
     if abs(float(sim.h) - m.h) > 1e-12 * m.h:
         notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
                      f"not simulation.h = {float(sim.h):g}")
@@ -151,6 +157,16 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         name=p, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
         dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""),
         notes=notes)
+
+
+def _below_g_min(code: EmittedCode, x) -> np.ndarray:
+    """Rows of x where |g(x)| < G_MIN (the step's ERR_GAIN test), via the input_gain graph."""
+    g_min = code.manifest.g_min if code.manifest is not None else None
+    if g_min is None or x.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    fn = next(f for f in code.functions if f.name == "input_gain").function
+    g = np.array(fn.map(x.shape[0])(x.T)).ravel()
+    return np.flatnonzero(~(np.abs(g) >= g_min))
 
 
 def _errors(code: EmittedCode, x, r, dr, est, n: int):
@@ -196,7 +212,9 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path]:
-    """PNG plots: states and reference; z_i; u; estimates."""
+    """PNG plots: states and reference; z_i; u; estimates. A run that stopped
+    (diverged) is shown on the range of its samples before the blow-up (values
+    within 100x the 90th percentile of |value|), with the divergence marked."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -206,6 +224,26 @@ def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path
     t = result.t
     n = result.n
     figs = []
+
+    def clip_divergence(ax, series):
+        """y range of the sane part of a stopped run; a line where it leaves it."""
+        if not result.stopped or len(t) < 2:
+            return
+        values = np.vstack([np.asarray(v, dtype=float) for v in series])
+        finite = np.abs(values[np.isfinite(values)])
+        if finite.size == 0:
+            return
+        bound = 100.0 * max(float(np.percentile(finite, 90)), 1e-12)
+        bad = np.flatnonzero(np.any(~np.isfinite(values) | (np.abs(values) > bound), axis=0))
+        k = int(bad[0]) if bad.size else len(t) - 1
+        sane = values[:, :max(k, 1)]
+        sane = sane[np.isfinite(sane)]
+        if sane.size and bad.size:
+            lo, hi = float(sane.min()), float(sane.max())
+            pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+            ax.set_ylim(lo - pad, hi + pad)
+        ax.axvline(t[k], color="red", ls=":", lw=1.2,
+                   label=f"diverges (t = {t[k]:.4g}; stopped at {t[-1]:.4g})")
 
     def save(fig, name):
         path = out_dir / f"{result.name}{suffix}_{name}.png"
@@ -218,6 +256,7 @@ def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path
     for i in range(1, n + 1):
         ax.plot(t, result.column(f"x{i}"), label=f"$x_{i}$")
     ax.plot(t, result.column("r"), "k--", lw=1, label="$r$")
+    clip_divergence(ax, [result.column(f"x{i}") for i in range(1, n + 1)] + [result.column("r")])
     ax.set(xlabel="t [s]", title=f"{result.name}: states and reference")
     ax.legend(); ax.grid(alpha=0.3)
     save(fig, "states")
@@ -225,19 +264,24 @@ def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i in range(1, n + 1):
         ax.plot(t, result.column(f"z{i}"), label=f"$z_{i}$")
+    clip_divergence(ax, [result.column(f"z{i}") for i in range(1, n + 1)])
     ax.set(xlabel="t [s]", title="virtual errors")
     ax.legend(); ax.grid(alpha=0.3)
     save(fig, "errors")
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(t, result.column("u"), lw=1)
+    clip_divergence(ax, [result.column("u")])
     ax.set(xlabel="t [s]", ylabel="u", title="control input")
     ax.grid(alpha=0.3)
+    if result.stopped:
+        ax.legend()
     save(fig, "control")
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for name in result.est_names:
         ax.plot(t, result.column(name), label=name)
+    clip_divergence(ax, [result.column(name) for name in result.est_names])
     ax.set(xlabel="t [s]", title="estimates")
     ax.legend(ncol=2, fontsize="small"); ax.grid(alpha=0.3)
     save(fig, "estimates")

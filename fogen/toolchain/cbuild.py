@@ -2,6 +2,14 @@
 
 Used by `fogen verify`, `fogen simulate` and the tests. The flags are the
 strict set the emitted code promises to pass without warnings.
+
+The compile cache is private: $FOGEN_CACHE, else $XDG_CACHE_HOME/fogen, else
+~/.cache/fogen, created 0700; a cache folder (or entry) not owned by the user
+or writable by others is refused, since loading a library runs its code. An
+entry is keyed by the sha256 of everything that shapes the library (sources,
+compiler, flags) and holds lib.so with its own sha256 beside it (lib.so.sha256),
+both written into a private temporary folder and renamed into place at once;
+the digest is checked before every load.
 """
 
 from __future__ import annotations
@@ -10,44 +18,135 @@ import ctypes
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 from pathlib import Path
 
-from fogen.core.errors import FogenError
+from fogen.core.errors import FogenError, InternalError, echo
 
 from fogen.toolchain.compilers import STRICT_FLAGS, host_cc as find_cc  # noqa: F401  (re-exported)
 
+LIBRARY = "lib.so"
+DIGEST = LIBRARY + ".sha256"
+
+
+class UnsafeCache(FogenError):
+    """The compile cache could be written by someone else: refuse to load from it."""
+
 
 def cache_dir() -> Path:
-    base = Path(os.environ.get("FOGEN_CACHE", Path(tempfile.gettempdir()) / f"fogen-cache-{os.getuid()}"))
-    base.mkdir(parents=True, exist_ok=True)
+    """The private compile cache (created 0700 when missing; refused when unsafe)."""
+    env = os.environ.get("FOGEN_CACHE")
+    if env:
+        base = Path(env)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
+        base = root / "fogen"
+    try:
+        base.parent.mkdir(parents=True, exist_ok=True)
+        base.mkdir(mode=0o700, exist_ok=True)
+    except OSError as exc:
+        raise FogenError(f"cannot create the compile cache {echo(base, 120)}: {exc.strerror or exc}"
+                         " (set FOGEN_CACHE to a private directory)") from None
+    _require_private(base, "the compile cache")
     return base
 
 
-def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") -> Path:
-    """Compile `main_source` (a key of files) to a shared library, cached by content."""
-    key = hashlib.sha256(repr(sorted(files.items())).encode() + main_source.encode() + opt.encode()).hexdigest()[:20]
-    out_dir = cache_dir() / key
-    lib = out_dir / "lib.so"
-    if lib.exists():
-        return lib
-    tmp = Path(tempfile.mkdtemp(dir=cache_dir()))
-    for name, text in files.items():
-        (tmp / name).write_text(text)
-    cmd = [find_cc(), *STRICT_FLAGS, opt, "-fPIC", "-shared", main_source, "-o", "lib.so", "-lm"]
-    proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-    if proc.returncode != 0:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise FogenError(f"C compilation failed: {' '.join(cmd)}\n{proc.stderr.strip()}")
+def _require_private(path: Path, what: str) -> None:
+    """path is a directory (not a symlink) owned by this user and writable by nobody else."""
     try:
-        os.replace(tmp, out_dir)
-    except OSError:          # another process won the race: use theirs
-        shutil.rmtree(tmp, ignore_errors=True)
-    return lib
+        st = os.lstat(path)
+    except OSError as exc:
+        raise UnsafeCache(f"{what} {echo(path, 120)}: {exc.strerror or exc}") from None
+    problem = None
+    if stat.S_ISLNK(st.st_mode):
+        problem = "is a symbolic link"
+    elif not stat.S_ISDIR(st.st_mode):
+        problem = "is not a directory"
+    elif st.st_uid != os.getuid():
+        problem = f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
+    elif st.st_mode & 0o022:
+        problem = f"is writable by others (mode {stat.S_IMODE(st.st_mode):04o})"
+    if problem:
+        raise UnsafeCache(f"refusing to use {what} {echo(path, 120)}: it {problem}; remove it or set "
+                          "FOGEN_CACHE to a private directory (a library loaded from it would run its code)")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _entry_valid(entry: Path) -> bool:
+    """entry holds a library whose digest matches the recorded one (and is private)."""
+    try:
+        _require_private(entry, "the compile cache entry")
+        recorded = (entry / DIGEST).read_text().strip()
+        lib = entry / LIBRARY
+        st = os.lstat(lib)
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.getuid() or st.st_mode & 0o022:
+            return False
+        return _sha256(lib) == recorded
+    except (OSError, UnsafeCache):
+        return False
+
+
+def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") -> Path:
+    """Compile `main_source` (a key of files) to a shared library, cached by content.
+    Returns the path of the library (its digest verified)."""
+    cc = find_cc()
+    cmd = [cc, *STRICT_FLAGS, opt, "-fPIC", "-shared", main_source, "-o", LIBRARY, "-lm"]
+    key = hashlib.sha256(repr((sorted(files.items()), main_source, cmd)).encode()).hexdigest()[:32]
+    cache = cache_dir()
+    entry = cache / key
+    if _entry_valid(entry):
+        return entry / LIBRARY
+    tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=cache))      # 0700
+    try:
+        for name, text in files.items():
+            (tmp / name).write_text(text)
+        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0:
+            first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip())
+            raise InternalError(f"the emitted C does not compile ({' '.join(cmd[:1] + cmd[-5:])}): "
+                                f"{echo(first, 300)}")
+        (tmp / DIGEST).write_text(_sha256(tmp / LIBRARY) + "\n")
+        if _entry_valid(entry):                           # another process finished it meanwhile
+            return entry / LIBRARY
+        if entry.exists() or entry.is_symlink():          # a stale or damaged entry: replace it
+            _remove(entry)
+        try:
+            os.replace(tmp, entry)
+        except OSError:          # another process won the race: use theirs if it is sound
+            if not _entry_valid(entry):
+                raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    if not _entry_valid(entry):
+        raise InternalError(f"compile cache entry {echo(entry, 120)} failed its digest check after writing")
+    return entry / LIBRARY
+
+
+def _remove(path: Path) -> None:
+    if path.is_symlink() or not path.is_dir():
+        path.unlink()
+    else:
+        shutil.rmtree(path)
 
 
 def load(lib: Path) -> ctypes.CDLL:
+    """Load a library compile_shared returned, after checking its folder is private
+    and its digest matches the one recorded when it was built."""
+    lib = Path(lib)
+    if lib.name != LIBRARY or not _entry_valid(lib.parent):
+        raise UnsafeCache(f"refusing to load {echo(lib, 120)}: not a verified compile cache entry "
+                          "(its digest or permissions do not match)")
     return ctypes.CDLL(str(lib))
 
 
