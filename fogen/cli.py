@@ -119,6 +119,8 @@ def check_output_dir(path: str | os.PathLike, option: str = "-o") -> Path:
     folder can be made: probed by making and removing one). FogenError otherwise."""
     out = Path(path)
     shown = echo(os.fspath(out), 120)
+    if "\0" in os.fspath(out):
+        raise FogenError(f"{option} {shown}: a path cannot contain a NUL character")
     probe = out
     while True:
         try:

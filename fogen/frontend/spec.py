@@ -154,9 +154,11 @@ def load_spec(path: str | os.PathLike[str]) -> PlantSpec:
     source = os.fspath(path)
     try:
         with open(source, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise SpecError(source, "", f"cannot read spec file: {exc.strerror or exc}") from None
+            raw = fh.read(4 * _MAX_SPEC_CHARS + 1)      # bounded: /dev/zero is a file too
+    except (OSError, ValueError) as exc:     # ValueError: a NUL in the path
+        raise SpecError(source, "", f"cannot read spec file: {getattr(exc, 'strerror', None) or exc}") from None
+    if len(raw) > 4 * _MAX_SPEC_CHARS:
+        raise SpecError(source, "", f"spec is too large (more than {4 * _MAX_SPEC_CHARS} bytes)")
     try:
         text = raw.decode("utf-8", errors="strict")
     except UnicodeDecodeError as exc:
@@ -525,10 +527,7 @@ class _Reader:
                if "tol" in sec else sp.Rational(str(DEFAULT_INTEGRATOR_TOL)))
         problem = integrator_design_problem(alpha, h, horizon, tol)
         if problem is not None:
-            key, message = problem
-            if key == "integrator.horizon" and "horizon" not in sec and "tol" in sec:
-                key = "integrator.tol"        # the default horizon: the tolerance is what was chosen
-            self.fail(key, message)
+            self.fail(*problem)
         return IntegratorSpec(h=h, horizon=horizon, tol=tol)
 
     def c_name(self, value: Any) -> str:

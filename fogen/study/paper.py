@@ -1073,7 +1073,7 @@ def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Seq
     outcomes: dict[str, RunOutcome] = {}
     builds: dict = {}
     for k, run in enumerate(runs, start=1):
-        print(f"fogen paper: [{k}/{len(runs)}] {run.id}: {run.label} ...", flush=True)
+        print(f"fogen paper: [{k}/{len(runs)}] {run.id}: {run.label} ...", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         try:
             spec = run_spec(run)
@@ -1089,7 +1089,7 @@ def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Seq
             path = write_csv(res, out_dir / "runs" / f"{run.id}.csv")
             outcomes[run.id] = RunOutcome(run, path, t_end, res.stopped, time.perf_counter() - t0,
                                           [n for n in [res.dr_method, *res.notes] if n])
-            print(f"fogen paper:     {res.summary()}", flush=True)
+            print(f"fogen paper:     {res.summary()}", file=sys.stderr, flush=True)
         except Exception as exc:          # one failed run must not lose the others; reported below
             outcomes[run.id] = RunOutcome(run, None, error=f"{type(exc).__name__}: {exc}")
             print(f"fogen paper:     FAILED: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
