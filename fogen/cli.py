@@ -393,6 +393,8 @@ def main(argv: list[str] | None = None) -> int:
     except FogenError as exc:
         if args.debug:
             traceback.print_exc()
+            if getattr(exc, "detail", ""):
+                print(exc.detail, file=sys.stderr)
         print(f"fogen: error: {one_line(exc)}", file=sys.stderr)
         code = exc.exit_code
         ui.summary.update(status="error", error=one_line(exc))

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fogen.frontend.expr import (
+    constant_out_of_range,
     MAX_DEPTH,
     MAX_LENGTH,
     ExprError,
@@ -17,6 +18,7 @@ from fogen.frontend.expr import (
     parse_expression,
     parse_number,
 )
+from fogen.core.precision import Precision
 from fogen.core.symbols import TIME, state, unit_step
 
 X1, X2 = state(1), state(2)
@@ -199,6 +201,7 @@ TOKENS = [
     "2.5", "1e3", "1e400", "10/7", "999999999", "1_0", "0x1F", "1j", "__import__", "'os'",
     "[", "]", "lambda", ":", "==", "if", "else", "for", "in", "not", "and", ";", "{", "}",
     "@", "%", "~", "//", "\n", "#", '"', "\\", "\x00", "é", "x1**99999999", "10**10**10",
+    "exp(exp(100))", "1e308", "sqrt(x1**2)", "(x1**2)**", "\x1b", "9" * 40,
 ]
 token_text = st.lists(st.sampled_from(TOKENS), max_size=30).map("".join)
 
@@ -213,6 +216,18 @@ def test_any_text_gives_expr_or_expr_error(text: str, allow_step: bool) -> None:
     else:
         assert isinstance(result, sp.Expr)
         assert result.free_symbols <= {X1, X2, TIME}
+        assert not result.has(sp.Abs, sp.sign)                  # only smooth functions survive
+        assert constant_out_of_range(result, Precision.DOUBLE) is None
+
+
+@pytest.mark.parametrize("text", ["sin(exp(exp(100))) + 1 + x1", "exp(exp(10))*x1", "log(exp(exp(1000)))*x1",
+                                  "atan(tan(10**300))*x1"])
+def test_huge_constants_fail_fast_inside_functions(text: str) -> None:
+    """sympy would evaluate sin(exp(exp(100))) + 1 forever (e^100 digits of pi): the
+    argument is judged in double first. sympy's own internal errors become ExprError."""
+    with pytest.raises(ExprError) as info:
+        parse_expression(text, STATES)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 200
 
 
 @settings(max_examples=200, deadline=None)

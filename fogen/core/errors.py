@@ -51,9 +51,14 @@ class FogenError(Exception):
 
 
 class InternalError(FogenError):
-    """fogen itself failed (e.g. the emitted C does not compile): exit status 4."""
+    """fogen itself failed (e.g. the emitted C does not compile): exit status 4.
+    `detail` (e.g. the compiler's output) is shown with --debug."""
 
     exit_code = EXIT_INTERNAL
+
+    def __init__(self, message: str, detail: str = ""):
+        super().__init__(message)
+        self.detail = detail
 
 
 class SpecError(FogenError):

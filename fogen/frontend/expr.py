@@ -32,7 +32,6 @@ MAX_DEPTH = 60               # nesting of parentheses, calls, unary ops and powe
 MAX_EXPONENT = 1000          # |constant exponent| allowed in a power
 MAX_NUMBER_BITS = 4096       # size of any exact number (numerator or denominator)
 MAX_LITERAL_DIGITS = 1300    # digits in one number literal (4096 bits are 1234 digits)
-DOUBLE_MAX = Precision.DOUBLE.max_finite
 
 FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {name: f.sympy for name, f in SPEC_FUNCTIONS.items()}
 STEP = "U"
@@ -113,9 +112,14 @@ def parse_expression(text: str, names: Mapping[str, sp.Symbol], allow_step: bool
         raise ExprError("expression is too deeply nested") from None
     except ExprError:
         raise
-    except (ArithmeticError, ValueError) as exc:  # sympy's automatic evaluation giving up
+    except Exception as exc:  # sympy's automatic evaluation giving up (ValueError, ArithmeticError, its own bugs)
         raise ExprError(f"cannot evaluate expression: {one_line(exc, 120)}") from None
-    _check_result(expr, allow_step)
+    try:
+        _check_result(expr, allow_step)
+    except ExprError:
+        raise
+    except Exception as exc:
+        raise ExprError(f"cannot evaluate expression: {one_line(exc, 120)}") from None
     return expr
 
 
@@ -238,7 +242,8 @@ class _Builder:
             raise ExprError(_FORBIDDEN[ast.Starred])
         if len(node.args) != 1:
             raise ExprError(f"{name} takes exactly one argument, got {len(node.args)}")
-        return _check_size(function(self.build(node.args[0], depth + 1)))
+        argument = _check_finite(self.build(node.args[0], depth + 1))
+        return _check_finite(_check_size(function(argument)))
 
     def _function(self, name: str) -> Callable[[sp.Expr], sp.Expr]:
         if name in FUNCTIONS:
@@ -333,6 +338,16 @@ def _guard_product(factors: list[sp.Expr]) -> None:
         raise ExprError("the exact numbers in this product are too large")
 
 
+def _check_finite(expr: sp.Expr) -> sp.Expr:
+    """A constant function argument or value must be a finite double before sympy builds
+    on it: sympy's automatic evaluation of, e.g., sin(exp(exp(100))) + 1 needs e^100
+    digits of pi and never returns."""
+    if expr.is_number and math.isinf(_double_value(expr)):
+        raise ExprError(f"the constant {show_constant(expr)} is beyond the range of double precision "
+                        f"(|value| <= {Precision.DOUBLE.max_finite:.4g})")
+    return expr
+
+
 def _check_size(expr: sp.Expr) -> sp.Expr:
     """Exact numbers stay below MAX_NUMBER_BITS; new ones appear at the top level."""
     for part in (expr, *expr.args):
@@ -348,7 +363,7 @@ def _check_result(expr: sp.Expr, allow_step: bool = False) -> None:
     if expr.has(*_UNDEFINED):
         raise ExprError("expression is undefined (division by zero, log(0) or similar)")
     if expr.has(sp.I) or any(
-        p.base.is_number and p.base.is_negative and not p.exp.is_integer for p in expr.atoms(sp.Pow)
+        p.base.is_number and _double_value(p.base) < 0 and not p.exp.is_integer for p in expr.atoms(sp.Pow)
     ):
         raise ExprError("expression has a complex (non-real) constant, e.g. sqrt of a negative number")
     _check_smooth(expr, allow_step)
@@ -377,29 +392,57 @@ def _check_smooth(expr: sp.Expr, allow_step: bool) -> None:
 
 def _check_constants(expr: sp.Expr) -> None:
     """Every constant (sub)expression is a finite double: C evaluates each one."""
-    node = constant_beyond(expr, DOUBLE_MAX)
-    if node is not None:
-        raise ExprError(f"the constant {show_constant(node)} is beyond the range of double precision "
-                        f"(|value| <= {DOUBLE_MAX:.4g})")
+    problem = constant_out_of_range(expr, Precision.DOUBLE)
+    if problem is not None:
+        raise ExprError(problem)
 
 
-def constant_beyond(expr: sp.Expr, bound: float) -> sp.Expr | None:
-    """The first constant subexpression of `expr` whose magnitude exceeds `bound`
-    (or is not finite in double), else None."""
+def constant_out_of_range(expr: sp.Expr, precision: Precision) -> str | None:
+    """Why a constant subexpression of `expr` cannot be a value of `precision`
+    (beyond its largest finite number: C would print inf), else None. A tiny
+    constant that underflows to 0 is left alone (IEEE behaviour, as in C)."""
+    bound = precision.max_finite
     for node in sp.preorder_traversal(expr):
         if node.is_Symbol or not node.is_number:
             continue
-        if node.is_Rational and max(node.p.bit_length(), node.q.bit_length()) < 64:
-            if abs(node) > bound:
-                return node
-            continue
-        try:
-            value = float(node)
-        except (TypeError, ValueError, ArithmeticError):
-            continue  # complex constants are reported by _check_result
-        if not math.isfinite(value) or abs(value) > bound:
-            return node
+        value = _double_value(node)
+        if math.isnan(value):
+            continue  # complex or undefined constants are reported by _check_result
+        if math.isinf(value) or abs(value) > bound:
+            return (f"the constant {show_constant(node)} is beyond the range of {precision.value} precision "
+                    f"(|value| <= {bound:.4g})")
     return None
+
+
+_NUMERIC = {cls: f.numeric for cls, f in BY_SYMPY.items()}
+
+
+def _double_value(node: sp.Expr) -> float:
+    """A constant evaluated bottom-up in double precision, as C would: overflow gives
+    inf, a domain error nan. Never asks sympy for an exact value (sin(exp(exp(100)))
+    would need e^100 digits)."""
+    try:
+        if node.is_Rational:
+            try:
+                return node.p / node.q
+            except OverflowError:
+                return math.copysign(math.inf, node.p)
+        if node.is_Atom:
+            return float(node)
+        args = [_double_value(a) for a in node.args]
+        if node.is_Add:
+            return math.fsum(args) if all(map(math.isfinite, args)) else sum(args)
+        if node.is_Mul:
+            return math.prod(args)
+        if node.is_Pow:
+            return math.pow(*args)
+        if type(node) in _NUMERIC:
+            return _NUMERIC[type(node)](*args)
+        return math.nan            # not a spec function: judged by the other checks
+    except OverflowError:
+        return math.inf
+    except (ValueError, TypeError, ZeroDivisionError, ArithmeticError):
+        return math.nan
 
 
 def show_constant(node: sp.Expr) -> str:

@@ -27,7 +27,7 @@ from fogen.core.precision import Precision
 from fogen.core.symbols import TIME, states
 from fogen.fractional.fixed_memory import DEFAULT_MARGIN, DEFAULT_WINDOW
 from fogen.fractional.kernel import braess_estimate
-from fogen.frontend.expr import ExprError, UnknownNameError, constant_beyond, parse_expression, parse_number, show_constant
+from fogen.frontend.expr import ExprError, UnknownNameError, constant_out_of_range, parse_expression, parse_number
 from fogen.frontend.gain_check import g_findings
 from fogen.frontend.yaml_tree import TAG, Scalar, Tree, canonical_json, compose, shorten
 
@@ -498,12 +498,10 @@ class _Reader:
     def precision_range(self, precision: Precision) -> None:
         """Every number and constant of the spec is finite in the build's precision
         (the C prints it as a literal or receives it as a value of that type)."""
-        bound = precision.max_finite
         for path, value in self.values:
-            node = constant_beyond(value, bound)
-            if node is not None:
-                self.fail(path, f"the constant {show_constant(node)} is beyond the range of {precision.value} "
-                                f"precision (|value| <= {bound:.4g})")
+            problem = constant_out_of_range(value, precision)
+            if problem is not None:
+                self.fail(path, problem)
 
     def integrator(self, value: Any, simulation: SimulationSpec | None, alpha: sp.Rational) -> IntegratorSpec | None:
         """The sampling period and design horizon of the fixed-memory integrator;

@@ -114,7 +114,7 @@ def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") ->
         if proc.returncode != 0:
             first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip())
             raise InternalError(f"the emitted C does not compile ({' '.join(cmd[:1] + cmd[-5:])}): "
-                                f"{echo(first, 300)}")
+                                f"{echo(first, 300)}", detail=proc.stderr)
         (tmp / DIGEST).write_text(_sha256(tmp / LIBRARY) + "\n")
         if _entry_valid(entry):                           # another process finished it meanwhile
             return entry / LIBRARY

@@ -12,8 +12,6 @@ right-hand sides:
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
 import subprocess
 import tempfile
 from pathlib import Path
@@ -23,6 +21,7 @@ import numpy as np
 from fogen.fractional.c_render import double_literal, render_integrator
 from fogen.fractional.fixed_memory import FixedMemoryScheme
 
+from fogen.toolchain.cbuild import compile_shared, load
 from fogen.toolchain.compilers import STRICT_FLAGS  # noqa: E402,F401  (re-exported for the tests)
 
 _DRIVER = r"""
@@ -117,25 +116,13 @@ class CIntegrator:
     """ctypes handle on a compiled integrator + driver."""
 
     def __init__(self, scheme: FixedMemoryScheme, dim: int, real: str = "double",
-                 hist: str = "double", opt: str = "-O2", build_dir: str | None = None):
+                 hist: str = "double", opt: str = "-O2"):
         self.scheme = scheme
         self.dim = dim
         self.real = real
         text = translation_unit(scheme, dim, real, hist) + _DRIVER
-        key = hashlib.sha256((text + opt).encode()).hexdigest()[:16]
-        bdir = Path(build_dir or os.path.join(tempfile.gettempdir(), "fogen_fracint"))
-        bdir.mkdir(parents=True, exist_ok=True)
-        so = bdir / f"fx_{key}.so"
-        if not so.exists():
-            c = bdir / f"fx_{key}.c"
-            c.write_text(text)
-            tmp = bdir / f"fx_{key}.{os.getpid()}.so"
-            r = subprocess.run(["gcc", *STRICT_FLAGS, opt, "-fPIC", "-shared", str(c), "-o", str(tmp), "-lm"],
-                               capture_output=True, text=True)
-            if r.returncode != 0:
-                raise RuntimeError("gcc failed:\n" + r.stderr)
-            os.replace(tmp, so)
-        self.lib = ctypes.CDLL(str(so))
+        # fogen's private, digest-checked compile cache (not a shared /tmp folder: loading runs code)
+        self.lib = load(compile_shared({"fx.c": text}, "fx.c", opt))
         L = self.lib
         rt = ctypes.c_double if real == "double" else ctypes.c_float
         self.rt = rt
