@@ -95,16 +95,21 @@ class _Ui:
 
 # --- spec, options and output paths (checked before any work) ---------------------------
 
-def _load(ui: _Ui, spec_path: str, overrides: dict | None = None, labels: dict | None = None):
-    """The validated spec with the options' overrides; its warnings go to stderr."""
+def _load(ui: _Ui, spec_path: str, precision: str | None = None):
+    """The validated spec and the build's precision; warnings go to stderr.
+
+    --precision is checked by the spec's reader as if the YAML said it (constants
+    in range, G_MIN of that precision), but the spec itself (and its hash in the
+    banner) stays the file's: the precision is an option of the build."""
     from fogen.frontend.spec import load_spec, with_overrides
 
     spec = load_spec(spec_path)
-    if overrides:
-        spec = with_overrides(spec, overrides, "option", labels)
-    for w in spec.warnings:
+    checked = spec
+    if precision and precision != spec.precision:
+        checked = with_overrides(spec, {"precision": precision}, "option", {"precision": "option --precision"})
+    for w in checked.warnings:
         ui.warn(w)
-    return spec
+    return spec, precision or spec.precision
 
 
 def _precision_override(args) -> tuple[dict, dict]:
@@ -158,9 +163,7 @@ def cmd_build(args, ui: _Ui) -> int:
     from fogen.codegen.emit import build_hash, emit, stamp_matches, write
     from fogen.design.model import build_model
 
-    overrides, labels = _precision_override(args)
-    spec = _load(ui, args.spec, overrides, labels)
-    precision = spec.precision
+    spec, precision = _load(ui, args.spec, args.precision)
     history = args.history or precision
     out_dir = check_output_dir(args.output if args.output else Path("generated") / spec.name)
     model = build_model(spec)
@@ -220,11 +223,10 @@ def cmd_verify(args, ui: _Ui) -> int:
     from fogen.checks.verify import verify
     from fogen.codegen.emit import emit
 
-    overrides, labels = _precision_override(args)
-    spec = _load(ui, args.spec, overrides, labels)
+    spec, precision = _load(ui, args.spec, args.precision)
     ctrl = _derive(ui, spec)
-    with ui.stage(f"emitting C ({spec.precision})"):
-        code = emit(ctrl, spec.precision)
+    with ui.stage(f"emitting C ({precision})"):
+        code = emit(ctrl, precision)
     with ui.stage(f"checking at {args.points} random points (seed {args.seed})"):
         report = verify(ctrl, code, points=args.points, seed=args.seed)
     for check in report.checks:
@@ -232,7 +234,7 @@ def cmd_verify(args, ui: _Ui) -> int:
     ui.result(f"{spec.name}: {'all checks passed' if report.passed else 'VERIFICATION FAILED'}")
     ui.summary.update(
         command="verify", name=spec.name, status="ok" if report.passed else "failed", passed=report.passed,
-        precision=spec.precision, points=args.points, seed=args.seed,
+        precision=precision, points=args.points, seed=args.seed,
         checks=[dict(name=c.name, applicable=c.applicable, passed=c.passed, comparisons=c.count, worst=c.worst,
                      tolerance=c.tol, where=c.where, note=c.note) for c in report.checks])
     return EXIT_OK if report.passed else EXIT_VERIFY_FAILED
@@ -247,7 +249,7 @@ def cmd_simulate(args, ui: _Ui) -> int:
     labels.update({"simulation.t_end": "option --t-end", "simulation.h": "option --step",
                    "design.robust": "option --robust"})
     # the options go through the spec's own validation (same checks and messages as YAML values)
-    spec = simulation_overrides(_load(ui, args.spec), t_end=args.t_end, h=args.step, robust=args.robust,
+    spec = simulation_overrides(_load(ui, args.spec)[0], t_end=args.t_end, h=args.step, robust=args.robust,
                                 extra=overrides, labels=labels)
     out_dir = check_output_dir(args.output if args.output else Path("out") / spec.name)
     ctrl = _derive(ui, spec)
@@ -289,7 +291,7 @@ def cmd_paper(args, ui: _Ui) -> int:
 def cmd_show(args, ui: _Ui) -> int:
     from fogen.design.show import render_latex, render_text
 
-    spec = _load(ui, args.spec)
+    spec, _precision = _load(ui, args.spec)
     ctrl = _derive(_Ui(quiet=True), spec)
     sys.stdout.write(render_latex(ctrl) if args.latex else render_text(ctrl))
     return EXIT_OK
