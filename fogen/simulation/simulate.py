@@ -148,6 +148,12 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
     data = np.column_stack([times, x, u, inputs, zs, alphas, est])
     notes = []
+    low_gain = _below_g_min(code, x)
+    if low_gain.size and not uncontrolled:
+        # the firmware's <name>_step returns ERR_GAIN there and holds u; the joint driver does not (yet)
+        notes.append(f"|g(x)| < G_MIN = {code.manifest.g_min:g} at {low_gain.size} nodes from t = "
+                     f"{times[low_gain[0]]:.6g}: the controller step would return ERR_GAIN and hold u there, "
+                     "while this simulation divided by g")
     if abs(float(sim.h) - m.h) > 1e-12 * m.h:
         notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
                      f"not simulation.h = {float(sim.h):g}")
@@ -155,6 +161,16 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         name=p, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
         dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""),
         notes=notes)
+
+
+def _below_g_min(code: EmittedCode, x) -> np.ndarray:
+    """Rows of x where |g(x)| < G_MIN (the step's ERR_GAIN test), via the input_gain graph."""
+    g_min = code.manifest.g_min if code.manifest is not None else None
+    if g_min is None or x.shape[0] == 0:
+        return np.zeros(0, dtype=int)
+    fn = next(f for f in code.functions if f.name == "input_gain").function
+    g = np.array(fn.map(x.shape[0])(x.T)).ravel()
+    return np.flatnonzero(~(np.abs(g) >= g_min))
 
 
 def _errors(code: EmittedCode, x, r, dr, est, n: int):
