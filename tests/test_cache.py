@@ -60,7 +60,7 @@ def test_default_location_honours_xdg_cache_home(tmp_path, monkeypatch):
 def test_a_cache_writable_by_others_is_refused(cache):
     cache.mkdir(mode=0o700)
     os.chmod(cache, 0o777)
-    with pytest.raises(UnsafeCache, match="writable by others") as info:
+    with pytest.raises(UnsafeCache, match="writable by group or others") as info:
         cache_dir()
     assert "\n" not in str(info.value) and "FOGEN_CACHE" in str(info.value)
 
@@ -141,4 +141,4 @@ def test_the_cli_reports_an_unsafe_cache_in_one_line(cache, capsys):
     os.chmod(cache, 0o777)
     code = main(["verify", str(EXAMPLES / "paper_second_order.yaml"), "--points", "1", "-q"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "refusing to use the compile cache" in err[0]
+    assert code == 2 and len(err) == 1 and "refusing to use the" in err[0] and "FOGEN_CACHE" in err[0]

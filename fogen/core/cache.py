@@ -20,7 +20,7 @@ import stat
 import tempfile
 from pathlib import Path
 
-from fogen.core.errors import FogenError
+from fogen.core.errors import FogenError, echo
 
 
 class CacheDirError(FogenError):
@@ -38,19 +38,24 @@ def cache_root() -> Path:
     return Path.home() / ".cache" / "fogen"
 
 
-def _check(path: Path) -> None:
+def _check(path: Path, what: str = "the cache directory") -> None:
+    """path is a directory (not a symlink) owned by this user and writable by nobody else."""
     try:
-        st = os.stat(path)
+        st = os.lstat(path)
     except OSError as exc:
-        raise CacheDirError(f"cache directory {path}: {exc.strerror}") from None
-    if not stat.S_ISDIR(st.st_mode):
-        raise CacheDirError(f"cache directory {path} is not a directory (set FOGEN_CACHE to another folder)")
-    if hasattr(os, "getuid") and st.st_uid != os.getuid():
-        raise CacheDirError(f"cache directory {path} is owned by uid {st.st_uid}, not by you "
-                            f"(uid {os.getuid()}): set FOGEN_CACHE to a folder of your own")
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        raise CacheDirError(f"cache directory {path} is writable by group or others "
-                            f"(mode {stat.S_IMODE(st.st_mode):04o}): chmod go-w {path}, or set FOGEN_CACHE")
+        raise CacheDirError(f"{what} {echo(path, 120)}: {exc.strerror or exc}") from None
+    problem = None
+    if stat.S_ISLNK(st.st_mode):
+        problem = "is a symbolic link"
+    elif not stat.S_ISDIR(st.st_mode):
+        problem = "is not a directory"
+    elif hasattr(os, "getuid") and st.st_uid != os.getuid():
+        problem = f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
+    elif st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        problem = f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):04o})"
+    if problem:
+        raise CacheDirError(f"refusing to use {what} {echo(path, 120)}: it {problem}; remove it or set "
+                            "FOGEN_CACHE to a private directory (code or data planted there would be loaded)")
 
 
 def _make(path: Path) -> None:
@@ -67,16 +72,21 @@ def _make(path: Path) -> None:
         raise CacheDirError(f"cannot create cache directory {path}: {exc.strerror}") from None
 
 
-def cache_dir(*parts: str) -> Path:
+def cache_dir(*parts: str, what: str = "the cache directory") -> Path:
     """The cache root (or its subfolder `parts`), created 0700 and checked."""
     root = cache_root()
     _make(root)
-    _check(root)
+    _check(root, what)
     path = root.joinpath(*parts)
     if path != root:
         _make(path)
-        _check(path)
+        _check(path, what)
     return path
+
+
+def require_private(path: Path, what: str) -> None:
+    """Refuse (CacheDirError) a cache folder or entry someone else could have written."""
+    _check(path, what)
 
 
 def write_atomic(path: Path, data: bytes) -> None:

@@ -23,7 +23,9 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from fogen.core.errors import FogenError, InternalError, echo
+from fogen.core.cache import CacheDirError, require_private
+from fogen.core.cache import cache_dir as _cache_dir
+from fogen.core.errors import InternalError, echo
 
 from fogen.toolchain.compilers import STRICT_FLAGS, host_cc as find_cc  # noqa: F401  (re-exported)
 
@@ -31,47 +33,18 @@ LIBRARY = "lib.so"
 DIGEST = LIBRARY + ".sha256"
 
 
-class UnsafeCache(FogenError):
-    """The compile cache could be written by someone else: refuse to load from it."""
+#: The compile cache could be written by someone else: refuse to load from it.
+UnsafeCache = CacheDirError
 
 
 def cache_dir() -> Path:
-    """The private compile cache (created 0700 when missing; refused when unsafe)."""
-    env = os.environ.get("FOGEN_CACHE")
-    if env:
-        base = Path(env)
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        root = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
-        base = root / "fogen"
-    try:
-        base.parent.mkdir(parents=True, exist_ok=True)
-        base.mkdir(mode=0o700, exist_ok=True)
-    except OSError as exc:
-        raise FogenError(f"cannot create the compile cache {echo(base, 120)}: {exc.strerror or exc}"
-                         " (set FOGEN_CACHE to a private directory)") from None
-    _require_private(base, "the compile cache")
-    return base
+    """The private compile cache: the user cache root of fogen.core.cache (created 0700,
+    refused when unsafe); entries are sub-folders named by their content hash."""
+    return _cache_dir(what="the compile cache")
 
 
 def _require_private(path: Path, what: str) -> None:
-    """path is a directory (not a symlink) owned by this user and writable by nobody else."""
-    try:
-        st = os.lstat(path)
-    except OSError as exc:
-        raise UnsafeCache(f"{what} {echo(path, 120)}: {exc.strerror or exc}") from None
-    problem = None
-    if stat.S_ISLNK(st.st_mode):
-        problem = "is a symbolic link"
-    elif not stat.S_ISDIR(st.st_mode):
-        problem = "is not a directory"
-    elif st.st_uid != os.getuid():
-        problem = f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
-    elif st.st_mode & 0o022:
-        problem = f"is writable by others (mode {stat.S_IMODE(st.st_mode):04o})"
-    if problem:
-        raise UnsafeCache(f"refusing to use {what} {echo(path, 120)}: it {problem}; remove it or set "
-                          "FOGEN_CACHE to a private directory (a library loaded from it would run its code)")
+    require_private(path, what)
 
 
 def _sha256(path: Path) -> str:
