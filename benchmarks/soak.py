@@ -104,7 +104,8 @@ int main(int argc, char **argv)
     double umax = 0.0, estmax = 0.0;
     unsigned long k, bad = 0, nonfinite = 0, first_bad = 0;
     long res1 = -1, sh1 = -1, res2 = -1, sh2 = -1, max1 = -1, max2 = -1;
-    int i, st;
+    int i;
+    {name}_status st;
     if ({name}_init(&ctrl, {NAME}_H, est0) != {NAME}_OK) return 2;
     for (k = 0; k < n; ++k) {{
         const double ph = phase(PERIOD_PH, k), ps = phase(PERIOD_PS, k);
@@ -135,7 +136,7 @@ int main(int argc, char **argv)
     printf("SOAK first_bad %lu\n", first_bad);
     printf("SOAK nonfinite %lu\n", nonfinite);
     printf("SOAK accepted %lu\n", (unsigned long)ctrl.steps);
-    printf("SOAK beyond_horizon %d\n", {name}_ctrl_fi_beyond_horizon(&ctrl.fi));
+    printf("SOAK beyond_horizon %d\n", {name}_last_status(&ctrl) == {NAME}_BEYOND_HORIZON ? 1 : 0);
     printf("SOAK resident_pages_1000 %ld\n", res1);
     printf("SOAK resident_pages_end %ld\n", res2);
     printf("SOAK shared_pages_1000 %ld\n", sh1);

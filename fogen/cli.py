@@ -5,6 +5,7 @@
     fogen show SPEC [--latex]
     fogen paper [-o DIR] [--quick]
     fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [-h H] [--robust sg|sign|atan10]
+                   [--mode sampled|joint] [--substeps M]
 
 Every user error is one line on stderr and exit status 2.
 """
@@ -130,8 +131,8 @@ def cmd_simulate(args) -> int:
     with _stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
         ctrl = derive(build_model(spec))
     with _stage(f"emitting C ({args.precision or spec.precision})"):
-        code = emit(ctrl, args.precision or spec.precision)
-    result = simulate(ctrl, code, uncontrolled=args.uncontrolled)
+        code = emit(ctrl, args.precision or spec.precision, substeps=args.substeps)
+    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, mode=args.mode)
     out_dir = Path(args.output) if args.output else Path("out") / spec.name
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
@@ -200,6 +201,10 @@ def make_parser() -> argparse.ArgumentParser:
                    help="robust-term variant replacing sg(z_n, eps) in u and the D_hat law")
     m.add_argument("--precision", choices=("double", "float"))
     m.add_argument("--no-plots", action="store_true", help="write the CSV only")
+    m.add_argument("--mode", choices=("sampled", "joint"), default="sampled",
+                   help="sampled: the shipped step with u held, plant on h/substeps (default); "
+                        "joint: plant and controller integrated together")
+    m.add_argument("--substeps", type=int, help="plant nodes per sample in sampled mode (default 10)")
     m.set_defaults(func=cmd_simulate)
 
     pp = sub.add_parser("paper", help="reproduce the paper's simulation study into docs/paper/")

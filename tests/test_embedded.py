@@ -35,7 +35,7 @@ from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.design.model import build_model
-from fogen.checks.report import build_report, find_cycle, format_report, source_functions
+from fogen.checks.report import build_report, find_cycle, format_report, public_functions
 from fogen.core.symbols import states
 
 
@@ -340,8 +340,7 @@ def test_memory_checker_can_fail(bad_object, tmp_path):
 def _check_memory(objects):
     bad = {}
     for (key, prec), (obj, code, nm) in sorted(objects.items()):
-        fns = [f for f, (is_static, _) in source_functions(
-            code.files[f"{code.name}.c"], code.name).items() if not is_static]
+        fns = [f"{code.name}_{f}" for f in public_functions(code)]
         if v := memory_violations(obj, code.name, nm, fns):
             bad[(key, prec)] = v
         sections = _size(obj, "size" if nm == "nm" else target.CROSS_SIZE)
@@ -367,16 +366,21 @@ def test_memory_cm4(cm4_objects):
 
 def test_source_is_straight_line(sources):
     """The expression functions: no loops or branch statements, no static variables,
-    no recursion in the C text. (The integrator and step that follow them loop over
-    fixed-size arrays; their memory checks are the object-level ones above.)"""
+    no recursion in the C text (locals only: every intermediate is a const local).
+    (The integrator and step that follow them loop over fixed-size arrays; their
+    memory checks are the object-level ones above.)"""
     for (key, prec), (d, code) in sources.items():
-        body = code_text(code.files[f"{code.name}.c"].split("Fixed-memory fractional integrators")[0])
+        body = code_text(code.files[f"{code.name}.c"].split("Fixed-memory fractional integrator")[0])
         assert not re.search(r"\b(for|while|do|goto|switch|if|malloc|alloca)\b", body), key
         assert not re.search(r"\bstatic\b(?!\s+(?:inline\s+)?void\b)", body), key
-        defs = source_functions(body, code.name)
-        api = {f"{code.name}_{f}" for f in ("control", "adaptive_law", "errors", "plant_rhs")}
-        assert api <= {f for f, (is_static, _) in defs.items() if not is_static}, (key, list(defs))
-        assert find_cycle({f: calls for f, (_, calls) in defs.items()}) is None, key
+        heads = re.findall(r"^(?:static\s+)?void\s+(\w+)\(", body, re.M)
+        api = {f"{code.name}_{f}" for f in ("control_law", "control", "adaptive_law", "errors", "plant_rhs")}
+        assert api <= set(heads), (key, heads)
+        # no function of this section calls one defined after it (no recursion possible)
+        for k, f in enumerate(heads):
+            start = body.index(f"{f}(")
+            end = body.index(f"{heads[k + 1]}(") if k + 1 < len(heads) else len(body)
+            assert not [g for g in heads[k:] if re.search(rf"\b{g}\(", body[start + len(f):end])], (key, f)
 
 
 def test_cycle_finder():

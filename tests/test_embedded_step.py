@@ -29,7 +29,6 @@ without them unless FOGEN_REQUIRE_TARGET=1 (see test_target.py).
 
 from __future__ import annotations
 
-import ctypes
 import importlib.util
 import inspect
 import math
@@ -43,12 +42,13 @@ import sympy as sp
 
 from support import qemu as target
 from support.helpers import COMPILERS, EXAMPLES, ROOT, make_spec, memory_violations, nm_symbols, parallel, require_toolchain, run
+from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.design.model import build_model
 from fogen.fractional.caputo import reference_signal, signal_function
-from fogen.checks.report import build_report, format_report, source_functions
+from fogen.checks.report import build_report, format_report, public_functions
 from fogen.simulation.simulate import node_times, simulate
 from fogen.frontend.spec import load_spec
 from fogen.core.symbols import states
@@ -116,14 +116,15 @@ def _whole_file(code) -> str:
 
 
 def test_emitted_file_has_every_part(emitted):
-    """The checks below look at the whole file: expressions, integrators, step, sim."""
+    """The checks below look at the whole file: expressions, integrator, step, both sim drivers."""
     for (key, prec), (_, code) in emitted.items():
-        p = code.name
-        defs = source_functions(_whole_file(code), p)
-        external = {f for f, (is_static, _) in defs.items() if not is_static}
-        for part in ("control_law", "input_gain", "plant_rhs", "ctrl_fi_commit", "sim_fi_commit",
-                     "init", "step", "ctrl_size", "sim_init", "sim_step"):
-            assert f"{p}_{part}" in external, (key, prec, part)
+        names = set(public_functions(code))
+        for part in ("control_law", "input_gain", "plant_rhs", "init", "step", "ctrl_size", "estimates",
+                     "sim_init", "sim_step", "smp_init", "smp_run"):
+            assert part in names, (key, prec, part)
+        text = _whole_file(code)
+        for static in ("fi_commit", "fi_predict", "fi_correct", "fi_init"):
+            assert f"static void {code.name}_{static}(" in text, (key, prec, static)
 
 
 def _need(tool: str) -> None:
@@ -154,6 +155,7 @@ PROBE = """#include "{name}.h"
 /* file-scope arrays: only legal when the sizes are integer constant expressions */
 char {name}_probe_ctrl[sizeof({name}_ctrl)];
 char {name}_probe_sim[sizeof({name}_sim)];
+char {name}_probe_smp[sizeof({name}_smp)];
 """
 
 
@@ -186,14 +188,13 @@ def test_state_size_is_a_compile_time_constant(where, emitted, tmp_path):
         flags, nm = COMPILERS["gcc"], "nm"
     for (key, prec), (d, code) in sorted(emitted.items()):
         sizes = _probe_sizes(d, code, flags, nm, tmp_path)
-        assert set(sizes) == {"ctrl", "sim"}, (key, prec, sizes)
+        assert set(sizes) == {"ctrl", "sim", "smp"}, (key, prec, sizes)
         assert sizes["ctrl"] >= _min_ctrl_bytes(code), (key, prec, sizes)
+        assert sizes["smp"] >= sizes["ctrl"], (key, prec, sizes)
         if where == "host" and prec == "double":
-            lib = load(compile_shared(code.files, f"{code.name}.c"))
-            for kind in ("ctrl", "sim"):
-                f = getattr(lib, f"{code.name}_{kind}_size")
-                f.restype = ctypes.c_ulong
-                assert f() == sizes[kind], (key, kind)
+            lib = bind(load(compile_shared(code.files, f"{code.name}.c")), code.manifest)
+            for kind in ("ctrl", "sim", "smp"):
+                assert getattr(lib, f"{kind}_size")() == sizes[kind], (key, kind)
     # and the probe can fail: a size that is not constant
     bad = tmp_path / "vla.c"
     bad.write_text("extern int n_runtime;\nvoid f(void);\nvoid f(void) { char a[n_runtime]; a[0] = 0; (void)a; }\n")
@@ -217,10 +218,9 @@ def _objects(emitted, out: Path, flags, nm):
 def _check_whole_object(objects, nm: str, size_tool: str):
     bad = {}
     for (key, prec), (obj, code) in sorted(objects.items()):
-        fns = [f for f, (is_static, _) in source_functions(_whole_file(code), code.name).items()
-               if not is_static]
+        fns = [f"{code.name}_{f}" for f in public_functions(code)]
         assert f"{code.name}_step" in fns and f"{code.name}_sim_step" in fns
-        # the source scan (fogen.checks.report.source_functions) sees every function the object exports
+        # the manifest names every function the object exports
         exported = {n for t, n in nm_symbols(nm, obj, "--defined-only") if t == "T"}
         assert exported == set(fns), (key, prec, sorted(exported ^ set(fns)))
         if v := memory_violations(obj, code.name, nm, fns):
@@ -276,60 +276,55 @@ def sim_run(ctrl, code, t_end: float, x0=None) -> tuple[np.ndarray, np.ndarray]:
     Returns the node times and rows [u, x, est]. Inputs r, D^alpha r, d are
     evaluated in double at the exact node times."""
     m = ctrl.model
-    p, n, ne = m.name, m.n, m.n_est
-    lib = load(compile_shared(code.files, f"{p}.c"))
-    real = ctypes.c_double if code.precision == "double" else ctypes.c_float
-    dtype = np.float64 if code.precision == "double" else np.float32
-    size = getattr(lib, f"{p}_sim_size")
-    size.restype = ctypes.c_ulong
-    mem = (ctypes.c_char * size())()
-    f_init = getattr(lib, f"{p}_sim_init")
-    f_init.argtypes = [ctypes.c_void_p] * 4 + [real] * 3 + [ctypes.c_int]
-    f_step = getattr(lib, f"{p}_sim_step")
-    f_step.argtypes = [ctypes.c_void_p, real, real, real]
-    f_next = getattr(lib, f"{p}_sim_next_time")
-    f_next.argtypes, f_next.restype = [ctypes.c_void_p], real
-    f_read = getattr(lib, f"{p}_sim_read")
-    f_read.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    n, ne = m.n, m.n_est
+    lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
+    dtype = lib.dtype
+    mem = lib.struct("sim")
     sim = m.simulation
     ref, dist = reference_signal(sim.r, m.alpha), signal_function(sim.d)
-    times = node_times(ctrl, t_end)
+    times = node_times(code, t_end, lib)
     r, dr, d = ref.value(times), ref.caputo(times), dist(times)
     x0 = np.array([float(v) for v in (sim.x0 if x0 is None else x0)], dtype=dtype)
     est0 = np.array([float(v) for v in sim.est0], dtype=dtype)
     theta = np.array([float(v) for v in sim.theta], dtype=dtype)
-    assert f_init(mem, x0.ctypes.data, est0.ctypes.data, theta.ctypes.data, r[0], dr[0], d[0], 1) == 0
+    assert lib.sim_init(mem, x0, est0, theta, r[0], dr[0], d[0], 1) == 0
     out = np.zeros((len(times), 1 + n + ne))
     buf = np.zeros(1 + n + ne, dtype=dtype)
-    f_read(mem, buf.ctypes.data)
+    lib.sim_read(mem, buf)
     out[0] = buf
     for k in range(1, len(times)):
-        t = f_next(mem)
+        t = float(lib.sim_next_time(mem))
         assert abs(t - times[k]) <= 1e-6 * max(1.0, times[k]), (k, t, times[k])
-        assert f_step(mem, r[k], dr[k], d[k]) == 0, k
-        f_read(mem, buf.ctypes.data)
+        assert lib.sim_step(mem, r[k], dr[k], d[k]) == 0, k
+        lib.sim_read(mem, buf)
         out[k] = buf
     return times, out
 
 
 # Measured (gcc 12.2, glibc, x86-64) for examples/paper_second_order.yaml, t <= 10 s,
-# float build (history float too) vs double build, both through the C sim driver:
-#   t <= 3 s (before chattering): max |du| 6.0e-4 (max |u| 18.2), max |dest| 8.4e-4, max |dx| 2.9e-5
-#   t <= 10 s:                    max |du| 28.0, max |dest| 0.047 (D_hat; rel. to max|est| 3.9e-3)
+# float build (history float too) vs double build, both through the C sim driver
+# (integrator with shifted modes and four-lane mode sums, docs/integrator.md#shifted-modes):
+#   t <= 3 s (before chattering): max |du| 8.6e-4 (max |u| 18.2), max |dest| 8.3e-4
+#   t <= 10 s:                    max |du| 27.9, max |dest| 0.14 (D_hat; rel. to max|est| 1e-2)
 # From t ~ 4.3 s on the loop chatters at the sampling rate (sg(z) = z/hypot(z, eps), eps = e^-t
 # small, D_hat sg(z_2) switching every few samples; irregular, autocorrelation -0.5 at lag 2):
 # there the pointwise u of any two runs differs by O(|u|). A 1-ulp change of x1(0) in the
-# double build gives the same: max |du| 28.1 over t <= 10 s (1.1e-12 for t <= 3 s). So the
+# double build gives the same: max |du| 28 over t <= 10 s (1.1e-12 for t <= 3 s). So the
 # late u deviation is the loop's sensitivity, not a float defect; the estimates stay close.
 SIM_T_CALM = 3.0
-SIM_FLOAT_DU_CALM = 6e-3        # measured 6.0e-4
-SIM_FLOAT_DEST_CALM = 1e-2      # measured 8.4e-4
-SIM_FLOAT_DEST_ALL = 0.5        # measured 0.047
-# chua_hartley (no chattering): max |du| 0.48 at t = 9.61 s (max |u| 54.9), 1.9e-3 for t <= 7 s
-# except one more spike (0.27 at t ~ 7.x): where z_3 crosses 0 with eps(t) ~ 1e-4 the slope
-# 1/eps of sg amplifies the float rounding of z_3; max |dest| 5.1e-4, 1-ulp x0 change: 8e-7.
-SIM_CHUA_FLOAT_DU = 5.0         # measured 0.48
-SIM_CHUA_FLOAT_DEST = 5e-3      # measured 5.1e-4
+SIM_FLOAT_DU_CALM = 6e-3        # measured 8.6e-4
+SIM_FLOAT_DEST_CALM = 1e-2      # measured 8.3e-4
+SIM_FLOAT_DEST_ALL = 0.5        # measured 0.14
+# chua_hartley (no chattering): max |du| 0.46 at t = 9.6 s (max |u| 54.9), 2.1e-3 for t <= 7 s:
+# where z_3 crosses 0 with eps(t) ~ 1e-4 the slope 1/eps of sg amplifies the float rounding of
+# z_3; max |dest| 5.3e-4. A 1-ulp change of x1(0): |du| 3.6e-12 for t <= 7 s, and the same sg
+# spike at 9.6 s lifts it to 1.8e-6 (3e-8 of max |u|; 8e-7 with the previous integrator's
+# rounding order: the spike amplifies whatever rounding is there, ~1e6).
+SIM_CHUA_FLOAT_DU = 5.0         # measured 0.46
+SIM_CHUA_FLOAT_DEST = 5e-3      # measured 5.3e-4
+SIM_CHUA_SMOOTH = 7.0           # before the sg spike
+SIM_CHUA_ULP_SMOOTH = 1e-9      # measured 3.6e-12
+SIM_CHUA_ULP_REL = 1e-6         # 1-ulp |du| / max |u| over t <= 10 s, measured 3.2e-8
 
 
 # emit(..., history="double"): a float build that keeps the integrator history in double
@@ -400,7 +395,9 @@ def test_float_closed_loop_vs_double(closed_loops, controllers):
             assert pa[0] >= 0.1 * fa[0]          # ... and after it 1 ulp does what float does
         else:
             assert fa[0] <= SIM_CHUA_FLOAT_DU and fa[2] <= SIM_CHUA_FLOAT_DEST, fa
-            assert pa[0] <= 1e-6
+            smooth = _devs(p, d, n, t <= SIM_CHUA_SMOOTH)
+            assert smooth[0] <= SIM_CHUA_ULP_SMOOTH, smooth                     # a smooth loop ...
+            assert pa[0] <= SIM_CHUA_ULP_REL * np.max(np.abs(d[:, 0])), pa       # ... up to the sg spike
     print("\n" + "\n".join(lines))
 
 
@@ -869,6 +866,7 @@ struct Counted {
     Counted() : v(0) {}
     Counted(double x) : v(x) {}
     Counted(int x) : v(x) {}
+    Counted(unsigned int x) : v(static_cast<double>(x)) {}
     Counted(unsigned long x) : v(static_cast<double>(x)) {}
     Counted &operator+=(Counted o) { ++fgc_ops; v += o.v; return *this; }
     Counted &operator-=(Counted o) { ++fgc_ops; v -= o.v; return *this; }
@@ -970,18 +968,17 @@ def test_size_report_with_step(controllers, emitted, tmp_path):
         rep = build_report(controllers[key], tmp_path / key)
         code = emitted[(key, "double")][1]
         p = code.name
-        assert {"init", "step", "ctrl_fi_predict", "ctrl_fi_correct", "ctrl_fi_commit", "sim_step"} <= set(
-            rep.functions)
+        assert {"init", "step", "estimates", "sim_step", "smp_run"} <= set(rep.functions)
         assert rep.step_ops is not None and rep.ops["step"] == rep.step_ops.total
-        assert rep.ops["step"] == 2 * rep.ops["control_law"] + rep.ops["input_gain"] + 1 + (
-            rep.ops["ctrl_fi_predict"] + rep.ops["ctrl_fi_correct"] + rep.ops["ctrl_fi_commit"])
+        assert rep.ops["step"] == 2 * rep.ops["control_law"] + rep.ops["input_gain"] + 1 + rep.step_ops.integrator
         for (t, prec), b in rep.builds.items():
-            assert set(b.state_bytes) == {"ctrl", "sim"}
+            assert set(b.state_bytes) == {"ctrl", "sim", "smp"}
             assert b.state_bytes["ctrl"] >= _min_ctrl_bytes(emitted[(key, prec)][1])
-            for f in ("init", "step", "ctrl_fi_commit"):
+            for f in ("init", "step", "smp_run"):
                 fb = b.functions[f]
                 assert fb.stack_kind == "static" and 0 <= fb.frame <= fb.stack < 2048, (t, prec, f, fb)
             assert b.functions["step"].stack >= b.functions["control_law"].stack
+            assert b.functions["smp_run"].stack >= b.functions["step"].stack
             assert b.sections.data == 0 and b.sections.bss == 0
         text = format_report(rep)
         assert f"{p}_step: {rep.step_ops.total} floating-point operations" in text
@@ -989,7 +986,7 @@ def test_size_report_with_step(controllers, emitted, tmp_path):
         row = lambda b: (f"{b.target:<9} {b.precision:<6} text {b.sections.text:>6} data {b.sections.data} "
                          f"bss {b.sections.bss} sizeof ctrl {b.state_bytes['ctrl']:>5} sim {b.state_bytes['sim']:>5} "
                          f"stack step {b.functions['step'].stack:>4} init {b.functions['init'].stack:>3} "
-                         f"commit {b.functions['ctrl_fi_commit'].stack:>4}")
+                         f"smp_run {b.functions['smp_run'].stack:>4}")
         lines.append(f"{p}: ops/step {rep.step_ops.total}")
         lines += ["  " + row(b) for b in rep.builds.values()]
     print("\n" + "\n".join(lines))

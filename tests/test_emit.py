@@ -126,19 +126,77 @@ def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatc
 
 
 def test_no_sim_macro_leaves_the_simulation_driver_out(ctrl2, tmp_path):
-    """Firmware builds with -D<NAME>_NO_SIM: the controller step stays, the
-    simulation driver and its integrator instance go."""
+    """Firmware builds with -D<NAME>_NO_SIM: the controller step stays; the
+    simulation drivers, their integrator tables (graded start-up, sampled plant)
+    and the integrator's next_time go. Public functions: exactly the manifest's."""
     code = emit(ctrl2)
     for name, text in code.files.items():
         (tmp_path / name).write_text(text)
-    symbols = {}
+    public, local = {}, {}
     for flag in ("", "-DCHAIN2_NO_SIM"):
-        obj = tmp_path / f"o{len(symbols)}.o"
-        cmd = [find_cc(), *STRICT_FLAGS, "-O2", *([flag] if flag else []), "-c", "chain2.c", "-o", str(obj)]
+        obj = tmp_path / f"o{len(public)}.o"
+        cmd = [find_cc(), *STRICT_FLAGS, "-O0", *([flag] if flag else []), "-c", "chain2.c", "-o", str(obj)]
         proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
         assert proc.returncode == 0 and proc.stderr == "", proc.stderr
-        nm = subprocess.run(["nm", "-g", "--defined-only", str(obj)], capture_output=True, text=True, check=True)
-        symbols[flag] = {line.split()[-1] for line in nm.stdout.splitlines() if line.strip()}
-    assert {"chain2_sim_step", "chain2_sim_fi_commit", "chain2_step"} <= symbols[""]
-    assert "chain2_step" in symbols["-DCHAIN2_NO_SIM"] and "chain2_ctrl_fi_commit" in symbols["-DCHAIN2_NO_SIM"]
-    assert not [s for s in symbols["-DCHAIN2_NO_SIM"] if "_sim_" in s]
+        nm = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True)
+        rows = [line.split() for line in nm.stdout.splitlines() if len(line.split()) == 3]
+        public[flag] = {n for _, t, n in rows if t == "T"}
+        local[flag] = {n for _, t, n in rows if t in "tr"}
+    m = code.manifest
+    every = {f"chain2_{f.name}" for f in m.functions}
+    sim = {f"chain2_{f.name}" for f in m.functions if f.group == "simulation"}
+    assert public[""] == every
+    assert public["-DCHAIN2_NO_SIM"] == every - sim and "chain2_step" in public["-DCHAIN2_NO_SIM"]
+    assert {"chain2_fi_ctrl", "chain2_fi_sim", "chain2_fi_plant", "chain2_fi_next_time"} <= local[""]
+    assert "chain2_fi_ctrl" in local["-DCHAIN2_NO_SIM"]
+    assert not {"chain2_fi_sim", "chain2_fi_plant", "chain2_fi_next_time"} & local["-DCHAIN2_NO_SIM"]
+
+
+def test_graded_tables_only_in_simulation_builds(ctrl2, tmp_path):
+    """The controller runs with the plain start: the graded start-up tables (and the
+    sampled plant's) sit inside the NO_SIM guard, so firmware carries none of them."""
+    code = emit(ctrl2)
+    text = code.files["chain2.c"]
+    tab = text[text.index("static const chain2_hist_real chain2_fi_tab[]"):]
+    tab = tab[:tab.index("\n};\n")]
+    head, _, guarded = tab.partition("#ifndef CHAIN2_NO_SIM")
+    assert "graded start-up" not in head and "graded start-up" in guarded
+    assert "h = 0.001" in guarded and "h = 0.001" not in head      # the plant's step h / 10
+    assert guarded.rstrip().endswith("#endif")
+
+
+def _hash_with(tmp_path, mutate=None):
+    """build_hash over a copy of fogen's shaping sources, one file changed by `mutate`."""
+    import shutil
+    from fogen.codegen.emit import build_hash, shaping_sources
+    from fogen.design.model import build_model
+
+    package = tmp_path / "fogen"
+    for name, src in shaping_sources():
+        (package / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, package / name)
+    if mutate:
+        mutate(package)
+    return build_hash(build_model(chain_spec(2)), "double", "double", package=package)
+
+
+def test_build_hash_covers_the_printer_source(tmp_path):
+    """A change to a file that shapes the output (here the C printer) changes the
+    build hash, so `fogen build` regenerates after fogen itself changed."""
+    from fogen.codegen.emit import build_hash
+    from fogen.design.model import build_model
+
+    base = _hash_with(tmp_path / "a")
+    assert base == build_hash(build_model(chain_spec(2)), "double", "double")   # the copy hashes the same
+
+    def edit(package):
+        p = package / "codegen" / "cprinter.py"
+        p.write_text(p.read_text().replace("PART_SIZE = 400", "PART_SIZE = 399"))
+
+    assert _hash_with(tmp_path / "b", edit) != base
+
+    def edit_flags(package):
+        p = package / "toolchain" / "compilers.py"
+        p.write_text(p.read_text() + "\n# a comment\n")
+
+    assert _hash_with(tmp_path / "c", edit_flags) != base                 # the Makefile's flags

@@ -53,30 +53,33 @@ def _nm(text):
     return syms
 
 
-def test_symbols_prefixed_no_libm_and_shared_constants():
+def test_symbols_prefixed_no_libm_one_implementation():
+    """Two instances of different dimension: one implementation (the static
+    functions and each table appear once), prefixed public symbols, no libm."""
     s = design_scheme(0.5, H, 100.0)
-    h1, c1 = render_integrator(s, "plant_a_fi", 1, "my_real", "my_hist", double_literal,
-                               emit_constants=True, const_prefix="plant_k")
-    h2, c2 = render_integrator(s, "plant_b_fi", 3, "my_real", "my_hist", double_literal,
-                               emit_constants=False, const_prefix="plant_k")
-    assert "static const my_hist plant_k_" in c1
-    assert "static const my_hist plant_k_" not in c2
-    text = "typedef double my_real;\ntypedef double my_hist;\n" + h1 + h2 + c1 + c2
+    h, c = render_integrator(s, "plant", 1, "my_real", "my_hist", double_literal,
+                             instances={"plant_a_fi": 1, "plant_b_fi": 3})
+    assert c.count("static void plant_fm_commit(") == 1
+    assert c.count("static const my_hist plant_fm_tab[]") == 1
+    assert h.count("fixed-memory fractional integrator (one implementation") == 1   # the doc block once
+    text = "#include <stdint.h>\ntypedef double my_real;\ntypedef double my_hist;\n" + h + c
     syms = _nm(text)
     assert not [n for t, n in syms if t == "U"]          # no libm, no other imports
     for t, n in syms:
         if t.upper() in "TDRB" and not n.startswith("."):
-            assert n.startswith(("plant_a_fi_", "plant_b_fi_", "plant_k_")), n
+            assert n.startswith(("plant_a_fi_", "plant_b_fi_", "plant_fm_")), n
+    assert not [n for t, n in syms if t in "DdBb"]       # no mutable statics
     names = {n for _, n in syms}
     for p in ("plant_a_fi", "plant_b_fi"):
         for fn in ("init", "next_time", "predict", "correct", "commit", "beyond_horizon"):
             assert f"{p}_{fn}" in names
     for macro in ("PLANT_A_FI_DIM 1", "PLANT_A_FI_WINDOW 4", f"PLANT_A_FI_MODES {s.M}",
                   f"PLANT_A_FI_HIST_PER_STATE {s.memory_per_state}"):
-        assert f"#define {macro}" in h1
-    assert "#define PLANT_B_FI_DIM 3" in h2
+        assert f"#define {macro}" in h
+    assert "#define PLANT_B_FI_DIM 3" in h
+    code = re.sub(r"/\*.*?\*/", "", c + h, flags=re.S)
     for banned in ("malloc", "exp(", "pow(", "#include"):
-        assert banned not in c1 + h1
+        assert banned not in code
 
 
 def test_render_is_deterministic_and_uses_literal():
@@ -138,7 +141,7 @@ def test_delayed_corrector_and_const_calls():
         out.append(y)
         pending = (ci.next_time(b), ci.predict(b))
     assert np.array_equal(np.array(ref), np.array(out))
-    assert ci.lib.fx_state_size() == 8 + 2 * ctypes.sizeof(ctypes.c_int) + 8 * 3 * (2 + s.K + s.M)
+    assert ci.lib.fx_state_size() == 4 + 4 + 8 * 3 * (2 + s.K + s.M)    # k, graded, history
 
 
 def test_float_value_type_with_double_history():

@@ -1,15 +1,15 @@
 """The emitted controller step: the adaptive laws advanced by the fixed-memory
 integrator, against the Python twin of the integrator, and its status codes."""
 
-import ctypes
-
 import numpy as np
 import pytest
 import sympy as sp
 
 from support.helpers import chain_spec, make_spec
+from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.codegen.emit import emit
+from fogen.codegen.signatures import STATUS
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
 from fogen.core.symbols import states
 
@@ -18,32 +18,22 @@ x1, x2 = states(2)
 
 
 class Step:
-    """ctypes access to <name>_init / <name>_step."""
+    """<name>_init / <name>_step through the manifest's binding."""
 
     def __init__(self, code):
-        self.lib = load(compile_shared(code.files, f"{code.name}.c"))
-        p = code.name
-        size = getattr(self.lib, f"{p}_ctrl_size")
-        size.restype = ctypes.c_ulong
-        self.mem = (ctypes.c_char * size())()
-        self.init_f = getattr(self.lib, f"{p}_init")
-        self.init_f.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
-        self.step_f = getattr(self.lib, f"{p}_step")
-        self.step_f.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p, ctypes.c_double,
-                                ctypes.c_double, ctypes.POINTER(ctypes.c_double)]
-        self.cf = CFunctions(self.lib, p, code.functions, "double", code.sizes["WORK_SIZE"])
+        cdll = load(compile_shared(code.files, f"{code.name}.c"))
+        self.lib = bind(cdll, code.manifest)
+        self.mem = self.lib.struct("ctrl")
+        self.cf = CFunctions(cdll, code.name, code.functions, "double", code.sizes["WORK_SIZE"])
         self.n_est = code.sizes["NEST"]
 
     def init(self, h, est0):
-        est0 = np.ascontiguousarray(est0, dtype=float)
-        return self.init_f(self.mem, h, est0.ctypes.data)
+        return self.lib.init(self.mem, h, self.lib.as_array(est0))
 
     def step(self, t, x, r, dr):
-        x = np.ascontiguousarray(x, dtype=float)
-        u = ctypes.c_double(12345.0)
-        status = self.step_f(self.mem, t, x.ctypes.data, r, dr, ctypes.byref(u))
-        return status, u.value
-
+        u = self.lib.as_array([12345.0])
+        status = self.lib.step(self.mem, t, self.lib.as_array(x), r, dr, u)
+        return status, float(u[0])
 
 
 def _spec(**kw):
@@ -112,3 +102,147 @@ def test_init_rejects_another_step(controller_of):
     assert st.init(0.02, np.zeros(ctrl.model.n_est)) == 4
     assert st.init(0.01, np.full(ctrl.model.n_est, np.nan)) == 1
     assert st.init(0.01, np.zeros(ctrl.model.n_est)) == 0
+
+
+# --------------------------------------------------------------------------
+# counters, status, fast-math: a C program against the emitted file
+
+HARNESS = r"""#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <stdint.h>
+#include "{name}.h"
+
+typedef {name}_real real;
+static {name}_ctrl a, b;
+
+static void state(int k, real x[{NAME}_NX])
+{{
+    int i;
+    for (i = 0; i < {NAME}_NX; ++i) {{
+        x[i] = (real)(0.4 * sin(0.05 * (double)k + (double)i) + 0.1);
+    }}
+}}
+
+static void print_est(const char *tag, const {name}_ctrl *c)
+{{
+    real est[{NAME}_NEST];
+    int i;
+    {name}_estimates(c, est);
+    for (i = 0; i < {NAME}_NEST; ++i) {{
+        printf("%s.%d %a\n", tag, i, (double)est[i]);
+    }}
+}}
+
+int main(int argc, char **argv)
+{{
+    real est0[{NAME}_NEST] = {{ 0 }}, x[{NAME}_NX], u;
+    const real nan = (real)strtod("nan", NULL), inf = (real)strtod("inf", NULL);
+    int k;
+    if (argc > 1 && argv[1][0] == 's') {{          /* saturation: b's counters forced near UINT32_MAX */
+        if ({name}_init(&a, {NAME}_H, est0) != {NAME}_OK || {name}_init(&b, {NAME}_H, est0) != {NAME}_OK) {{
+            return 2;
+        }}
+        for (k = 0; k < 60; ++k) {{
+            state(k, x);
+            if ({name}_step(&a, (real)k * {NAME}_H, x, (real)0.1, (real)0, &u) != {NAME}_OK) return 3;
+            if ({name}_step(&b, (real)k * {NAME}_H, x, (real)0.1, (real)0, &u) != {NAME}_OK) return 3;
+        }}
+        b.steps = UINT32_MAX - 2u;
+        b.fi_nodes = UINT32_MAX - 2u;
+        for (k = 60; k < 70; ++k) {{
+            real ua, ub;
+            int sa, sb;
+            state(k, x);
+            sa = (int){name}_step(&a, (real)k * {NAME}_H, x, (real)0.1, (real)0, &ua);
+            sb = (int){name}_step(&b, (real)k * {NAME}_H, x, (real)0.1, (real)0, &ub);
+            printf("st.a.%d %d\nst.b.%d %d\nu.a.%d %a\nu.b.%d %a\n", k, sa, k, sb, k, (double)ua, k, (double)ub);
+        }}
+        print_est("est.a", &a);
+        print_est("est.b", &b);
+        printf("steps %lu\nnodes %lu\nlast %d\n", (unsigned long)b.steps, (unsigned long)b.fi_nodes,
+               (int){name}_last_status(&b));
+        return 0;
+    }}
+    /* bad input: the finiteness checks */
+    if ({name}_init(&a, {NAME}_H, est0) != {NAME}_OK) return 2;
+    state(0, x);
+    printf("ok %d\n", (int){name}_step(&a, (real)0, x, (real)0.1, (real)0, &u));
+    printf("u0 %a\n", (double)u);
+    x[0] = nan;
+    printf("nan_x %d\n", (int){name}_step(&a, {NAME}_H, x, (real)0.1, (real)0, &u));
+    state(1, x);
+    printf("inf_r %d\n", (int){name}_step(&a, {NAME}_H, x, inf, (real)0, &u));
+    printf("nan_t %d\n", (int){name}_step(&a, nan, x, (real)0.1, (real)0, &u));
+    printf("nan_dr %d\n", (int){name}_step(&a, {NAME}_H, x, (real)0.1, -nan, &u));
+    printf("u1 %a\n", (double)u);
+    est0[0] = inf;
+    printf("init_inf %d\n", (int){name}_init(&b, {NAME}_H, est0));
+    x[0] = (real)1e30;
+    x[{NAME}_NX - 1] = (real)1e30;
+    printf("big %d\n", (int){name}_step(&a, {NAME}_H, x, (real)0.1, (real)0, &u));
+    printf("last %d\n", (int){name}_last_status(&a));
+    return 0;
+}}
+"""
+
+
+def _harness_run(code, tmp_path, mode: str, cflags=()) -> dict[str, str]:
+    """Build the emitted file with `cflags` (the harness itself: plain strict flags) and run it."""
+    import subprocess
+
+    from fogen.toolchain.compilers import STRICT_FLAGS, host_cc
+
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    (tmp_path / "harness.c").write_text(HARNESS.format(name=code.name, NAME=code.name.upper()))
+    cc = host_cc()
+    objs = []
+    for src, flags in (("harness.c", ()), (f"{code.name}.c", tuple(cflags))):
+        obj = tmp_path / (src[:-2] + ".o")
+        cmd = [cc, *STRICT_FLAGS, "-O2", *flags, "-c", str(tmp_path / src), "-o", str(obj)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        assert proc.returncode == 0 and not proc.stderr, " ".join(cmd) + "\n" + proc.stderr
+        objs.append(str(obj))
+    exe = tmp_path / "harness"
+    subprocess.run([cc, *objs, "-o", str(exe), "-lm"], check=True)
+    out = subprocess.run([str(exe), mode], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return dict(line.split() for line in out.stdout.splitlines())
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_counters_saturate_without_reinitialisation(controller_of, tmp_path, precision):
+    """steps and the integrator's node counter near UINT32_MAX, then past it: the
+    controller keeps its memory (u and estimates bit-identical to an unforced twin,
+    i.e. no re-initialisation at a wrapped "sample 0"), the counters stay at UINT32_MAX,
+    and the status says the integrator is past its validated horizon."""
+    ctrl = controller_of(_spec())
+    code = emit(ctrl, precision)
+    v = _harness_run(code, tmp_path, "saturate")
+    for k in range(60, 70):
+        assert v[f"u.a.{k}"] == v[f"u.b.{k}"], k
+        assert int(v[f"st.a.{k}"]) == STATUS["OK"][0]
+        assert int(v[f"st.b.{k}"]) == STATUS["BEYOND_HORIZON"][0]
+    for j in range(ctrl.model.n_est):
+        assert v[f"est.a.{j}"] == v[f"est.b.{j}"], j
+    assert int(v["steps"]) == int(v["nodes"]) == 2 ** 32 - 1
+    assert int(v["last"]) == STATUS["BEYOND_HORIZON"][0]
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("flags", [(), ("-ffast-math",), ("-ffinite-math-only",)], ids=["ieee", "fast-math",
+                                                                                        "finite-math-only"])
+def test_finiteness_checks_survive_fast_math(controller_of, tmp_path, precision, flags):
+    """Non-finite t, x, r, dr or est0 are refused (and an overflowing u is caught) whether
+    the emitted file is built with IEEE semantics or with -ffast-math / -ffinite-math-only,
+    under which isfinite() may be folded to 1: the checks test the IEEE bit patterns."""
+    code = emit(controller_of(_spec()), precision)
+    v = _harness_run(code, tmp_path, "bad", flags)
+    E = {k: str(val) for k, (val, _) in STATUS.items()}
+    assert v["ok"] == E["OK"]
+    for case in ("nan_x", "inf_r", "nan_t", "nan_dr"):
+        assert v[case] == E["ERR_INPUT"], (case, v)
+    assert v["u1"] == v["u0"]                     # a refused sample keeps the last u
+    assert v["init_inf"] == E["ERR_INPUT"]
+    assert v["big"] == E["ERR_NONFINITE"] and v["last"] == E["ERR_NONFINITE"]

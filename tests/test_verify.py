@@ -50,8 +50,8 @@ def test_wrong_c_is_caught(controller_of):
     ctrl = controller_of(chain_spec(2))
     code = emit(ctrl)
     text = code.files["chain2.c"]
-    first_const = text.index("work[0] = -2.0;")
-    corrupted = text[:first_const] + "work[0] = -2.0000001;" + text[first_const + len("work[0] = -2.0;"):]
+    first_const = text.index("(-2.0)")            # the literal -c_1 in control_law (negative literals in parens)
+    corrupted = text[:first_const] + "(-2.0000001)" + text[first_const + len("(-2.0)"):]
     bad = dataclasses.replace(code, files=dict(code.files, **{"chain2.c": corrupted}))
     assert not check_c(ctrl, bad, points=10, seed=0).passed
 

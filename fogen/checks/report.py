@@ -8,25 +8,27 @@ reads back
 
     sections    .text/.data/.bss of the object (Berkeley `size`: text
                 includes read-only data such as the literal pools);
-    stack       worst case of each external function over the object's own
-                call tree (wrappers -> control_law -> static parts): frames
-                from the .su file, edges from gcc `-fcallgraph-info` (other
-                compilers: from the C source), qualifier "static" unless some
+    stack       worst case of each public function over the object's own
+                call tree (wrappers -> control_law -> static parts, step ->
+                integrator): frames from the .su file, edges from gcc
+                `-fcallgraph-info` (a compiler without it: own frames only,
+                `Build.callgraph` False), qualifier "static" unless some
                 frame allocates at run time. Callees outside the object (libm;
                 on the Cortex-M4 the soft-double helpers `__aeabi_d*`) are not
                 included: the QEMU tests measure them (tests/test_embedded.py; <name>_init
                 and <name>_step: tests/test_embedded_step.py);
-    code        each external function's machine code in bytes (`nm -S`);
-                static parts gcc did not inline are summed apart
-                (`Build.static_code`: several functions may share them);
+    code        each public function's machine code in bytes (`nm -S`);
+                static functions gcc did not inline (parts, the integrator)
+                are summed apart (`Build.static_code`: several functions may
+                share them);
     undefined   the object's external references (libm, libgcc helpers);
     work        `<NAME>_WORK_SIZE * sizeof(real)`: the scratch memory the
                 caller passes to every function (one buffer serves all);
     ops         floating-point operations emitted per function
                 (GraphFunction.ops; a wrapper counts the graph it runs; the
-                integrator and step functions: counted from their templates,
-                see `integrator_ops` and `StepOps`);
-    state       `sizeof(<name>_ctrl)` and `sizeof(<name>_sim)` per build, read
+                step and the drivers: from the manifest's schemes, see
+                `integrator_ops` and `StepOps`; smp_run: per sample);
+    state       `sizeof(<name>_ctrl)`, `_sim` and `_smp` per build, read
                 back from a probe object (`char p[sizeof(<name>_ctrl)];` at file
                 scope, so also a check that the size is a compile-time constant);
     step        ops per controller step = input_gain + 1 (|g|) + 2 x control_law
@@ -35,7 +37,11 @@ reads back
                 costs (the first samples, before the window has filled, do less;
                 <name>_sim_step's one-off fold of the graded start-up costs more).
 
-`format_report` renders it as text tables; `fogen build --report` prints it.
+The public functions, sizes and schemes come from the build's manifest
+(`<name>.json`), never from parsing the C. `firmware=True` compiles with
+-D<NAME>_NO_SIM (the simulation drivers left out, as the Makefile's
+cortex-m4 target does). `format_report` renders it as text tables;
+`fogen build --report` prints it.
 A missing cross compiler drops the Cortex-M4 rows (see `SizeReport.skipped`)
 instead of failing: the host numbers are still useful.
 """
@@ -53,6 +59,7 @@ from fogen.toolchain import target as tgt
 from fogen.toolchain.compilers import host_cc as find_cc
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode, emit
+from fogen.codegen.signatures import STRUCTS
 from fogen.core.errors import FogenError
 
 TARGETS = ("host", "cortex-m4")
@@ -100,7 +107,8 @@ class Build:
     static_code: int                      # machine code of static functions (parts not inlined) [bytes]
     object: Path
     command: tuple[str, ...] = field(default=(), repr=False)
-    state_bytes: dict[str, int] = field(default_factory=dict)   # "ctrl"/"sim" -> sizeof(<name>_ctrl/_sim)
+    state_bytes: dict[str, int] = field(default_factory=dict)   # "ctrl"/"sim"/"smp" -> sizeof(<name>_<kind>)
+    callgraph: bool = True                                      # stacks over the call tree (else own frames)
 
 
 @dataclass(frozen=True)
@@ -110,9 +118,9 @@ class StepOps:
 
     control_law: int        # one evaluation of <name>_control_law
     input_gain: int         # <name>_input_gain (the |g| >= G_MIN check)
-    predict: int            # <name>_ctrl_fi_predict
-    correct: int            # <name>_ctrl_fi_correct
-    commit: int             # <name>_ctrl_fi_commit (steady state)
+    predict: int            # the integrator's predict (NEST components)
+    correct: int            # its correct
+    commit: int             # its commit (steady state)
     gain_check: int = 1     # fabs(g) of the |g| >= G_MIN test
 
     @property
@@ -127,13 +135,14 @@ class StepOps:
 @dataclass(frozen=True)
 class SizeReport:
     name: str
-    functions: tuple[str, ...]              # external functions, unprefixed, in source order
+    functions: tuple[str, ...]              # public functions, unprefixed, in header order (the manifest's)
     ops: dict[str, int]                     # floating-point operations emitted (a wrapper: those it runs)
     work_size: int                          # <NAME>_WORK_SIZE [reals]
     work_bytes: dict[str, int]              # precision -> work_size * sizeof(real)
     builds: dict[tuple[str, str], Build]    # (target, precision) -> build
     skipped: tuple[str, ...] = ()           # targets that could not be built, with the reason
     step_ops: StepOps | None = None         # None: no controller step emitted (no sampling period)
+    firmware: bool = False                  # built with -D<NAME>_NO_SIM
 
     @property
     def precisions(self) -> tuple[str, ...]:
@@ -149,29 +158,7 @@ class SizeReport:
 
 
 # --------------------------------------------------------------------------
-# the emitted C: its functions and who calls whom
-
-
-# a definition at the start of a line:
-#   [static] [const] <void|[unsigned] int|long|float|double|size_t|*_real> [*]name(...) {
-_DEF = re.compile(r"^(static\s+)?(?:const\s+)?(?:void|(?:unsigned\s+)?(?:int|long)|unsigned|float|double"
-                  r"|size_t|\w+_real)\s*\*?\s*(\w+)\s*\([^)]*\)\s*\{", re.M)
-
-
-def source_functions(c_text: str, prefix: str) -> dict[str, tuple[bool, tuple[str, ...]]]:
-    """Functions defined in emitted C: name -> (is_static, emitted functions it calls),
-    in source order. Bodies end at the next line that is just `}`. Every return
-    type the templates use is recognised (void, int, unsigned long, the real types
-    and pointers to them)."""
-    out: dict[str, tuple[bool, tuple[str, ...]]] = {}
-    call = re.compile(rf"\b({re.escape(prefix)}_\w+)\s*\(")
-    for m in _DEF.finditer(c_text):
-        end = c_text.find("\n}", m.end())
-        body = c_text[m.end(): end if end >= 0 else len(c_text)]
-        calls = tuple(dict.fromkeys(c.group(1) for c in call.finditer(body)))
-        out[m.group(2)] = (bool(m.group(1)), calls)
-    return out
-
+# who calls whom
 
 _CI_EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
 
@@ -214,12 +201,13 @@ def find_cycle(graph: dict[str, set[str]] | dict[str, tuple[str, ...]]) -> list[
 
 def build_report(source: Controller | EmittedCode, work_dir: Path,
                  precisions: Sequence[str] | None = None,
-                 targets: Sequence[str] = TARGETS) -> SizeReport:
+                 targets: Sequence[str] = TARGETS, firmware: bool = False) -> SizeReport:
     """Compile the emitted C of `source` per (target, precision) and measure it.
 
     `source` is a Controller (every precision can be emitted; default: the
     spec's precision, then the other one) or an EmittedCode (its own
     precision only). Files go to `work_dir/<target>-<precision>/`.
+    firmware: build with -D<NAME>_NO_SIM (no simulation drivers).
     """
     work_dir = Path(work_dir)
     if isinstance(source, EmittedCode):
@@ -256,69 +244,58 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
             d.mkdir(parents=True, exist_ok=True)
             for fname, text in code.files.items():
                 (d / fname).write_text(text)
-            builds[(t, p)] = _build(code, t, d)
+            builds[(t, p)] = _build(code, t, d, firmware)
 
-    prefix = first.name
-    defs = source_functions(first.files[f"{prefix}.c"], prefix)
-    graph_ops = {f"{prefix}_{f.name}": f.ops for f in first.functions}
-    graph_ops.update({f"{prefix}_{f}": n for f, n in driver_ops(first).items()})
-    external = [f for f, (is_static, _) in defs.items() if not is_static]
+    names = public_functions(first, firmware)
+    graph_ops = {f.name: f.ops for f in first.functions}
+    graph_ops.update(control=graph_ops["control_law"], adaptive_law=graph_ops["control_law"])
+    graph_ops.update(driver_ops(first))
     return SizeReport(
-        name=prefix,
-        functions=tuple(f[len(prefix) + 1:] for f in external),
-        ops={f[len(prefix) + 1:]: _ops(f, defs, graph_ops) for f in external},
+        name=first.name,
+        functions=names,
+        ops={f: graph_ops.get(f, 0) for f in names},
         work_size=first.sizes["WORK_SIZE"],
         work_bytes={p: codes[p].sizes["WORK_SIZE"] * REAL_BYTES[p] for p in precisions},
         builds=builds,
         skipped=tuple(skipped),
         step_ops=step_ops(first),
+        firmware=firmware,
     )
 
 
-def _ops(f: str, defs, graph_ops: dict[str, int], seen: frozenset = frozenset()) -> int:
-    """Operations f runs: its own graph's, else those of the graphs it calls."""
-    if f in graph_ops:
-        return graph_ops[f]
-    return sum(_ops(g, defs, graph_ops, seen | {f}) for g in defs.get(f, (False, ()))[1] if g not in seen)
+def public_functions(code: EmittedCode, firmware: bool = False) -> tuple[str, ...]:
+    """The public functions of a build (unprefixed, header order), from its manifest;
+    firmware: without the simulation group (left out by <NAME>_NO_SIM)."""
+    return tuple(f.name for f in code.manifest.functions if not (firmware and f.group == "simulation"))
 
 
 # --------------------------------------------------------------------------
 # operations of the integrator and of the step / simulation drivers
 
-_INT_MACRO = re.compile(r"^#define\s+(\w+)\s+(\d+)(?:UL|U|L)?\b", re.M)
-
-
-def header_macros(h_text: str) -> dict[str, int]:
-    """The integer-valued #defines of a header (NX, NEST, *_WINDOW, *_MODES ...)."""
-    return {m.group(1): int(m.group(2)) for m in _INT_MACRO.finditer(h_text)}
-
 
 def integrator_ops(dim: int, window: int, modes: int, classical: bool = False) -> dict[str, int]:
-    """Floating-point operations (+ - * /) per call of each function of one
-    fixed-memory integrator instance (templates/fracint.c.j2); commit: steady
-    state, the step every sample takes once the window has filled (per state:
-    modes 5 M, their sum M, window 2 (K - 1) + 2, corrector constant 1)."""
-    if classical:      # alpha = 1, trapezoidal PECE
-        return {"init": 2 * dim, "next_time": 2, "predict": 2 * dim, "correct": 2 * dim,
-                "commit": 2 * dim, "beyond_horizon": 0}
-    return {"init": 2 * dim, "next_time": 1, "predict": 2 * dim, "correct": 2 * dim,
-            "commit": dim * (6 * modes + 2 * window + 1), "beyond_horizon": 0}
+    """Floating-point operations (+ - * /) per call of each integrator function for
+    one instance of `dim` components (templates/fracint.c.j2); commit: steady
+    state, the step every node takes once the window has filled (per component:
+    the stored modes 2 products and 2 sums each, the four lanes 3 sums, the
+    window 2 K, the corrector constant 1)."""
+    if classical:      # alpha = 1, trapezoidal PECE (h/2 formed once per call)
+        return {"init": 2 * dim + 1, "next_time": 2, "predict": 2 * dim + 1, "correct": 2 * dim + 1,
+                "commit": 2 * dim + 1, "beyond_horizon": 0}
+    return {"init": 2 * dim, "next_time": 2, "predict": 2 * dim, "correct": 2 * dim,
+            "commit": dim * (4 * modes + 2 * window + 4), "beyond_horizon": 0}
 
 
-def _instance_ops(code: EmittedCode, instance: str) -> dict[str, int] | None:
-    prefix = code.name
-    U = f"{prefix}_{instance}".upper()
-    macros = header_macros(code.files[f"{prefix}.h"])
-    if f"{U}_DIM" not in macros:
-        return None
-    classical = f"{U}_HALF_H" in code.files[f"{prefix}.c"]
-    return integrator_ops(macros[f"{U}_DIM"], macros.get(f"{U}_WINDOW", 0), macros.get(f"{U}_MODES", 0),
-                          classical)
+def _scheme_ops(code: EmittedCode, instance: str) -> dict[str, int] | None:
+    for s in code.manifest.schemes:
+        if s.instance == instance:
+            return integrator_ops(s.dim, s.window, s.modes, s.alpha == 1.0)
+    return None
 
 
 def step_ops(code: EmittedCode) -> StepOps | None:
     """Operations of one <name>_step (steady state), or None without a step function."""
-    fi = _instance_ops(code, "ctrl_fi")
+    fi = _scheme_ops(code, "ctrl")
     if fi is None:
         return None
     graphs = {f.name: f.ops for f in code.functions}
@@ -327,62 +304,60 @@ def step_ops(code: EmittedCode) -> StepOps | None:
 
 
 def driver_ops(code: EmittedCode) -> dict[str, int]:
-    """Unprefixed name -> operations per call of the integrator functions and of the
-    step / simulation drivers (steady state; sim_run: per node); {} when they were
-    not emitted."""
-    out: dict[str, int] = {}
-    graphs = {f.name: f.ops for f in code.functions}
-    for instance in ("ctrl_fi", "sim_fi"):
-        if (fi := _instance_ops(code, instance)) is not None:
-            out.update({f"{instance}_{k}": v for k, v in fi.items()})
+    """Unprefixed name -> operations per call of the step and of the simulation
+    drivers (steady state; sim_run: per node; smp_run: per sample, i.e. SUBSTEPS
+    plant nodes and one step); {} when they were not emitted."""
     st = step_ops(code)
-    if st is not None:
-        out.update(step=st.total, init=0, ctrl_size=0)
-    if "sim_fi_commit" in out:
-        rhs = graphs["control_law"] + graphs["plant_rhs"]
-        out.update(
-            sim_step=(out["sim_fi_next_time"] + out["sim_fi_predict"] + out["sim_fi_correct"]
-                      + out["sim_fi_commit"] + 2 * rhs),
-            sim_init=rhs + out["sim_fi_init"], sim_next_time=out["sim_fi_next_time"],
-            sim_read=0, sim_size=0)
-        # sim_run loops over sim_step: per node, plus fabs(x_i) of its divergence check
-        out["sim_run"] = out["sim_step"] + code.sizes.get("NX", 0)
+    if st is None:
+        return {}
+    graphs = {f.name: f.ops for f in code.functions}
+    nx = code.sizes["NX"]
+    out = dict(step=st.total, init=0, ctrl_size=0, last_u=0, estimates=0, last_status=0)
+    sim = _scheme_ops(code, "sim")
+    rhs = graphs["control_law"] + graphs["plant_rhs"]
+    out.update(sim_step=sim["next_time"] + sim["predict"] + sim["correct"] + sim["commit"] + 2 * rhs,
+               sim_init=rhs + sim["init"], sim_next_time=sim["next_time"], sim_read=0, sim_size=0, sim_times=0)
+    out["sim_run"] = out["sim_step"] + nx          # plus fabs(x_i) of the divergence check
+    plant = _scheme_ops(code, "plant")
+    node = plant["next_time"] + plant["predict"] + plant["correct"] + plant["commit"] + 2 * graphs["plant_rhs"] + nx
+    sample = st.total + graphs["plant_rhs"] + 2 * nx   # the step, f with the new u, the mean
+    out.update(smp_run=code.sizes["SUBSTEPS"] * node + sample, smp_init=st.total + graphs["plant_rhs"] + plant["init"],
+               smp_read=0, smp_size=0, smp_times=0)
     return out
 
 
-def _build(code: EmittedCode, target: str, d: Path) -> Build:
+def _build(code: EmittedCode, target: str, d: Path, firmware: bool = False) -> Build:
     prefix = code.name
     src = d / f"{prefix}.c"
     obj = d / f"{prefix}.o"
     su, ci = obj.with_suffix(".su"), obj.with_suffix(".ci")
     su.unlink(missing_ok=True)
     ci.unlink(missing_ok=True)
+    defines = [f"-D{prefix.upper()}_NO_SIM"] if firmware else []
     if target == "host":
-        plain = [find_cc(), *HOST_FLAGS, "-c", str(src), "-o", str(obj)]
+        plain = [find_cc(), *HOST_FLAGS, *defines, "-c", str(src), "-o", str(obj)]
         cmd = [*plain[:-4], CALLGRAPH_FLAG, *plain[-4:]]
         try:
             _run(cmd)
-        except FogenError:          # not gcc (no -fcallgraph-info): the source gives the graph
+        except FogenError:          # not gcc (no -fcallgraph-info): own frames only
             cmd = plain
             _run(cmd)
         nm, size = "nm", "size"
     else:
-        cmd = [tgt.CROSS_CC, *CM4_FLAGS, *tgt.SOURCE_CFLAGS, CALLGRAPH_FLAG, "-c", str(src), "-o", str(obj)]
-        tgt.compile_object(src, obj, extra_cflags=[CALLGRAPH_FLAG])
+        cmd = [tgt.CROSS_CC, *CM4_FLAGS, *tgt.SOURCE_CFLAGS, *defines, CALLGRAPH_FLAG, "-c", str(src), "-o", str(obj)]
+        tgt.compile_object(src, obj, extra_cflags=[*defines, CALLGRAPH_FLAG])
         nm, size = tgt.CROSS_NM, tgt.CROSS_SIZE
     if not su.exists():
         raise FogenError(f"{cmd[0]} wrote no stack-usage file {su}")
     frames = tgt.stack_usage(su)
     kinds = _su_kinds(su)
     symbols = _nm(nm, obj)
-    defs = source_functions(src.read_text(), prefix)
-    # who calls whom among our functions: from the compiler when it says, else from the
-    # source (then a callee gcc inlined has no frame of its own and adds nothing)
-    if ci.exists():
+    graph = ci.exists()
+    if graph:
         raw = callgraph_info(ci)
         calls = {f: tuple(sorted(g for g in raw.get(f, ()) if g in frames)) for f in frames}
     else:
-        calls = {f: tuple(g for g in defs.get(f, (False, ()))[1] if g in frames) for f in frames}
+        calls = {f: () for f in frames}
     if cycle := find_cycle(calls):
         raise FogenError(f"{src}: recursion {' -> '.join(cycle)}")
 
@@ -392,39 +367,36 @@ def _build(code: EmittedCode, target: str, d: Path) -> Build:
                 kinds.get(f, "static") == "static" and all(ok for _, ok in deep))
 
     functions = {}
-    for f, (is_static, _) in defs.items():
-        if is_static:
-            continue
+    for name in public_functions(code, firmware):
+        f = f"{prefix}_{name}"
         if f not in frames:
             raise FogenError(f"{su}: no stack usage for {f}")
         stack, ok = worst(f)
-        functions[f[len(prefix) + 1:]] = FunctionBuild(
-            frame=frames[f], stack=stack,
-            stack_kind="static" if ok else "dynamic",
-            code=symbols.get(f, ("?", 0))[1],
-        )
-    static_code = sum(symbols.get(f, ("?", 0))[1] for f, (is_static, _) in defs.items()
-                      if is_static and symbols.get(f, ("?",))[0] in ("t", "T"))
+        functions[name] = FunctionBuild(frame=frames[f], stack=stack, stack_kind="static" if ok else "dynamic",
+                                        code=symbols.get(f, ("?", 0))[1])
+    static_code = sum(size_ for n, (kind, size_) in symbols.items() if kind == "t" and n.startswith(prefix + "_"))
     undefined = tuple(sorted(n for n, (kind, _) in symbols.items() if kind == "U"))
     return Build(target, code.precision, berkeley_size(size, obj), functions, undefined,
-                 calls, static_code, obj, tuple(cmd), state_sizes(code, target, d))
+                 calls, static_code, obj, tuple(cmd), state_sizes(code, target, d, firmware), graph)
 
 
-def state_sizes(code: EmittedCode, target: str, d: Path) -> dict[str, int]:
-    """sizeof(<name>_ctrl) and sizeof(<name>_sim) in bytes for `target`, from a probe
-    object holding `char <name>_probe_ctrl[sizeof(<name>_ctrl)];` at file scope
-    (compiled with -Wvla -Werror: it only builds when the size is a compile-time
-    constant); the symbol sizes come from nm. {} without the step code."""
+def state_sizes(code: EmittedCode, target: str, d: Path, firmware: bool = False) -> dict[str, int]:
+    """sizeof of each struct of the build's API (<name>_ctrl, _sim, _smp; from the
+    manifest's signatures) in bytes for `target`, from a probe object holding
+    `char <name>_probe_ctrl[sizeof(<name>_ctrl)];` at file scope (compiled with
+    -Wvla -Werror: it only builds when the size is a compile-time constant); the
+    symbol sizes come from nm. {} without the step code."""
     prefix = code.name
-    header = code.files[f"{prefix}.h"]
-    kinds = [k for k in ("ctrl", "sim") if re.search(rf"\}}\s*{prefix}_{k}\s*;", header)]
+    kinds = list(dict.fromkeys(p.kind for f in code.manifest.functions
+                               if not (firmware and f.group == "simulation")
+                               for p in f.params if p.kind in STRUCTS))
     if not kinds:
         return {}
     src = d / f"{prefix}_state_probe.c"
     obj = src.with_suffix(".o")
     src.write_text(f'#include "{prefix}.h"\n' + "".join(
         f"char {prefix}_probe_{k}[sizeof({prefix}_{k})];\n" for k in kinds))
-    flags = ["-Wvla", "-Werror", "-fno-common"]
+    flags = ["-Wvla", "-Werror", "-fno-common", *([f"-D{prefix.upper()}_NO_SIM"] if firmware else [])]
     if target == "host":
         _run([find_cc(), "-std=c99", *flags, f"-I{d}", "-c", str(src), "-o", str(obj)])
         nm = "nm"
@@ -486,7 +458,8 @@ def _su_kinds(su: Path) -> dict[str, str]:
 def format_report(report: SizeReport) -> str:
     keys = [k for k in ((t, p) for t in TARGETS for p in PRECISIONS) if k in report.builds]
     prefix = report.name
-    lines = [f"fogen size report: {prefix} ({len(report.functions)} functions)", ""]
+    kind = f" (firmware: -D{prefix.upper()}_NO_SIM)" if report.firmware else ""
+    lines = [f"fogen size report: {prefix} ({len(report.functions)} public functions){kind}", ""]
 
     work = ", ".join(f"{b} B {p}" for p, b in report.work_bytes.items())
     lines.append(f"work memory: {prefix.upper()}_WORK_SIZE = {report.work_size} reals = {work}"
@@ -506,8 +479,10 @@ def format_report(report: SizeReport) -> str:
     if keys:
         head += "   stack: " + " ".join(f"{c:>7}" for c in cols)
         head += "   code: " + " ".join(f"{c:>7}" for c in cols)
-    lines.append("per function: ops = floating-point operations; stack = worst case over the emitted")
-    lines.append("call tree [bytes] (-fstack-usage; libm/libgcc not included); code = machine code [bytes]")
+    lines.append("per function: ops = floating-point operations (smp_run: per sample); stack = worst case over")
+    lines.append("the emitted call tree [bytes] (-fstack-usage; libm/libgcc not included); code = machine code")
+    lines.append("[bytes]" + ("" if all(report.builds[k].callgraph for k in keys) else
+                             "; NOTE: a compiler without -fcallgraph-info: own frames only"))
     lines.append(head)
     for f in report.functions:
         row = f"  {prefix + '_' + f:<{width}} {report.ops[f]:>6}"
@@ -516,7 +491,7 @@ def format_report(report: SizeReport) -> str:
             row += "         " + " ".join(f"{report.builds[k].functions[f].code:>7}" for k in keys)
         lines.append(row)
     if keys and any(report.builds[k].static_code for k in keys):
-        row = f"  {'(static parts)':<{width}} {'':>6}          " + " ".join(f"{'':>7}" for _ in keys)
+        row = f"  {'(static functions)':<{width}} {'':>6}          " + " ".join(f"{'':>7}" for _ in keys)
         row += "         " + " ".join(f"{report.builds[k].static_code:>7}" for k in keys)
         lines.append(row)
     lines.append("")

@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from fogen.codegen.manifest import Manifest
-from fogen.codegen.signatures import CSignature, size_value
+from fogen.codegen.signatures import STRUCTS, CSignature, size_value
 from fogen.core.precision import Precision
 
-_INT_KINDS = {"int": ctypes.c_int, "long": ctypes.c_long, "ulong": ctypes.c_ulong}
+_INT_KINDS = {"i32": ctypes.c_int32, "u32": ctypes.c_uint32, "status": ctypes.c_int}   # status: the enum (int)
 
 
 class BoundFunction:
@@ -30,11 +30,11 @@ class BoundFunction:
         self.cfunc = cfunc
         cfunc.argtypes = [self._ctype(p) for p in sig.params]
         cfunc.restype = None if sig.returns == "void" else (real if sig.returns == "real" else _INT_KINDS[sig.returns])
-        self.sizes = [None if p.size in (None, "*") or p.kind in ("ctrl", "sim") else size_value(p.size, sizes)
+        self.sizes = [None if p.size in (None, "*") or p.kind in STRUCTS else size_value(p.size, sizes)
                       for p in sig.params]
 
     def _ctype(self, p):
-        if p.kind in ("ctrl", "sim") or p.size is not None or p.direction != "in":
+        if p.kind in STRUCTS or p.size is not None or p.direction != "in":
             return ctypes.c_void_p
         return self.real if p.kind == "real" else _INT_KINDS[p.kind]
 
@@ -83,7 +83,7 @@ class Library:
         return np.ascontiguousarray(values, dtype=self.dtype)
 
     def struct(self, kind: str) -> ctypes.Array:
-        """Zeroed caller-owned memory for a <name>_ctrl or <name>_sim (size from <kind>_size())."""
+        """Zeroed caller-owned memory for a <name>_ctrl, _sim or _smp (size from <kind>_size())."""
         return (ctypes.c_char * int(getattr(self, f"{kind}_size")()))()
 
 

@@ -185,4 +185,59 @@ def compile_function(dag: ExprDAG, fs: FunctionSpec, precision: str) -> GraphFun
         work_size=max(shared.sz_w(), 1),
         ops_tree=tree_ops(dag, fs.flat_exprs),
         ops_graph=count_ops(raw), ops=count_ops(shared), function=shared, spec=fs,
+        labels=instruction_labels(shared, conv, dag),
     )
+
+
+def _structural_keys(roots) -> dict[int, int]:
+    """element_hash -> a hash of the node's structure (operation, constant or
+    symbol, and its operands' keys): equal for the equal subgraphs casadi.cse
+    rebuilt. Iterative, so deep graphs do not hit the recursion limit."""
+    keys: dict[int, int] = {}
+    stack = list(roots)
+    while stack:
+        node = stack[-1]
+        h = node.element_hash()
+        if h in keys:
+            stack.pop()
+            continue
+        deps = [node.dep(k) for k in range(node.n_dep())]
+        todo = [d for d in deps if d.element_hash() not in keys]
+        if todo:
+            stack.extend(todo)
+            continue
+        stack.pop()
+        if node.is_symbolic():
+            leaf = ("sym", node.name())
+        elif node.is_constant():
+            leaf = ("const", float(node))
+        else:
+            leaf = ("op", node.op())
+        keys[h] = hash((leaf, *(keys[d.element_hash()] for d in deps)))
+    return keys
+
+
+def instruction_labels(f: ca.Function, conv: SympyToCasadi, dag: ExprDAG) -> tuple[str | None, ...]:
+    """For each instruction of `f`, the label (fogen.design.vocabulary.Label.text)
+    of the named intermediate of the derivation whose SX node it computes, or None.
+    A node is recognised by identity, else by structure (casadi.cse may rebuild it)."""
+    named = [(s, sx) for s, sx in conv.memo.items()
+             if isinstance(s, sp.Symbol) and s in dag.defs and sx.is_scalar() and not sx.is_constant()
+             and not sx.is_symbolic()]
+    nodes = f.instructions_sx()
+    ops = [f.instruction_id(k) for k in range(f.n_instructions())]
+    computed = [nodes[k] for k, op in enumerate(ops) if op not in _NON_OPS]
+    keys = _structural_keys([sx for _, sx in named] + computed)
+    by_id: dict[int, str] = {}
+    by_key: dict[int, str] = {}
+    for s, sx in named:                  # topological order: the first name of a node wins
+        by_id.setdefault(sx.element_hash(), dag.label(s).text)
+        by_key.setdefault(keys[sx.element_hash()], dag.label(s).text)
+    out: list[str | None] = []
+    for k, op in enumerate(ops):
+        if op in _NON_OPS:
+            out.append(None)
+            continue
+        h = nodes[k].element_hash()
+        out.append(by_id.get(h) or by_key.get(keys[h]))
+    return tuple(out)

@@ -2,7 +2,16 @@
 
 Every floating literal and libm call goes through `CPrinter`, so the float
 build has `f`-suffixed literals and `sinf`/`sqrtf`/... and no double
-promotion, and the double build prints literals that round-trip exactly.
+promotion; literals are printed in the shortest form that round-trips in
+the build's precision (0.01f, not 0.00999999978f).
+
+Intermediates are LOCAL variables (`const <real> v12 = v3 * v5;`), one per
+instruction (SSA), so the compiler keeps them in registers. A long body is
+cut into parts (static functions); a value defined in one part and used in a
+later one goes through the caller's `work` array, so `<NAME>_WORK_SIZE` is
+the largest number of such values alive across one cut (1 when nothing
+crosses). A statement that defines a named quantity of the derivation
+carries its name as a comment (/* z2 */, /* dalpha1/dx1 */).
 """
 
 from __future__ import annotations
@@ -12,6 +21,7 @@ import struct
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from fogen.core.functions import libm_by_opcode
 
@@ -31,6 +41,26 @@ class CodePart:
     statements: tuple[str, ...]
     inputs: tuple[int, ...]     # indices of the input ports the part reads
     outputs: tuple[int, ...]    # indices of the output ports it writes
+    uses_work: bool = False     # reads or writes work[] (values crossing a cut)
+
+
+@dataclass(frozen=True)
+class FunctionBody:
+    parts: tuple[CodePart, ...]
+    work_size: int              # work[] slots the body needs (0: none)
+
+
+def shortest_float(x: float, precision: str) -> str:
+    """The shortest decimal that rounds to x in `precision` (float: x rounded to float32 first)."""
+    if precision == "float":
+        return np.format_float_scientific(np.float32(x), unique=True, trim="-") if _needs_exp(x) \
+            else np.format_float_positional(np.float32(x), unique=True, trim="-")
+    return repr(float(x))
+
+
+def _needs_exp(x: float) -> bool:
+    a = abs(float(np.float32(x)))
+    return a != 0.0 and (a >= 1e16 or a < 1e-4)
 
 
 class CPrinter:
@@ -41,17 +71,19 @@ class CPrinter:
         self.real = real
 
     def literal(self, x: float) -> str:
-        """A C literal of the scalar type; exact round trip in its precision."""
+        """A C literal of the scalar type: the shortest decimal that round-trips in its precision."""
         if not math.isfinite(x):
             raise ValueError(f"non-finite constant {x!r} in generated code")
         if self.precision == "float":
             x32 = struct.unpack("f", struct.pack("f", x))[0]
-            text = f"{x32:.9g}"
+            if not math.isfinite(x32):
+                raise ValueError(f"constant {x!r} overflows float")
+            text = shortest_float(x32, "float")
             suffix = "f"
         else:
             text = repr(float(x))
             suffix = ""
-        if not any(ch in text for ch in ".en"):
+        if not any(ch in text for ch in ".e"):
             text += ".0"
         return text + suffix
 
@@ -64,66 +96,120 @@ class CPrinter:
         qual = "" if output else "const "
         return f"{qual}{self.real} {p.name}[{max(p.size, 1)}]"
 
-    def statement(self, fn: GraphFunction, ins) -> tuple[str, int | None, int | None]:
-        """One C statement for one instruction, with the input / output port it touches."""
-        op, i, o = ins.op, ins.inputs, ins.outputs
+    # ------------------------------------------------------------------
+    # the body: SSA locals, cut into parts
+
+    def body(self, fn: GraphFunction, max_statements: int = PART_SIZE) -> FunctionBody:
+        """The function's statements as parts of at most `max_statements` statements.
+
+        gcc's optimisation time grows faster than linearly with the length of
+        one function; parts keep large designs (n = 7) quick to build."""
         one, zero = self.literal(1.0), self.literal(0.0)
-        w = "work[{}]".format
-        if op == ca.OP_INPUT:
-            port = fn.inputs[i[0]]
-            src = port.name if port.scalar else f"{port.name}[{i[1]}]"
-            return f"{w(o[0])} = {src};", i[0], None
-        if op == ca.OP_OUTPUT:
-            return f"{fn.outputs[o[0]].name}[{o[1]}] = {w(i[0])};", None, o[0]
-        if op == ca.OP_CONST:
-            rhs = self.literal(ins.constant)
-        elif op in _BINARY:
-            rhs = _BINARY[op].format(w(i[0]), w(i[1]))
-        elif op in _LIBM:
+        labels = fn.labels or (None,) * len(fn.instructions)
+        reg: dict[int, str] = {}           # CasADi work register -> current value (local name or literal)
+        stmts: list[tuple[str, str | None, tuple[str, ...], int | None, int | None]] = []
+        # (text, defined local, locals read, input port, output port)
+        counter = 0
+
+        def opnd(k: int) -> str:
+            text = reg[k]
+            return f"({text})" if text.startswith("-") else text
+
+        def locals_in(*ks: int) -> tuple[str, ...]:
+            return tuple(reg[k] for k in ks if reg[k].startswith("v"))
+
+        for ins, label in zip(fn.instructions, labels):
+            op, i, o = ins.op, ins.inputs, ins.outputs
+            if op == ca.OP_CONST:
+                reg[o[0]] = self.literal(ins.constant)
+                continue
+            if op == ca.OP_ASSIGN:
+                reg[o[0]] = reg[i[0]]
+                continue
+            if op == ca.OP_OUTPUT:
+                port = fn.outputs[o[0]]
+                dst = f"*{port.name}" if port.scalar else f"{port.name}[{o[1]}]"
+                stmts.append((f"{dst} = {reg[i[0]]};", None, locals_in(i[0]), None, o[0]))
+                continue
+            if op == ca.OP_INPUT:
+                port = fn.inputs[i[0]]
+                rhs = port.name if port.scalar else f"{port.name}[{i[1]}]"
+                pin, reads = i[0], ()
+            else:
+                rhs = self._expression(op, i, opnd, one, zero)
+                pin, reads = None, locals_in(*i[:_arity(op)])
+            name = f"v{counter}"
+            counter += 1
+            comment = f"  /* {label} */" if label else ""
+            stmts.append((f"const {self.real} {name} = {rhs};{comment}", name, reads, pin, None))
+            reg[o[0]] = name
+
+        # cut into parts; values used after their part travel through work[]
+        cuts = list(range(0, len(stmts), max_statements)) or [0]
+        part_of = {}
+        for p, start in enumerate(cuts):
+            for s in stmts[start:start + max_statements]:
+                if s[1]:
+                    part_of[s[1]] = p
+        last_use: dict[str, int] = {}
+        for p, start in enumerate(cuts):
+            for s in stmts[start:start + max_statements]:
+                for v in s[2]:
+                    last_use[v] = p
+        crossing = sorted((v for v in last_use if last_use[v] > part_of[v]), key=lambda v: int(v[1:]))
+        slot: dict[str, int] = {}
+        free_after: list[int] = []          # slot -> last part that reads it
+        for v in crossing:
+            for s_id, until in enumerate(free_after):
+                if until <= part_of[v]:      # loads happen at a part's start, stores at its end
+                    slot[v], free_after[s_id] = s_id, last_use[v]
+                    break
+            else:
+                slot[v] = len(free_after)
+                free_after.append(last_use[v])
+
+        parts = []
+        for p, start in enumerate(cuts):
+            chunk = stmts[start:start + max_statements]
+            defined = {s[1] for s in chunk if s[1]}
+            needed = sorted({v for s in chunk for v in s[2] if v not in defined}, key=lambda v: int(v[1:]))
+            lines = [f"const {self.real} {v} = work[{slot[v]}];  /* from part {part_of[v] + 1} */" for v in needed]
+            lines += [s[0] for s in chunk]
+            stores = [v for v in crossing if part_of[v] == p]
+            lines += [f"work[{slot[v]}] = {v};  /* to part {last_use[v] + 1} */" for v in stores]
+            parts.append(CodePart(tuple(lines), tuple(sorted({s[3] for s in chunk if s[3] is not None})),
+                                  tuple(sorted({s[4] for s in chunk if s[4] is not None})),
+                                  bool(needed or stores)))
+        return FunctionBody(tuple(parts), len(free_after))
+
+    def _expression(self, op, i, opnd, one: str, zero: str) -> str:
+        if op in _BINARY:
+            return _BINARY[op].format(opnd(i[0]), opnd(i[1]))
+        if op in _LIBM:
             name, arity = _LIBM[op]
-            rhs = f"{self.libm(name)}({', '.join(w(k) for k in i[:arity])})"
-        elif op == ca.OP_NEG:
-            rhs = f"-{w(i[0])}"
-        elif op == ca.OP_SQ:
-            rhs = f"{w(i[0])} * {w(i[0])}"
-        elif op == ca.OP_TWICE:
-            rhs = f"{w(i[0])} + {w(i[0])}"
-        elif op == ca.OP_INV:
-            rhs = f"{one} / {w(i[0])}"
-        elif op == ca.OP_ASSIGN:
-            rhs = w(i[0])
-        elif op == ca.OP_SIGN:
-            a = w(i[0])
-            rhs = f"({a} > {zero}) ? {one} : (({a} < {zero}) ? -{one} : {zero})"
-        elif op in (ca.OP_LE, ca.OP_LT):
+            return f"{self.libm(name)}({', '.join(opnd(k) for k in i[:arity])})"
+        a = opnd(i[0])
+        if op == ca.OP_NEG:
+            return f"-{a}"
+        if op == ca.OP_SQ:
+            return f"{a} * {a}"
+        if op == ca.OP_TWICE:
+            return f"{a} + {a}"
+        if op == ca.OP_INV:
+            return f"{one} / {a}"
+        if op == ca.OP_SIGN:
+            return f"({a} > {zero}) ? {one} : (({a} < {zero}) ? -{one} : {zero})"
+        if op in (ca.OP_LE, ca.OP_LT):
             rel = "<=" if op == ca.OP_LE else "<"
-            rhs = f"({w(i[0])} {rel} {w(i[1])}) ? {one} : {zero}"
-        elif op == ca.OP_IF_ELSE_ZERO:
-            rhs = f"({w(i[0])} != {zero}) ? {w(i[1])} : {zero}"
-        else:
-            raise NotImplementedError(f"CasADi operation {op} has no C printer")
-        return f"{w(o[0])} = {rhs};", None, None
+            return f"({a} {rel} {opnd(i[1])}) ? {one} : {zero}"
+        if op == ca.OP_IF_ELSE_ZERO:
+            return f"({a} != {zero}) ? {opnd(i[1])} : {zero}"
+        raise NotImplementedError(f"CasADi operation {op} has no C printer")
 
-    def parts(self, fn: GraphFunction, max_statements: int = PART_SIZE) -> list[CodePart]:
-        """The body cut into parts of at most `max_statements` statements.
 
-        Values flow between parts through the caller's work array, so any cut
-        is valid. gcc's optimisation time grows faster than linearly with the
-        length of one function; parts keep large designs (n = 7) quick to build."""
-        out: list[CodePart] = []
-        lines: list[str] = []
-        ins_used: set[int] = set()
-        outs_used: set[int] = set()
-        for ins in fn.instructions:
-            text, pin, pout = self.statement(fn, ins)
-            lines.append(text)
-            if pin is not None:
-                ins_used.add(pin)
-            if pout is not None:
-                outs_used.add(pout)
-            if len(lines) == max_statements:
-                out.append(CodePart(tuple(lines), tuple(sorted(ins_used)), tuple(sorted(outs_used))))
-                lines, ins_used, outs_used = [], set(), set()
-        if lines or not out:
-            out.append(CodePart(tuple(lines), tuple(sorted(ins_used)), tuple(sorted(outs_used))))
-        return out
+def _arity(op: int) -> int:
+    if op in _BINARY or op in (ca.OP_LE, ca.OP_LT, ca.OP_IF_ELSE_ZERO):
+        return 2
+    if op in _LIBM:
+        return _LIBM[op][1]
+    return 1

@@ -32,23 +32,27 @@ from fogen.codegen.manifest import Manifest, Scheme
 from fogen.codegen.manifest import Slot as MSlot
 from fogen.codegen.signatures import (
     STATUS,
+    TAKEN,
     CSignature,
     controller_signatures,
     expression_signature,
     simulation_signatures,
+    wrap,
     wrapper_signatures,
 )
 from fogen.codegen.cprinter import CPrinter
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
 from fogen.core.errors import FogenError
-from fogen.fractional.c_render import render_integrator
+from fogen.core.precision import Precision
+from fogen.fractional.c_render import TableSet, integrator_doc, render_core
 from fogen.fractional.fixed_memory import design_scheme
 from fogen.core.resources import templates_dir
+from fogen.toolchain.compilers import C_WARNINGS, CORTEX_M4_CPU, FIRMWARE_CODEGEN, WARNINGS
 
 TEMPLATE_DIR = templates_dir()
 TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
-G_MIN = {"double": 1e-9, "float": 1e-6}      # default <NAME>_G_MIN
+SUBSTEPS = 10                                  # default plant nodes per sample of the sampled driver
 
 
 @dataclass(frozen=True)
@@ -74,24 +78,35 @@ def _template_env() -> jinja2.Environment:
     )
 
 
-#: The packages whose source shapes the emitted files (the study, sweeps and the CLI do not).
+#: The packages whose source shapes the emitted files (the study, sweeps and the CLI do not),
+#: and single modules of other packages that do (the Makefile's flags).
 _SHAPING_PACKAGES = ("core", "frontend", "design", "fractional", "codegen")
+_SHAPING_MODULES = ("toolchain/compilers.py",)
 
 
-def build_hash(m: PlantModel, precision: str, history: str) -> str:
+def shaping_sources(package: Path | None = None) -> list[tuple[str, Path]]:
+    """(name, path) of every fogen source file the emitted bytes depend on, sorted."""
+    package = Path(package) if package is not None else Path(__file__).resolve().parent.parent
+    out = [(f"{sub}/{src.relative_to(package / sub)}", src)
+           for sub in _SHAPING_PACKAGES for src in sorted((package / sub).rglob("*.py"))]
+    out += [(rel, package / rel) for rel in _SHAPING_MODULES]
+    return out
+
+
+def build_hash(m: PlantModel, precision: str, history: str, substeps: int = SUBSTEPS,
+               package: Path | None = None, templates: Path | None = None) -> str:
     """Hash of everything the emitted files depend on: the resolved model (every
     dataclass field, generically: a caller may override design values), the
-    options, fogen's version, the templates and the source of the packages that
-    shape the output. Computable before the (slow) derivation."""
+    options, fogen's version, the templates and the source that shapes the
+    output (`shaping_sources`; `package`/`templates` point elsewhere for a
+    test). Computable before the (slow) derivation."""
     h = hashlib.sha256()
-    h.update(f"fogen {__version__}\n{precision}/{history}\n".encode())
+    h.update(f"fogen {__version__}\n{precision}/{history}/{substeps}\n".encode())
     h.update(_canonical(m).encode())
-    for src in sorted(TEMPLATE_DIR.glob("*.j2")):
+    for src in sorted(Path(templates or TEMPLATE_DIR).glob("*.j2")):
         h.update(src.name.encode() + b"\n" + src.read_bytes())
-    package = Path(__file__).resolve().parent.parent
-    for sub in _SHAPING_PACKAGES:
-        for src in sorted((package / sub).rglob("*.py")):
-            h.update(f"{sub}/{src.relative_to(package / sub)}".encode() + b"\n" + src.read_bytes())
+    for name, src in shaping_sources(package):
+        h.update(name.encode() + b"\n" + src.read_bytes())
     return h.hexdigest()
 
 
@@ -119,38 +134,66 @@ def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
     return files_present and any(line.strip() == f"* Build {build}" for line in head)
 
 
-def emit(ctrl: Controller, precision: str | None = None, history: str | None = None) -> EmittedCode:
+def emit(ctrl: Controller, precision: str | None = None, history: str | None = None,
+         substeps: int | None = None) -> EmittedCode:
     """Render the C of `ctrl`. precision: scalar type (default the spec's);
-    history: type of the integrator history (default = precision)."""
+    history: type of the integrator history (default = precision); substeps:
+    plant nodes per controller sample in the sampled simulation driver
+    (default SUBSTEPS)."""
     m = ctrl.model
     precision = precision or m.precision
     prefix = m.name
     real = f"{prefix}_real"
     printer = CPrinter(precision, real)
-    functions = controller_functions(ctrl, precision)
     history = history or precision
-    bh = build_hash(m, precision, history)
-    sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
-             "WORK_SIZE": max(f.work_size for f in functions)}
     if history not in ("double", "float"):
         raise FogenError(f"history precision must be double or float, got {history!r}")
-    step = _step_context(m, printer, real, precision, history, sizes)
+    substeps = SUBSTEPS if substeps is None else int(substeps)
+    if substeps < 1:
+        raise FogenError(f"substeps must be a positive integer, got {substeps}")
+    functions = controller_functions(ctrl, precision)
+    bh = build_hash(m, precision, history, substeps)
+    bodies = [printer.body(f) for f in functions]
+    sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
+             "WORK_SIZE": max([1, *(b.work_size for b in bodies)])}
+    step = _step_context(m, printer, real, precision, history, sizes, substeps)
+    signatures = _signatures(functions, step is not None)
     env = _template_env()
     context = dict(
-        step=step, **(step or {}),
-        prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, model=m,
-        version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
-        functions=[_render_data(printer, f, f"{prefix.upper()}_WORK_SIZE") for f in functions],
-        literal=printer.literal,
+        step=step, prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, history=history,
+        model=m, version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
+        functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
+        literal=printer.literal, design=_design_macros(m, printer), status=list(STATUS.items()),
+        taken=TAKEN, make=_make_flags(),
+        proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},
+        sig={sig.name: sig for sig in signatures},
     )
-    signatures = _signatures(functions, step is not None)
-    context["proto"] = {sig.name: sig.c(prefix, real) for sig in signatures}
     files = {}
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
         files[out] = env.get_template(tpl).render(template=tpl, **context)
     manifest = _manifest(m, precision, history, bh, sizes, signatures, step)
     files[f"{prefix}.json"] = manifest.to_json()
     return EmittedCode(prefix, precision, bh, files, functions, sizes, manifest)
+
+
+def _make_flags() -> dict[str, str]:
+    """The emitted Makefile's flags, from the one registry (fogen.toolchain.compilers)."""
+    return {"CFLAGS": " ".join(("-std=c99", "-O2", *WARNINGS, *C_WARNINGS)),
+            "ARM_CFLAGS": " ".join(("-std=c99", *CORTEX_M4_CPU, *FIRMWARE_CODEGEN, *WARNINGS, *C_WARNINGS))}
+
+
+def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str]]:
+    """(macro suffix, value, comment) of the design constants (documentation: the
+    values are built into the expression functions)."""
+    lit = printer.literal
+    out = [(f"C{i}", lit(float(c)), f"c_{i}") for i, c in enumerate(m.c, start=1)]
+    out += [(f"LAMBDA{i}", lit(float(v)), f"lambda_{i}") for i, v in enumerate(m.lam, start=1)]
+    for i, G in enumerate(m.Gamma, start=1):
+        vals = ", ".join(lit(float(v)) for v in G)
+        out.append((f"GAMMA{i}", "{ " + vals + " }", f"Gamma_{i}, {G.rows} x {G.cols} row-major"))
+    out += [("ETA", lit(float(m.eta)), "eta"), ("A", lit(float(m.a)), "a: eps(t) = exp(-a t)"),
+            ("EPS_MIN", lit(float(m.eps_min)), "eps floor (0: the paper)")]
+    return out
 
 
 def _signatures(functions, with_step: bool) -> tuple[CSignature, ...]:
@@ -167,19 +210,22 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
     def floats(v):
         return [float(x) for x in v]
 
-    scheme = step["scheme"] if step else None
     schemes = ()
-    if scheme is not None:
-        def one(instance, dim, graded):
+    if step is not None:
+        def one(instance, scheme, dim, graded, guard):
             return Scheme(instance, dim, float(scheme.alpha), float(scheme.h), scheme.K, scheme.M,
-                          float(scheme.horizon), float(scheme.valid_horizon), float(scheme.tol), graded)
-        schemes = (one("ctrl_fi", m.n_est, False), one("sim_fi", m.n + m.n_est, scheme.graded is not None))
+                          float(scheme.horizon), float(scheme.valid_horizon), float(scheme.tol),
+                          bool(graded and scheme.graded is not None), guard)
+        guard = f"{P}_NO_SIM"
+        schemes = (one("ctrl", step["scheme"], m.n_est, False, ""),
+                   one("sim", step["scheme"], m.n + m.n_est, True, guard),
+                   one("plant", step["plant_scheme"], m.n, False, guard))
     return Manifest(
         name=m.name, precision=str(precision), history=str(history), fogen_version=__version__,
         spec_hash=m.spec_hash, build_hash=bh,
         files={"header": f"{m.name}.h", "source": f"{m.name}.c", "makefile": "Makefile",
                "manifest": f"{m.name}.json"},
-        sizes=dict(sizes), alpha=float(m.alpha), h=m.h,
+        sizes=dict(sizes), alpha=float(m.alpha), h=m.h, substeps=step["substeps"] if step else None,
         g_min=step["g_min"] if step else None,
         status={k: v for k, (v, _) in STATUS.items()} if step else {},
         states=tuple(x.name for x in m.x),
@@ -194,51 +240,71 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
     )
 
 
-def _step_context(m, printer: CPrinter, real: str, precision: str, history: str, sizes: dict) -> dict | None:
-    """The integrators and the step/simulation driver, when a sampling period is known.
+def _step_context(m, printer: CPrinter, real: str, precision: str, history: str, sizes: dict,
+                  substeps: int) -> dict | None:
+    """The integrator, the step and the simulation drivers, when a sampling period is known.
 
-    The integrator history (window and mode states) has its own type,
-    `<name>_hist_real`: by default the scalar type. A float build with
-    history = "double" is 3e-8 from the all-double build instead of 9e-5
-    (docs/integrator.md) but needs double arithmetic (soft-float on a
-    Cortex-M4F)."""
+    One integrator implementation serves three table sets: the controller's
+    (step h, plain start: every node is a sample), the joint simulation's
+    (step h, graded start-up) and the sampled plant's (step h / substeps,
+    plain start); the last two only in simulation builds (not <NAME>_NO_SIM).
+    The integrator history has its own type, `<name>_hist_real`: by default
+    the scalar type. A float build with history = "double" is 3e-8 from the
+    all-double build instead of 9e-5 (docs/integrator.md) but needs double
+    arithmetic (soft-float on a Cortex-M4F)."""
     if m.h is None:
         return None
+    P = m.name.upper()
     scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
+    plant = design_scheme(m.alpha, m.h / substeps, m.horizon, m.tol, graded_startup=False)
     hist = f"{m.name}_hist_real"
     hist_literal = CPrinter(history, hist).literal
-    fi_ctrl_h, fi_ctrl_c = render_integrator(scheme, f"{m.name}_ctrl_fi", m.n_est, real, hist, printer.literal,
-                                             emit_constants=True, const_prefix=f"{m.name}_fi",
-                                             hist_literal=hist_literal)
-    fi_sim_h, fi_sim_c = render_integrator(scheme, f"{m.name}_sim_fi", m.n + m.n_est, real, hist,
-                                           printer.literal, emit_constants=False, const_prefix=f"{m.name}_fi",
-                                           hist_literal=hist_literal)
-    sizes.update(CTRL_FI_HIST_PER_STATE=scheme.memory_per_state)
-    return dict(fi_ctrl_h=fi_ctrl_h, fi_ctrl_c=fi_ctrl_c, fi_sim_h=fi_sim_h, fi_sim_c=fi_sim_c, scheme=scheme,
-                h=m.h, g_min=G_MIN[precision], fabs=printer.libm("fabs"), history=history)
+    guard = f"{P}_NO_SIM"
+    sets = [TableSet("ctrl", scheme, False, None, "the controller's adaptive laws: step h, plain start"),
+            TableSet("sim", scheme, True, guard, "the joint closed-loop simulation: step h, graded start-up"),
+            TableSet("plant", plant, False, guard, f"the sampled plant: step h / {substeps}, plain start")]
+    core = f"{m.name}_fi"
+    source = render_core(core, real, hist, sets, hist_literal, next_time_guard=guard, sub_max="guarded")
+    doc = integrator_doc(core, scheme, hist, "ctrl (the controller's estimates), sim (joint closed loop), "
+                         "plant (sampled plant)")
+    sub_max = scheme.graded.m if (scheme.graded is not None and not scheme.classical) else 1
+    sizes.update(CTRL_FI_HIST_PER_STATE=scheme.memory_per_state, SUBSTEPS=substeps,
+                 PLANT_FI_HIST_PER_STATE=plant.memory_per_state, SIM_LOG=1 + m.n + m.n_est,
+                 SMP_LOG=3 + m.n + m.n_est)
+    return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
+                g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), substeps=substeps,
+                h_plant=hist_literal(plant.h), sub_max=sub_max, classical=scheme.classical,
+                finite=_finite_test(precision))
 
 
-def _port_params(printer: CPrinter, f: GraphFunction, ins, outs, work_macro: str) -> list[str]:
-    return ([printer.parameter(f.inputs[k], output=False) for k in ins]
-            + [(f"{printer.real} *{f.outputs[k].name}" if f.outputs[k].scalar
-                else printer.parameter(f.outputs[k], output=True)) for k in outs]
-            + [f"{printer.real} work[{work_macro}]"])
+def _finite_test(precision: str) -> dict[str, str]:
+    """The IEEE 754 bit pattern test of finiteness (immune to -ffast-math)."""
+    if precision == "double":
+        return {"bits": "uint64_t", "mask": "UINT64_C(0x7FF0000000000000)", "size": "8"}
+    return {"bits": "uint32_t", "mask": "UINT32_C(0x7F800000)", "size": "4"}
 
 
-def _render_data(printer: CPrinter, f: GraphFunction, work_macro: str) -> dict:
-    """What the templates need to print one function: its parameters, and its
+def _render_data(printer: CPrinter, f: GraphFunction, body, sig: CSignature, prefix: str) -> dict:
+    """What the templates need to print one function: its definition head, and its
     body as parts (static functions taking only the ports they touch)."""
-    all_in, all_out = range(len(f.inputs)), range(len(f.outputs))
+    all_in = range(len(f.inputs))
     parts = []
     used_in: set[int] = set()
-    for k, part in enumerate(printer.parts(f)):
+    for k, part in enumerate(body.parts):
         used_in.update(part.inputs)
+        params = ([printer.parameter(f.inputs[i], output=False) for i in part.inputs]
+                  + [(f"{printer.real} *{f.outputs[o].name}" if f.outputs[o].scalar
+                      else printer.parameter(f.outputs[o], output=True)) for o in part.outputs]
+                  + [f"{printer.real} work[{prefix.upper()}_WORK_SIZE]"])
+        name = f"{prefix}_{f.name}_part{k}"
         parts.append(dict(
-            name=f"{f.name}_part{k}", statements=part.statements,
-            params=_port_params(printer, f, part.inputs, part.outputs, work_macro),
+            name=name, statements=part.statements, head=wrap(f"static void {name}", params),
+            uses_work=part.uses_work,
             args=[f.inputs[i].name for i in part.inputs] + [f.outputs[o].name for o in part.outputs] + ["work"]))
-    return dict(fn=f, params=_port_params(printer, f, all_in, all_out, work_macro), parts=parts,
-                unused=[f.inputs[k].name for k in all_in if k not in used_in])
+    unused = [f.inputs[k].name for k in all_in if k not in used_in]
+    if len(parts) == 1 and not parts[0]["uses_work"]:
+        unused.append("work")
+    return dict(fn=f, head=sig.wrapped(prefix, printer.real), parts=parts, unused=unused)
 
 
 def _changed(code: EmittedCode, out_dir: Path) -> list[str]:

@@ -66,3 +66,4 @@ class GraphFunction:
     ops: int                        # operations emitted (after casadi.cse)
     function: ca.Function           # the CasADi function (numeric reference in tests)
     spec: FunctionSpec | None = None  # what it computes, symbolically
+    labels: tuple[str | None, ...] = ()  # per instruction: the derivation's name of the value it computes

@@ -19,7 +19,7 @@ from typing import Any
 
 from fogen.codegen.signatures import CParam, CSignature
 
-MANIFEST_VERSION = 1
+MANIFEST_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class Slot:
 class Scheme:
     """One fixed-memory integrator instance (docs/integrator.md)."""
 
-    instance: str        # e.g. "ctrl_fi"
+    instance: str        # "ctrl" (the controller's estimates), "sim" (joint closed loop), "plant" (sampled)
     dim: int
     alpha: float
     h: float
@@ -43,7 +43,8 @@ class Scheme:
     horizon: float       # design horizon [s]
     valid_horizon: float  # kernel error <= tol up to here [s]
     tol: float
-    graded_startup: bool  # graded start-up tables emitted for this instance
+    graded_startup: bool  # graded start-up (else every node a multiple of h)
+    guard: str = ""      # the macro that leaves it out (<NAME>_NO_SIM), "" when always present
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,7 @@ class Manifest:
     sizes: dict[str, int]                       # NX, NEST, NTHETA, WORK_SIZE, ...
     alpha: float
     h: float | None                             # sampling period of <name>_step, None: no step emitted
+    substeps: int | None                        # plant nodes per sample of the sampled driver (<name>_smp_*)
     g_min: float | None
     status: dict[str, int]                      # OK, ERR_INPUT, ... (empty without a step)
     states: tuple[str, ...]

@@ -1,16 +1,18 @@
 """C signatures of every public emitted function, declared once.
 
-The header's prototypes are rendered from these objects and the manifest
-(`<name>.json`) records them, so the C, the manifest and every binding
-(fogen.codegen.binding: ctypes) agree by construction. A parameter's
-`kind` is one of
+The header's prototypes and the source's definition heads are rendered from
+these objects and the manifest (`<name>.json`) records them, so the C, the
+manifest and every binding (fogen.codegen.binding: ctypes) agree by
+construction. A parameter's `kind` is one of
 
     real     the build's scalar type <name>_real
-    int      C int          long   C long         ulong  unsigned long
-    ctrl     <name>_ctrl    sim    <name>_sim     (struct types: passed by pointer)
+    i32      int32_t        u32    uint32_t
+    ctrl     <name>_ctrl    sim    <name>_sim    smp    <name>_smp   (structs: passed by pointer)
 
-An array parameter has `size` (a size macro such as "NX", or a number);
-a scalar output (`direction == "out"`, no size) is passed by pointer.
+and a return type one of void, i32, u32, real, status (<name>_status, the
+enum of STATUS). An array parameter has `size` (a size macro such as "NX",
+or a number); a scalar output (`direction == "out"`, no size) is passed by
+pointer.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from dataclasses import dataclass
 from fogen.codegen.ir import GraphFunction
 
 _MACRO = re.compile(r"\b[A-Z][A-Z0-9_]*\b")
+
+#: Line width of the rendered prototypes and definition heads.
+WIDTH = 100
 
 
 def size_expression(size: str | int, prefix: str) -> str:
@@ -40,8 +45,28 @@ def size_value(size: str | int, sizes: dict[str, int]) -> int:
         total += int(term) if term.isdigit() else sizes[term]
     return total
 
-KINDS = ("real", "int", "long", "ulong", "ctrl", "sim")
-RETURNS = ("void", "int", "long", "ulong", "real")
+
+KINDS = ("real", "i32", "u32", "ctrl", "sim", "smp")
+STRUCTS = ("ctrl", "sim", "smp")
+RETURNS = ("void", "i32", "u32", "real", "status")
+_CTYPES = {"i32": "int32_t", "u32": "uint32_t"}
+
+
+def wrap(head: str, params: list[str], width: int = WIDTH, indent: str = "    ") -> str:
+    """`head(p1, p2, ...)` broken after commas so no line exceeds `width` (when a
+    parameter fits); continuation lines are indented by `indent`."""
+    one = f"{head}({', '.join(params) or 'void'})"
+    if len(one) <= width or not params:
+        return one
+    lines, line = [], f"{head}("
+    for k, p in enumerate(params):
+        piece = p + (", " if k + 1 < len(params) else ")")
+        if len(line) + len(piece.rstrip()) > width and line.strip() not in ("", f"{head}("):
+            lines.append(line.rstrip())
+            line = indent
+        line += piece
+    lines.append(line)
+    return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -54,10 +79,10 @@ class CParam:
     doc: str = ""
 
     def c(self, prefix: str, real: str) -> str:
-        if self.kind in ("ctrl", "sim"):
+        if self.kind in STRUCTS:
             const = "const " if self.direction == "in" else ""
             return f"{const}{prefix}_{self.kind} *{self.name}"
-        ctype = {"real": real, "int": "int", "long": "long", "ulong": "unsigned long"}[self.kind]
+        ctype = real if self.kind == "real" else _CTYPES[self.kind]
         if self.size is None:
             return f"{ctype} *{self.name}" if self.direction != "in" else f"{ctype} {self.name}"
         const = "const " if self.direction == "in" else ""
@@ -74,10 +99,19 @@ class CSignature:
     doc: str = ""
     group: str = "expression"       # expression | controller | simulation (NO_SIM leaves it out)
 
+    def return_type(self, prefix: str, real: str) -> str:
+        return {"void": "void", "i32": "int32_t", "u32": "uint32_t", "real": real,
+                "status": f"{prefix}_status"}[self.returns]
+
     def c(self, prefix: str, real: str) -> str:
-        ret = {"void": "void", "int": "int", "long": "long", "ulong": "unsigned long", "real": real}[self.returns]
+        """The prototype on one line (without the semicolon)."""
         params = ", ".join(p.c(prefix, real) for p in self.params) or "void"
-        return f"{ret} {prefix}_{self.name}({params})"
+        return f"{self.return_type(prefix, real)} {prefix}_{self.name}({params})"
+
+    def wrapped(self, prefix: str, real: str, width: int = WIDTH) -> str:
+        """The same, broken at `width` columns."""
+        return wrap(f"{self.return_type(prefix, real)} {prefix}_{self.name}",
+                    [p.c(prefix, real) for p in self.params], width)
 
 
 def expression_signature(f: GraphFunction) -> CSignature:
@@ -102,41 +136,67 @@ def wrapper_signatures() -> tuple[CSignature, ...]:
 
 
 def controller_signatures() -> tuple[CSignature, ...]:
-    """The firmware API: the controller object and its step."""
+    """The firmware API: the controller object, its step and its accessors."""
     c = CParam("c", "ctrl", "inout", doc="the controller (caller-owned)")
+    c_in = CParam("c", "ctrl", "in", doc="the controller")
     return (
-        CSignature("ctrl_size", "ulong", (), "sizeof(<name>_ctrl), for callers that allocate it from another language.",
-                   "controller"),
-        CSignature("init", "int", (c, CParam("h", "real", doc="sampling period; must equal <NAME>_H"),
-                                   CParam("est0", "real", size="NEST", doc="initial estimates (layout EST_*)")),
+        CSignature("init", "status", (c, CParam("h", "real", doc="sampling period; must equal <NAME>_H"),
+                                      CParam("est0", "real", size="NEST", doc="initial estimates (layout EST_*)")),
                    "Prepare c for a run (also: reset). Returns OK, ERR_STEP or ERR_INPUT.", "controller"),
-        CSignature("step", "int", (c, CParam("t", "real", doc="time since init [s]"),
-                                   CParam("x", "real", size="NX", doc="measured state"),
-                                   CParam("r", "real", doc="reference r(t)"),
-                                   CParam("dr", "real", doc="D^alpha r(t)"),
-                                   CParam("u", "real", "out", doc="control to apply until the next sample")),
-                   "One sample: correct, compute u, predict. Returns OK or an error code.", "controller"),
+        CSignature("step", "status", (c, CParam("t", "real", doc="time since init [s]"),
+                                      CParam("x", "real", size="NX", doc="measured state"),
+                                      CParam("r", "real", doc="reference r(t)"),
+                                      CParam("dr", "real", doc="D^alpha r(t)"),
+                                      CParam("u", "real", "out", doc="control to apply until the next sample")),
+                   "One sample: correct, compute u, predict. Returns OK (or BEYOND_HORIZON: taken, past "
+                   "the validated horizon) or an error code (sample not taken).", "controller"),
+        CSignature("last_u", "real", (c_in,), "The last control returned (0 before the first sample).",
+                   "controller"),
+        CSignature("estimates", "void", (c_in, CParam("est", "real", "out", "NEST", "layout EST_*")),
+                   "The estimates at the last accepted sample.", "controller"),
+        CSignature("last_status", "status", (c_in,), "The status of the last init or step.", "controller"),
+        CSignature("ctrl_size", "u32", (), "sizeof(<name>_ctrl), for callers that allocate it from another "
+                   "language.", "controller"),
     )
 
 
 def simulation_signatures() -> tuple[CSignature, ...]:
-    """The joint closed-loop simulation driver (left out of firmware with <NAME>_NO_SIM)."""
+    """The closed-loop simulation drivers (left out of firmware with <NAME>_NO_SIM):
+    joint (<name>_sim_*) and sampled (<name>_smp_*)."""
     s = CParam("s", "sim", "inout", doc="the simulation (caller-owned)")
     s_in = CParam("s", "sim", "in", doc="the simulation")
+    p = CParam("s", "smp", "inout", doc="the sampled simulation (caller-owned)")
+    p_in = CParam("s", "smp", "in", doc="the sampled simulation")
+    n = CParam("n", "i32", doc="how many")
+    start = (CParam("x0", "real", size="NX"), CParam("est0", "real", size="NEST"),
+             CParam("theta", "real", size="NTHETA"), CParam("r0", "real"), CParam("dr0", "real"),
+             CParam("d0", "real"), CParam("controlled", "i32", doc="0: u = 0, the estimates stay put"))
     return (
-        CSignature("sim_size", "ulong", (), "sizeof(<name>_sim).", "simulation"),
-        CSignature("sim_init", "int", (s, CParam("x0", "real", size="NX"), CParam("est0", "real", size="NEST"),
-                                       CParam("theta", "real", size="NTHETA"), CParam("r0", "real"),
-                                       CParam("dr0", "real"), CParam("d0", "real"), CParam("controlled", "int")),
+        CSignature("sim_size", "u32", (), "sizeof(<name>_sim).", "simulation"),
+        CSignature("sim_init", "status", (s, *start),
                    "r0, dr0, d0: r, D^alpha r and d at t = 0. Graded start-up substeps are used.", "simulation"),
+        CSignature("sim_times", "void", (n, CParam("t", "real", "out", size="*")),
+                   "t[k] = time of node k (t[0] = 0): the joint driver's nodes.", "simulation"),
         CSignature("sim_next_time", "real", (s_in,), "Time of the next node.", "simulation"),
-        CSignature("sim_step", "int", (s, CParam("r", "real"), CParam("dr", "real"), CParam("d", "real")),
+        CSignature("sim_step", "status", (s, CParam("r", "real"), CParam("dr", "real"), CParam("d", "real")),
                    "Advance to the next node; r, dr, d are the inputs at that node's time.", "simulation"),
-        CSignature("sim_run", "long", (s, CParam("n", "long"), CParam("inputs", "real", size="*"),
-                                       CParam("log", "real", "out", size="*"), CParam("bound", "real")),
+        CSignature("sim_run", "i32", (s, n, CParam("inputs", "real", size="*"),
+                                      CParam("log", "real", "out", size="*"), CParam("bound", "real")),
                    "Up to n nodes: inputs[3k..3k+2] = r, dr, d; log receives sim_read after each.", "simulation"),
-        CSignature("sim_read", "void", (s_in, CParam("out", "real", "out", size="1 + NX + NEST")),
+        CSignature("sim_read", "void", (s_in, CParam("out", "real", "out", size="SIM_LOG")),
                    "out = [u, x, est] at the last node.", "simulation"),
+        CSignature("smp_size", "u32", (), "sizeof(<name>_smp).", "simulation"),
+        CSignature("smp_init", "status", (p, *start),
+                   "Sample 0: <name>_step at t = 0 on x0, u held from there.", "simulation"),
+        CSignature("smp_times", "void", (n, CParam("t", "real", "out", size="*")),
+                   "t[k] = time of plant node k (t[0] = 0, k H / SUBSTEPS).", "simulation"),
+        CSignature("smp_run", "i32", (p, n, CParam("ref", "real", size="*"), CParam("dist", "real", size="*"),
+                                      CParam("log", "real", "out", size="*"), CParam("bound", "real")),
+                   "n samples: ref[2k..2k+1] = r, dr at the end of interval k; dist[SUBSTEPS k + j] = d at "
+                   "its plant node j + 1; log receives smp_read after each plant node. Returns the plant "
+                   "nodes done.", "simulation"),
+        CSignature("smp_read", "void", (p_in, CParam("out", "real", "out", size="SMP_LOG")),
+                   "out = [t, u, x, est, status] at the last plant node.", "simulation"),
     )
 
 
@@ -147,4 +207,9 @@ STATUS = {
     "ERR_GAIN": (2, "|g(x)| < G_MIN: u = last u, estimates unchanged"),
     "ERR_NONFINITE": (3, "u or an estimate came out non-finite: u = last u, estimates unchanged"),
     "ERR_STEP": (4, "init: h is not the sampling period the tables are built for"),
+    "BEYOND_HORIZON": (5, "sample taken, but past the validated horizon (the adaptive laws' memory "
+                          "is approximated beyond tol)"),
 }
+
+#: Status codes with which the sample was taken (u is new, the estimates advanced).
+TAKEN = ("OK", "BEYOND_HORIZON")

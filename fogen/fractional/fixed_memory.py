@@ -15,12 +15,24 @@ At a uniform target t_p = p h (p >= nb + K) the known part of the corrector is
             Z_m <- E_m Z_m + P_m f_{j} + Q_m f_{j+1},   E_m = e^{-lambda_m h}.
 Then y^P = C_p + c_0 f_{p-1}, y_p = C_p + c_0 f(t_p, y^P).
 
+Stored modes (docs/integrator.md#shifted-modes): the state keeps
+Y_m = Z_m - Q_m f_{j+1} (f_{j+1} = the oldest window value), whose update
+needs one product less,
+
+    Y_m <- E_m Y_m + B_m f_j,   B_m = P_m + E_m Q_m,
+
+and sum_m Z_m = sum_m Y_m + (sum_m Q_m) f_{p-K}, so the oldest window value
+gets the weight R = R_K + sum_m Q_m. B, R and the fold table (G minus Q in
+its last column) are computed in 40 digits. sum_m Y_m is taken in LANES = 4
+partial sums (mode m into lane m mod 4, each left to right, then
+(s_0 + s_1) + (s_2 + s_3)), so the C loop vectorizes under strict IEEE flags.
+
 Start-up: the block [0, nb h] is covered by m graded substeps
 tau_i = nb h (i/m)^r (or, with graded start-up off, nb = m = 1: the plain
 uniform grid).  Its values F_0..F_{m-1} are kept in the mode slots (unused
 until the history starts, so M >= m is enforced); while the block is inside
 the window its weights are exact (tables `early`), and when it leaves the
-window it is folded into the modes exactly (table G).
+window it is folded into the modes exactly (table G; stored: Gy = G - Q e_m').
 
 Memory per state: K (window) + M (modes) + 2 (y0 and C) doubles; everything
 else is shared constant tables.  alpha = 1 degenerates to the trapezoidal
@@ -49,6 +61,7 @@ DEFAULT_MARGIN = 10.0
 GRADED_M = 16        # substeps of the graded start-up block
 GRADED_R = 3.0       # grading exponent tau_i = nb h (i/m)^r
 GRADED_NB = 4        # the block spans [0, nb h]
+LANES = 4            # partial sums of the mode sum (the C's vector-friendly order)
 
 
 @dataclass(frozen=True)
@@ -61,6 +74,7 @@ class Startup:
     fine: tuple[tuple[float, ...], ...]         # row k-1: target tau_k, weights of F_0..F_k
     early: tuple[tuple[float, ...], ...]        # row i: target (nb+1+i) h, weights of F_0..F_m (F_m = f at nb h incl. its right half)
     G: tuple[tuple[float, ...], ...]            # M x (m+1): modes Z^{(nb)} from F_0..F_m
+    Gy: tuple[tuple[float, ...], ...] = ()      # M x (m+1): stored modes Y^{(nb)} = Z^{(nb)} - Q F_m
 
     @property
     def graded(self) -> bool:
@@ -81,8 +95,10 @@ class FixedMemoryScheme:
     E: tuple[float, ...]            # exp(-lambda_m h)
     P: tuple[float, ...]            # mode coefficient of the older value
     Q: tuple[float, ...]            # mode coefficient of the newer value
+    B: tuple[float, ...]            # P + E Q: update of the stored (shifted) modes
     c: tuple[float, ...]            # c_0..c_{K-1} (c_0 = implicit weight)
     r_edge: float                   # R_K
+    r_oldest: float                 # R_K + sum Q: weight of the oldest window value with shifted modes
     plain: Startup | None
     graded: Startup | None
     kernel_rel_err: float           # measured max |SOE/k - 1| on [K h, T]
@@ -112,28 +128,36 @@ class FixedMemoryScheme:
                    self.soe_weight, self.kernel_rel_err)
 
 
-def _mode_coefficients(lam, W, h, lag):
-    """E, P, Q for each mode (mpmath, 40 digits), S = W exp(-lam lag)."""
-    E, P, Q = [], [], []
+def _mode_coefficients(lam, W, h, lag, r_edge):
+    """E, P, Q, B = P + E Q for each mode and R_K + sum Q (mpmath, 40 digits),
+    S = W exp(-lam lag)."""
+    E, P, Q, B = [], [], [], []
     with mpmath.workdps(40):
         hh = mpmath.mpf(h)
+        q_sum = mpmath.mpf(0)
         for l, w in zip(lam, W):
             l = mpmath.mpf(l)
             S = mpmath.mpf(w) * mpmath.exp(-l * mpmath.mpf(lag))
             e = mpmath.exp(-l * hh)
             A0 = -mpmath.expm1(-l * hh) / l
             A1 = (1 - e * (1 + l * hh)) / (l * l * hh)
+            p, q = S * A1, S * (A0 - A1)
             E.append(float(e))
-            P.append(float(S * A1))
-            Q.append(float(S * (A0 - A1)))
-    return tuple(E), tuple(P), tuple(Q)
+            P.append(float(p))
+            Q.append(float(q))
+            B.append(float(p + e * q))
+            q_sum += q
+        r_oldest = float(mpmath.mpf(r_edge) + q_sum)
+    return tuple(E), tuple(P), tuple(Q), tuple(B), r_oldest
 
 
-def _block_to_modes(lam, W, tau, lag):
-    """G[m][i]: W_m e^{-lam lag} int_0^{T_b} e^{-lam (T_b - s)} phi_i(s) ds."""
+def _block_to_modes(lam, W, tau, lag, h):
+    """G[m][i]: W_m e^{-lam lag} int_0^{T_b} e^{-lam (T_b - s)} phi_i(s) ds, and the
+    same rows with Q_m (step h) subtracted in the last column (the stored modes)."""
     Tb = tau[-1]
-    rows = []
+    rows, shifted = [], []
     with mpmath.workdps(40):
+        hh = mpmath.mpf(h)
         for l, w in zip(lam, W):
             l = mpmath.mpf(l)
             S = mpmath.mpf(w) * mpmath.exp(-l * mpmath.mpf(lag))
@@ -147,7 +171,11 @@ def _block_to_modes(lam, W, tau, lag):
                 row[i] += S * decay * A1
                 row[i + 1] += S * decay * (A0 - A1)
             rows.append(tuple(float(v) for v in row))
-    return tuple(rows)
+            e = mpmath.exp(-l * hh)
+            q = S * (-mpmath.expm1(-l * hh) / l - (1 - e * (1 + l * hh)) / (l * l * hh))
+            row[-1] -= q
+            shifted.append(tuple(float(v) for v in row))
+    return tuple(rows), tuple(shifted)
 
 
 def _make_startup(alpha, h, K, lam, W, m, r, nb) -> Startup:
@@ -160,8 +188,8 @@ def _make_startup(alpha, h, K, lam, W, m, r, nb) -> Startup:
         row = block_weights(alpha, tau, np.array([p * h]))[0]
         row[m] += R[p - nb]
         early.append(tuple(float(v) for v in row))
-    G = _block_to_modes(lam, W, tau, K * h)
-    return Startup(m, float(r), nb, tuple(float(v) for v in tau), fine, tuple(early), G)
+    G, Gy = _block_to_modes(lam, W, tau, K * h, h)
+    return Startup(m, float(r), nb, tuple(float(v) for v in tau), fine, tuple(early), G, Gy)
 
 
 @lru_cache(maxsize=64)
@@ -185,8 +213,8 @@ def design_scheme(alpha: float, h: float, horizon: float, tol: float = 1e-9,
         raise ValueError("design_scheme: need h > 0, horizon > 0, tol > 0")
     if alpha == 1.0:
         hsteps = 2 ** 62
-        return FixedMemoryScheme(alpha, h, horizon, horizon, tol, 1, 0, (), (), (), (), (),
-                                 (0.5 * h,), 0.0, None, None, 0.0, math.inf, hsteps)
+        return FixedMemoryScheme(alpha, h, horizon, horizon, tol, 1, 0, (), (), (), (), (), (),
+                                 (0.5 * h,), 0.0, 0.0, None, None, 0.0, math.inf, hsteps)
     K = int(window)
     if K < 2:
         raise ValueError("design_scheme: window must be >= 2")
@@ -196,25 +224,35 @@ def design_scheme(alpha: float, h: float, horizon: float, tol: float = 1e-9,
     m_min = GRADED_M if graded_startup else 1
     soe = design_soe(alpha, K * h, fit_T, tol, min_modes=m_min)
     lam, W = soe.lam, soe.weight
-    E, P, Q = _mode_coefficients(lam, W, h, K * h)
     c, R = uniform_weights(alpha, h, K)
+    E, P, Q, B, r_oldest = _mode_coefficients(lam, W, h, K * h, R[K])
     plain = _make_startup(alpha, h, K, lam, W, 1, 1.0, 1)
     graded = _make_startup(alpha, h, K, lam, W, GRADED_M, GRADED_R, GRADED_NB) if graded_startup else None
     valid = soe.valid_until(tol)
     hsteps = int(math.floor(valid / h * (1.0 + 1e-12)))
-    return FixedMemoryScheme(alpha, h, horizon, fit_T, float(tol), K, len(lam), lam, W, E, P, Q,
-                             tuple(float(v) for v in c[:K]), float(R[K]), plain, graded,
+    return FixedMemoryScheme(alpha, h, horizon, fit_T, float(tol), K, len(lam), lam, W, E, P, Q, B,
+                             tuple(float(v) for v in c[:K]), float(R[K]), r_oldest, plain, graded,
                              soe.max_rel_err, valid, hsteps)
 
 
 def _seqsum(a, axis=0):
-    """Left-to-right sum (the C loops' order; np.sum is pairwise)."""
-    return np.take(np.cumsum(a, axis=axis), -1, axis=axis)
+    """Left-to-right sum starting from 0 (the C loops' order; np.sum is pairwise)."""
+    a = np.moveaxis(np.asarray(a), axis, 0)
+    return np.cumsum(np.concatenate([np.zeros((1, *a.shape[1:])), a]), axis=0)[-1]
+
+
+def lane_sum(z) -> np.ndarray:
+    """sum over axis 0 in the C's order: LANES partial sums (row m into lane
+    m mod LANES, each left to right from 0), then (s_0 + s_1) + (s_2 + s_3)."""
+    z = np.asarray(z, dtype=float)
+    s = [_seqsum(z[j::LANES]) for j in range(LANES)]
+    return (s[0] + s[1]) + (s[2] + s[3])
 
 
 class FixedMemoryIntegrator:
     """Python twin of the generated C integrator (same call sequence:
-    init, then per node predict -> f(t, y_pred) -> correct -> f(t, y) -> commit)."""
+    init, then per node predict -> f(t, y_pred) -> correct -> f(t, y) -> commit;
+    the window is a shift register, oldest value first, as in the C)."""
 
     def __init__(self, scheme: FixedMemoryScheme, y0, f0, graded_startup: bool = True):
         self.s = scheme
@@ -233,15 +271,13 @@ class FixedMemoryIntegrator:
         K, M = scheme.K, scheme.M
         self.z = np.zeros((M, self.dim))
         self.win = np.zeros((K, self.dim))
-        self.pos = 0
         self.z[0] = f0
         self.c = np.array(scheme.c)
         self.Ecol = np.array(scheme.E)[:, None]
-        self.Pcol = np.array(scheme.P)[:, None]
-        self.Qcol = np.array(scheme.Q)[:, None]
+        self.Bcol = np.array(scheme.B)[:, None]
         self.fine = [np.array(r)[:, None] for r in st.fine]
         self.early = [np.array(r)[:, None] for r in st.early]
-        self.G = np.array(st.G)
+        self.Gy = np.array(st.Gy)
         self.C = self.y0 + st.fine[0][0] * f0
 
     # -- queries -------------------------------------------------------
@@ -255,7 +291,7 @@ class FixedMemoryIntegrator:
             return self.flast
         if self.k < self.st.m:
             return self.z[self.k]
-        return self.win[self.pos]
+        return self.win[min(self.k - self.st.m, self.s.K - 1)]
 
     def next_time(self) -> float:
         s = self.s
@@ -302,7 +338,6 @@ class FixedMemoryIntegrator:
             return
         j = k - m                                  # p - nb: slot in the window
         if j < K:                                  # window filling
-            self.pos = j
             self.win[j] = f_next
             if j < K - 1:                          # target p + 1 still sees the block exactly
                 row = self.early[j]
@@ -311,19 +346,16 @@ class FixedMemoryIntegrator:
                     acc = acc + self.c[j + 1 - i] * self.win[i]
                 self.C = y0 + acc
                 return
-            # j == K-1: the block leaves the window -> fold it into the modes
+            # j == K-1: the block leaves the window -> fold it into the (shifted) modes
             Fb = np.vstack([self.z[:m], self.win[0:1]])
-            self.z = _seqsum(self.G[:, :, None] * Fb[None, :, :], axis=1)
-        else:                                      # steady state
-            old = self.win[(self.pos + 1) % K]
-            new = self.win[(self.pos + 2) % K]
-            self.z = self.Ecol * self.z + self.Pcol * old + self.Qcol * new
-            self.pos = (self.pos + 1) % K
-            self.win[self.pos] = f_next
-        pos = self.pos
-        acc = _seqsum(self.z) + s.r_edge * self.win[(pos + 1) % K]
+            self.z = np.cumsum(self.Gy[:, :, None] * Fb[None, :, :], axis=1)[:, -1]   # from the first product
+        else:                                      # steady state: Y <- E Y + B f_old, shift the window
+            self.z = self.Ecol * self.z + self.Bcol * self.win[0]
+            self.win[:-1] = self.win[1:].copy()
+            self.win[-1] = f_next
+        acc = lane_sum(self.z) + s.r_oldest * self.win[0]
         for d in range(1, K):
-            acc = acc + self.c[d] * self.win[(pos + 1 - d) % K]
+            acc = acc + self.c[d] * self.win[K - d]
         self.C = y0 + acc
 
 

@@ -1,17 +1,27 @@
 """Stage 5: closed-loop simulation through the emitted C.
 
-Plant and controller form one commensurate system D^alpha X = F(t, X),
-X = [x; est] (docs/method.md#closed-loop-simulation), integrated by the same
-fixed-memory fractional integrator the target uses, in C: `<name>_sim_*`
-calls `<name>_plant_rhs` and `<name>_control_law`, so what is simulated is
-what ships. Python only supplies r, D^alpha r and d at the integrator's node
-times, reads the state back and writes the CSV and the plots; z_i and alpha_i
-for the log come from the same CasADi graph `<name>_errors` is printed from.
+Two drivers, both in the emitted C (left out of firmware by <NAME>_NO_SIM):
+
+  sampled  what ships (docs/method.md#closed-loop-simulation): `<name>_step` runs every
+           h on a real <name>_ctrl, u is held between samples (zero-order hold), and
+           the plant D^alpha x = f(x, u, theta, d) is integrated on the grid h / M
+           (M = substeps, a generation-time option) by its own fixed-memory tables
+           (`<name>_smp_*`); at a sample node the plant's f enters the history as the
+           mean of its values before and after the jump of u (second order, tested);
+  joint    plant and controller as one commensurate system D^alpha X = F(t, X),
+           X = [x; est], integrated with graded start-up at step h (`<name>_sim_*`):
+           the continuous-time controller of the paper.
+
+Python supplies r, D^alpha r and d at the node times the C reports (`sim_times`,
+`smp_times`), reads the state back and writes the CSV, its sidecar JSON and the
+plots; z_i and alpha_i for the log come from the same CasADi graph `<name>_errors`
+is printed from.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -22,12 +32,12 @@ import numpy as np
 from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import Controller
-from fogen.codegen.emit import EmittedCode
+from fogen.codegen.emit import EmittedCode, emit
 from fogen.core.errors import FogenError
-from fogen.fractional.fixed_memory import design_scheme
 from fogen.fractional.caputo import reference_signal, signal_function
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
+MODES = ("sampled", "joint")
 
 
 @dataclass
@@ -41,6 +51,11 @@ class SimulationResult:
     wall_time: float = 0.0
     dr_method: str = ""
     notes: list[str] = field(default_factory=list)
+    mode: str = "joint"            # sampled | joint
+    h: float = 0.0                 # controller sampling period
+    substeps: int | None = None    # plant nodes per sample (sampled mode)
+    solver: str = ""               # what integrated the plant
+    status: np.ndarray | None = None   # sampled: status of the last sample, per row
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
@@ -52,9 +67,16 @@ class SimulationResult:
     def summary(self) -> str:
         z1 = self.column("z1")
         u = self.column("u")
-        msg = (f"{self.name}: t_end = {self.t[-1]:.6g}, final |z1| = {abs(z1[-1]):.3e}, "
+        msg = (f"{self.name} ({self.mode}): t_end = {self.t[-1]:.6g}, final |z1| = {abs(z1[-1]):.3e}, "
                f"sup |u| = {np.max(np.abs(u)):.4g}, wall time {self.wall_time:.2f} s")
         return msg + (f" -- STOPPED: {self.stopped}" if self.stopped else "")
+
+    def sidecar(self) -> dict:
+        """What the CSV's companion <csv>.json records about the run."""
+        return {"name": self.name, "mode": self.mode, "h": self.h, "substeps": self.substeps,
+                "plant_step": self.h / self.substeps if self.substeps else self.h, "solver": self.solver,
+                "rows": int(len(self.data)), "t_end": float(self.t[-1]) if len(self.data) else 0.0,
+                "stopped": self.stopped, "dr_method": self.dr_method, "columns": self.columns}
 
 
 class _Progress:
@@ -81,76 +103,162 @@ class _Progress:
 
 
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
-             uncontrolled: bool = False, progress: bool = True) -> SimulationResult:
-    """The closed loop of the model's simulation section through the emitted C."""
-    t0 = time.perf_counter()
+             uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
+             substeps: int | None = None) -> SimulationResult:
+    """The closed loop of the model's simulation section through the emitted C.
+
+    mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
+    (substeps: default the code's; another value re-emits the C with it); "joint": plant
+    and controller integrated together (the paper's continuous-time loop)."""
+    if mode not in MODES:
+        raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
+    m = ctrl.model
+    if m.simulation is None:
+        raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
+    if code.manifest is None or code.manifest.h is None:
+        raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
+    if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
+        code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
+    run = _run_sampled if mode == "sampled" else _run_joint
+    return run(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end), uncontrolled, progress)
+
+
+def _inputs(ctrl: Controller):
     m = ctrl.model
     sim = m.simulation
-    if sim is None:
-        raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
+    ref = reference_signal(sim.r, m.alpha)
+    return ref, signal_function(sim.d)
+
+
+def _start(ctrl: Controller, dtype):
+    sim = ctrl.model.simulation
+    return (np.array([float(v) for v in sim.x0], dtype=dtype), np.array([float(v) for v in sim.est0], dtype=dtype),
+            np.array([float(v) for v in sim.theta], dtype=dtype))
+
+
+def _stop_reason(row_vals, names, n: int, t: float) -> str:
+    bad = [c for c, v in zip(names, row_vals) if not np.isfinite(v)]
+    if bad:
+        return f"non-finite {', '.join(bad)} at t = {t:.6g}"
+    x = row_vals[names.index("x1"):names.index("x1") + n]
+    which = [f"x{i + 1}" for i in np.flatnonzero(np.abs(x) > DIVERGENCE_BOUND)]
+    return f"{', '.join(which)} beyond {DIVERGENCE_BOUND:g} at t = {t:.6g} (diverged)"
+
+
+def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+               progress: bool) -> SimulationResult:
+    t0 = time.perf_counter()
+    m = ctrl.model
     n, n_est = m.n, m.n_est
-    t_end = float(t_end if t_end is not None else sim.t_end)
     lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
     dtype = lib.dtype
-    p = m.name
     sim_struct = lib.struct("sim")
+    ref, dist = _inputs(ctrl)
+    x0, est0, theta = _start(ctrl, dtype)
 
-    ref = reference_signal(sim.r, m.alpha)
-    dist = signal_function(sim.d)
-    x0 = np.array([float(v) for v in sim.x0], dtype=dtype)
-    est0 = np.array([float(v) for v in sim.est0], dtype=dtype)
-    theta = np.array([float(v) for v in sim.theta], dtype=dtype)
-
-    # r, D^alpha r and d at every node, evaluated once (vectorised)
-    times = node_times(ctrl, t_end)
+    times = node_times(code, t_end, lib)
     inputs = np.ascontiguousarray(np.column_stack([ref.value(times), ref.caputo(times), dist(times)]), dtype=dtype)
     r0, dr0, d0 = (float(v) for v in inputs[0])
     status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1)
     if status != 0:
-        raise FogenError(f"{p}_sim_init failed with status {status}")
-    if abs(float(lib.sim_next_time(sim_struct)) - times[min(1, len(times) - 1)]) > 1e-9 * max(1.0, times[-1]):
-        raise FogenError("internal: the C integrator's nodes differ from node_times()")
+        raise FogenError(f"{m.name}_sim_init failed with status {status}")
 
-    width = 1 + n + n_est
+    width = code.sizes["SIM_LOG"]
     log = np.zeros((len(times), width), dtype=dtype)        # rows: [u, x, est] as sim_read writes them
     lib.sim_read(sim_struct, log[0])
     bar = _Progress(t_end, progress)
     stopped = None
     done = 1
     chunk = 2000
+    names = ["u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates)]
     while done < len(times):
         want = min(chunk, len(times) - done)
         got = int(lib.sim_run(sim_struct, want, inputs[done:], log[done:], DIVERGENCE_BOUND))
         done += got
-        last = log[done - 1]
-        if got < want or not np.all(np.isfinite(last)):
-            t = times[done - 1]
-            bad = [c for c, v in zip(["u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates)],
-                                     last) if not np.isfinite(v)]
-            if bad:
-                stopped = f"non-finite {', '.join(bad)} at t = {t:.6g}"
-            else:
-                which = [f"x{i + 1}" for i in np.flatnonzero(np.abs(last[1:1 + n]) > DIVERGENCE_BOUND)]
-                stopped = f"{', '.join(which)} beyond {DIVERGENCE_BOUND:g} at t = {t:.6g} (diverged)"
+        if got < want or not np.all(np.isfinite(log[done - 1])):
+            stopped = _stop_reason(log[done - 1], names, n, times[done - 1])
             break
         bar.update(times[done - 1])
     bar.close()
     wall = time.perf_counter() - t0
     log, times, inputs = log[:done].astype(np.float64), times[:done], inputs[:done].astype(np.float64)
     u, x, est = log[:, 0], log[:, 1:1 + n], log[:, 1 + n:]
+    notes = []
+    if abs(float(m.simulation.h) - m.h) > 1e-12 * m.h:
+        notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
+                     f"not simulation.h = {float(m.simulation.h):g}")
+    return _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, "joint", None,
+                   f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up")
+
+
+def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+                 progress: bool) -> SimulationResult:
+    t0 = time.perf_counter()
+    m = ctrl.model
+    n = m.n
+    S = int(code.manifest.substeps)
+    lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
+    dtype = lib.dtype
+    smp = lib.struct("smp")
+    ref, dist = _inputs(ctrl)
+    x0, est0, theta = _start(ctrl, dtype)
+
+    n_samples = int(np.floor(t_end / m.h * (1 + 1e-12)))
+    times = np.zeros(n_samples * S + 1, dtype=dtype)
+    lib.smp_times(len(times), times)
+    times = times.astype(np.float64)
+    r_all, dr_all, d_all = ref.value(times), ref.caputo(times), dist(times)
+    refs = np.ascontiguousarray(np.column_stack([r_all[::S], dr_all[::S]]), dtype=dtype)   # at the samples
+    dists = np.ascontiguousarray(d_all, dtype=dtype)
+    status = lib.smp_init(smp, x0, est0, theta, float(refs[0, 0]), float(refs[0, 1]), float(dists[0]),
+                          0 if uncontrolled else 1)
+    if status != 0:
+        raise FogenError(f"{m.name}_smp_init failed with status {status}")
+    width = code.sizes["SMP_LOG"]
+    log = np.zeros((len(times), width), dtype=dtype)         # rows: [t, u, x, est, status]
+    lib.smp_read(smp, log[0])
+    bar = _Progress(t_end, progress)
+    stopped = None
+    done_s, done = 0, 1
+    chunk = max(1, 4000 // S)
+    names = ["t", "u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates), "status"]
+    while done_s < n_samples:
+        want = min(chunk, n_samples - done_s)
+        got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:], DIVERGENCE_BOUND))
+        done += got
+        done_s += want
+        if got < want * S or not np.all(np.isfinite(log[done - 1])):
+            stopped = _stop_reason(log[done - 1], names, n, float(log[done - 1, 0]))
+            break
+        bar.update(float(log[done - 1, 0]))
+    bar.close()
+    wall = time.perf_counter() - t0
+    log = log[:done].astype(np.float64)
+    times = times[:done]
+    if not np.array_equal(log[:, 0], times):
+        raise FogenError("internal: the sampled driver's node times differ from smp_times()")
+    inputs = np.column_stack([r_all[:done], dr_all[:done], d_all[:done]])
+    u, x, est = log[:, 1], log[:, 2:2 + n], log[:, 2 + n:2 + n + m.n_est]
+    plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
+    res = _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, [], "sampled", S,
+                  f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
+                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes")
+    res.status = log[:, -1].astype(int)
+    return res
+
+
+def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver):
+    m = ctrl.model
+    n = m.n
     zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n)
     est_names = [s.name for s in m.estimates]
     columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
     data = np.column_stack([times, x, u, inputs, zs, alphas, est])
-    notes = []
-    if abs(float(sim.h) - m.h) > 1e-12 * m.h:
-        notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
-                     f"not simulation.h = {float(sim.h):g}")
     return SimulationResult(
-        name=p, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
+        name=m.name, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
         dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""),
-        notes=notes)
+        notes=notes, mode=mode, h=float(m.h), substeps=substeps, solver=solver)
 
 
 def _errors(code: EmittedCode, x, r, dr, est, n: int):
@@ -164,29 +272,34 @@ def _errors(code: EmittedCode, x, r, dr, est, n: int):
     return zs, alphas
 
 
-def node_times(ctrl: Controller, t_end: float) -> np.ndarray:
-    """The integrator's nodes in [0, t_end]: graded start-up substeps, then k h
-    (the same sequence as <name>_sim_next_time)."""
-    m = ctrl.model
-    scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
-    if scheme.classical:
-        return np.arange(0, int(np.floor(t_end / m.h * (1 + 1e-12))) + 1) * m.h
-    st = scheme.startup(True)
-    start = np.array(st.tau, dtype=float)
-    k_last = int(np.floor(t_end / m.h * (1 + 1e-12)))
-    rest = np.arange(st.nb + 1, k_last + 1) * m.h
-    times = np.concatenate([start, rest])
-    return times[times <= t_end * (1 + 1e-12)]
+def node_times(code: EmittedCode, t_end: float, lib=None) -> np.ndarray:
+    """The joint driver's nodes in [0, t_end], as the C computes them (<name>_sim_times):
+    graded start-up substeps, then k h."""
+    lib = lib or bind(load(compile_shared(code.files, f"{code.name}.c")), code.manifest)
+    h = code.manifest.h
+    sub = next(s for s in code.manifest.schemes if s.instance == "sim")
+    n = int(np.floor(t_end / h * (1 + 1e-12))) + 64 + (16 if sub.graded_startup else 0)
+    t = np.zeros(n, dtype=lib.dtype)
+    lib.sim_times(n, t)
+    t = t.astype(np.float64)
+    return t[t <= t_end * (1 + 1e-12)]
 
 
 def write_csv(result: SimulationResult, path: Path) -> Path:
+    """The CSV, and beside it `<csv>.json`: mode, h, substeps and the solver."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(result.columns)
         for row in result.data:
             w.writerow([repr(float(v)) for v in row])
+    sidecar_path(path).write_text(json.dumps(result.sidecar(), indent=2, sort_keys=True) + "\n")
     return path
+
+
+def sidecar_path(csv_path: Path) -> Path:
+    return Path(f"{csv_path}.json")
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:

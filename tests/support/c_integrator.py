@@ -97,7 +97,7 @@ def translation_unit(scheme: FixedMemoryScheme, dim: int, real: str = "double",
     hlit = double_literal if hist == "double" else (lambda x: "%.9ef" % x)
     hdr, src = render_integrator(scheme, prefix, dim, f"{prefix}_real", f"{prefix}_hist",
                                  lit, hist_literal=hlit)
-    return (f"#include <stddef.h>\n#include <math.h>\n"
+    return (f"#include <stddef.h>\n#include <stdint.h>\n#include <math.h>\n"
             f"typedef {real} {prefix}_real;\ntypedef {hist} {prefix}_hist;\n"
             + hdr + "\n" + src)
 
