@@ -168,6 +168,7 @@ int main(int argc, char **argv)
     const int reps = atoi(argv[2]);
     double par[1] = { 1.0 }, y0[1] = { 1.0 }, best = 1e30;
     int r;
+    (void)argc;
     for (r = 0; r < reps; ++r) {
         const double t0 = now();
         const long got = fx_run(0, par, y0, 0, (double)n * 0.01, n, 0, 0, 0);
@@ -192,6 +193,7 @@ int main(int argc, char **argv)
     double v[16], acc = 0.0, best = 1e30;
     long i;
     int r;
+    (void)argc;
     for (i = 0; i < 16; ++i) v[i] = seed * (double)i;
     for (r = 0; r < 7; ++r) {
         const double t0 = now();
@@ -287,11 +289,12 @@ def objects(d: Path, name: str) -> dict:
 # host timing
 
 
-def step_ns(d: Path, name: str, n: int, reps: int) -> float:
+def step_ns(d: Path, name: str, n: int, reps: int, cc: str = "gcc") -> float:
     src = d / "timer.c"
     src.write_text(STEP_TIMER.format(name=name, NAME=name.upper()))
-    exe = d / "timer"
-    sh(["gcc", "-std=c99", "-O2", f"-D{name.upper()}_NO_SIM", f"-I{d}", src, d / f"{name}.c", "-o", exe, "-lm"])
+    exe = d / f"timer_{cc}"
+    if not exe.exists():
+        sh([cc, "-std=c99", "-O2", f"-D{name.upper()}_NO_SIM", f"-I{d}", src, d / f"{name}.c", "-o", exe, "-lm"])
     return float(sh([exe, n, reps]).split()[0])
 
 
@@ -373,8 +376,13 @@ def main() -> int:
     ap.add_argument("--skip-qemu", action="store_true")
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
     ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
+    ap.add_argument("--only-integrator", action="store_true", help="the integrator table only")
     args = ap.parse_args()
     n_steps, reps = (20_000, 3) if args.quick else (100_000, 7)
+    if args.only_integrator:
+        work = Path(args.keep or tempfile.mkdtemp(prefix="fogen-bench-"))
+        integrator_table({"old": generator_tree(args.old, work), "new": ROOT}, work, n_steps, reps)
+        return 0
     work = Path(args.keep or tempfile.mkdtemp(prefix="fogen-bench-"))
     work.mkdir(parents=True, exist_ok=True)
     trees = {"old": generator_tree(args.old, work), "new": ROOT}
@@ -418,17 +426,22 @@ def main() -> int:
         n = objs[("new", spec, "float")]["cm4"]["code"][cl]
         print(f"  control_law .text on the M4F (float): {o} → {n} B ({100 * (n / o - 1):+.0f} %)")
 
-    print(f"\n## Host: ns per <name>_step (gcc -O2, NO_SIM, min of {reps} x {n_steps} steps), ops per step\n")
-    print("| spec | precision | old ns | new ns | new/old | ops old → new |")
-    print("| --- | --- | --- | --- | --- | --- |")
+    print(f"\n## Host: ns per <name>_step (-O2, NO_SIM, min of {reps} x {n_steps} steps, twice interleaved), "
+          "ops per step\n")
+    print("| spec | precision | gcc old | gcc new | new/old | clang old | clang new | new/old | ops old → new |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for spec in SPECS[:2]:
         for prec in ("double", "float"):
             t = {}
-            for gen in ("old", "new", "old", "new"):       # interleaved: drift hits both
-                d = work / gen / spec / prec
-                v = step_ns(d, info[gen][spec][prec]["name"], n_steps, reps)
-                t[gen] = min(t.get(gen, 1e30), v)
-            print(f"| {spec} | {prec} | {t['old']:.1f} | {t['new']:.1f} | {t['new'] / t['old']:.2f} "
+            for _ in range(2):                         # interleaved: drift hits both
+                for gen in ("old", "new"):
+                    for cc in ("gcc", "clang"):
+                        d = work / gen / spec / prec
+                        v = step_ns(d, info[gen][spec][prec]["name"], n_steps, reps, cc)
+                        t[(gen, cc)] = min(t.get((gen, cc), 1e30), v)
+            print(f"| {spec} | {prec} | {t[('old', 'gcc')]:.1f} | {t[('new', 'gcc')]:.1f} "
+                  f"| {t[('new', 'gcc')] / t[('old', 'gcc')]:.2f} | {t[('old', 'clang')]:.1f} | {t[('new', 'clang')]:.1f} "
+                  f"| {t[('new', 'clang')] / t[('old', 'clang')]:.2f} "
                   f"| {info['old'][spec][prec]['ops_step']} → {info['new'][spec][prec]['ops_step']} |")
 
     if not args.skip_qemu and shutil.which("qemu-system-arm"):
@@ -442,6 +455,14 @@ def main() -> int:
                 print(f"| {spec} | {prec} | {c['old']:.0f} | {c['new']:.0f} | {c['new'] / c['old']:.2f} "
                       f"| {CLOCK_HZ / c['old'] / 1e3:.1f} → {CLOCK_HZ / c['new'] / 1e3:.1f} kHz |")
 
+    integrator_table(trees, work, n_steps, reps)
+    if not args.keep:
+        shutil.rmtree(work / "old", ignore_errors=True)
+    print(f"\nwork folder: {work}")
+    return 0
+
+
+def integrator_table(trees, work: Path, n_steps: int, reps: int) -> None:
     print(f"\n## The integrator alone: ns per step, one component, -O2 (strict flags), min of {reps} x {n_steps}\n")
     t_add = add_latency(work)
     res = {gen: integrator_ns(tree, work / f"integ-{gen}", n_steps, reps) for gen, tree in trees.items()}
@@ -455,10 +476,6 @@ def main() -> int:
         print(f"| {M} | {floor:.1f} | {o.get((M, 'gcc'), float('nan')):.1f} | {o.get((M, 'clang'), float('nan')):.1f} "
               f"| {n[(M, 'gcc')]:.1f} | {n[(M, 'clang')]:.1f} | {n[(M, 'gcc')] / n[(M, 'clang')]:.2f} "
               f"| {n[(M, 'gcc')] / floor:.2f} |")
-    if not args.keep:
-        shutil.rmtree(work / "old", ignore_errors=True)
-    print(f"\nwork folder: {work}")
-    return 0
 
 
 if __name__ == "__main__":

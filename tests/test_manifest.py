@@ -67,3 +67,31 @@ def test_a_wrong_manifest_is_caught(tmp_path):
         probe.write_text(probe_source(bad))
         res = run([host_cc(), *STRICT_FLAGS, "-c", probe, "-o", tmp_path / f"bad{k}.o", f"-I{tmp_path}"])
         assert res.returncode != 0
+
+
+def test_design_constants_agree_with_the_manifest(tmp_path):
+    """The header's design macros (documentation of the values built into the code) print
+    the manifest's c, lambda, Gamma, eta, a, eps_min, alpha, G_MIN and the sampling period."""
+    code = emit(derive(build_model(load_spec(EXAMPLES / "chua_hartley.yaml"))))
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    m, P = code.manifest, code.name.upper()
+    d = m.design
+    scalars = {**{f"C{i}": v for i, v in enumerate(d["c"], 1)}, **{f"LAMBDA{i}": v for i, v in enumerate(d["lambda"], 1)},
+               "ETA": d["eta"], "A": d["a"], "EPS_MIN": d["eps_min"], "H": m.h, "ALPHA": m.alpha, "G_MIN": m.g_min}
+    lines = [f'#include <stdio.h>\n#include "{m.name}.h"\nint main(void)\n{{']
+    lines += [f'    printf("{k} %.17g\\n", (double){P}_{k});' for k in scalars]
+    for i, G in enumerate(d["Gamma"], 1):
+        lines += [f"    {{ static const double g[] = {P}_GAMMA{i}; unsigned j;",
+                  f'      for (j = 0; j < sizeof g / sizeof g[0]; ++j) printf("GAMMA{i}_%u %.17g\\n", j, g[j]); }}']
+    lines += ["    return 0;", "}"]
+    (tmp_path / "design.c").write_text("\n".join(lines) + "\n")
+    exe = tmp_path / "design"
+    res = run([host_cc(), *STRICT_FLAGS, f"-I{tmp_path}", tmp_path / "design.c", "-o", exe])
+    assert res.returncode == 0, res.stderr
+    got = dict(line.split() for line in run([exe]).stdout.splitlines())
+    for k, v in scalars.items():
+        assert float(got[k]) == v, k
+    for i, G in enumerate(d["Gamma"], 1):
+        flat = [v for row in G for v in row]
+        assert [float(got[f"GAMMA{i}_{j}"]) for j in range(len(flat))] == flat

@@ -2,10 +2,14 @@
 the integrator and a full-memory reference, plus the CSV and divergence
 contract."""
 
+import json
+
 import numpy as np
 import pytest
 
 from support.helpers import EXAMPLES
+from fogen.codegen.binding import bind
+from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
@@ -117,3 +121,114 @@ def test_uncontrolled_chua_hartley_is_chaotic():
     assert np.max(np.abs(xa)) < 100 and np.max(np.abs(xb)) < 100
     assert np.max(np.abs(xa[0] - xb[0])) == pytest.approx(1e-8, rel=1e-6)
     assert np.max(np.linalg.norm(xa - xb, axis=1)) > 1.0
+
+
+# --------------------------------------------------------------------------
+# the sampled driver: what ships
+
+
+def test_sampled_u_is_held_between_samples(tmp_path):
+    spec, ctrl, code = _setup("paper_second_order_tracking.yaml", 0.5)
+    S = code.manifest.substeps
+    res = simulate(ctrl, code, t_end=0.5, progress=False, mode="sampled")
+    path = write_csv(res, tmp_path / "run.csv")
+    header, data = read_csv(path)
+    assert header == res.columns                     # today's columns
+    u, t = data[:, header.index("u")], data[:, 0]
+    h = ctrl.model.h
+    assert len(t) == 50 * S + 1 and np.allclose(t, np.arange(len(t)) * h / S, rtol=1e-12, atol=1e-15)
+    changes = np.flatnonzero(np.diff(u) != 0.0) + 1  # rows where u differs from the row before
+    assert len(changes) > 40 and np.all(changes % S == 0)     # only at samples, and at most of them
+    side = json.loads((tmp_path / "run.csv.json").read_text())
+    assert side["mode"] == "sampled" and side["substeps"] == S and side["h"] == h
+    assert side["plant_step"] == pytest.approx(h / S) and "zero-order hold" in side["solver"]
+    np.testing.assert_allclose(res.column("z1"), res.column("x1") - res.column("r"), atol=1e-14)
+
+
+@pytest.mark.parametrize("example", ["paper_second_order_tracking.yaml", "chua_hartley.yaml"])
+def test_sampled_equals_python_zoh_twin(example):
+    """The C sampled driver against a Python ZOH loop: the plant by the Python twin of the
+    integrator (step h / substeps, plain start, the mean of f before and after the jump
+    of u at a sample node) with f from the CasADi graph, the controller by <name>_step."""
+    spec, ctrl, code = _setup(example, 1.0)
+    m = ctrl.model
+    S, h = code.manifest.substeps, m.h
+    res = simulate(ctrl, code, t_end=1.0, progress=False, mode="sampled")
+    assert res.stopped is None
+    lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
+    c = lib.struct("ctrl")
+    sim = m.simulation                                 # the model's layouts (theta, est0 flat)
+    ref, dist = reference_signal(sim.r, m.alpha), signal_function(sim.d)
+    theta = np.array([float(v) for v in sim.theta])
+    plant = next(f.function for f in code.functions if f.name == "plant_rhs")
+
+    def f(t, x, u):
+        return np.array(plant(t, x, u, theta, dist(np.array([t]))[0])).ravel()
+
+    def step(t, x):
+        out = lib.as_array([0.0])
+        st = lib.step(c, t, lib.as_array(x), float(ref.value(np.array([t]))[0]),
+                      float(ref.caputo(np.array([t]))[0]), out)
+        assert st == 0
+        return float(out[0])
+
+    x = np.array([float(v) for v in sim.x0])
+    assert lib.init(c, h, lib.as_array([float(v) for v in sim.est0])) == 0
+    u = step(0.0, x)
+    scheme = design_scheme(m.alpha, h / S, m.horizon, m.tol, graded_startup=False)
+    twin = FixedMemoryIntegrator(scheme, x, f(0.0, x, u), graded_startup=False)
+    rows = [np.concatenate([[0.0, u], x])]
+    for k in range(len(res.data) - 1):
+        t = twin.next_time()
+        y = twin.correct(f(t, twin.predict(), u))
+        fy = f(t, y, u)
+        if (k + 1) % S == 0:                          # a sample: the controller sees y
+            u_new = step(t, y)
+            if u_new != u:
+                fy = (fy + f(t, y, u_new)) * 0.5
+                u = u_new
+        twin.commit(y, fy)
+        rows.append(np.concatenate([[t, u], y]))
+    rows = np.array(rows)
+    got = np.column_stack([res.t, res.column("u"), *(res.column(f"x{i}") for i in range(1, m.n + 1))])
+    np.testing.assert_allclose(got[:, 0], rows[:, 0], rtol=1e-13, atol=1e-15)
+    scale = np.max(np.abs(rows[:, 1:]), axis=0)
+    assert np.max(np.abs(got[:, 1:] - rows[:, 1:]) / scale) <= 1e-9
+
+
+# Measured (paper_second_order_tracking, t <= 1 s, h = 0.01): error at the samples against
+# M = 128, M = 4 / 8 / 16: x1 2.7e-6 / 8.3e-7 / 2.5e-7, x2 3.1e-5 / 8.9e-6 / 2.5e-6, u 8.4e-4 /
+# 2.2e-4 / 5.7e-5: observed orders 1.71, 1.77 (x1), 1.80, 1.83 (x2), 1.96, 1.92 (u), rising toward
+# the 1 + alpha = 1.95 of product-trapezoidal PECE on the (t - t_k)^alpha-type solution each jump
+# of u starts. Entering the jump node with f(t_k^-) alone (no mean) gives order 1.0-1.2.
+SAMPLED_MIN_ORDER = 1.6
+
+
+def test_sampled_plant_converges_at_the_schemes_order():
+    """The plant on h / M with the controller in the loop: the error against a fine
+    (M = 128) reference at the sample times falls like M^-p, p near the scheme's order
+    (second order, not the first order a one-sided f at the jumps of u would give)."""
+    spec = simulation_overrides(load_spec(str(EXAMPLES / "paper_second_order_tracking.yaml")), t_end=1.0)
+    ctrl = derive(build_model(spec))
+    runs = {S: simulate(ctrl, emit(ctrl, substeps=S), t_end=1.0, progress=False, mode="sampled")
+            for S in (4, 8, 16, 128)}
+    at_samples = {S: r.data[::S] for S, r in runs.items()}
+    cols = [runs[128].columns.index(c) for c in ("x1", "x2", "u")]
+    errs = np.array([np.max(np.abs(at_samples[S][:, cols] - at_samples[128][:, cols]), axis=0) for S in (4, 8, 16)])
+    orders = np.log2(errs[:-1] / errs[1:])
+    print(f"\nerrors vs M = 128 (x1, x2, u): {errs.tolist()}, observed orders {orders.round(2).tolist()}")
+    assert np.all(orders >= SAMPLED_MIN_ORDER), orders
+
+
+def test_sampled_mode_through_the_cli(tmp_path):
+    from fogen.cli import main
+
+    out = tmp_path / "out"
+    assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.2",
+                 "--no-plots", "--substeps", "4"]) == 0
+    side = json.loads((out / "paper_second_order.csv.json").read_text())
+    assert side["mode"] == "sampled" and side["substeps"] == 4 and side["rows"] == 20 * 4 + 1
+    assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.2",
+                 "--no-plots", "--mode", "joint"]) == 0
+    side = json.loads((out / "paper_second_order.csv.json").read_text())
+    assert side["mode"] == "joint" and side["substeps"] is None
