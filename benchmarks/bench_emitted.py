@@ -10,8 +10,8 @@ in double and float, and the same harnesses measure both:
            host gcc -O2 and Cortex-M4F (-Os, the registry's firmware flags), -D<NAME>_NO_SIM;
            the whole firmware object as `make cortex-m4` builds it (each generator's
            own Makefile); <NAME>_WORK_SIZE;
-  host     ns per <name>_step (gcc -O2, NO_SIM, min over repeats of a 10^5-step loop
-           on a fixed state trajectory) and floating-point operations per step (each
+  host     ns per <name>_step (gcc and clang -O2, NO_SIM; the minimum over alternating runs
+           of 2x10^4-step loops on a fixed state trajectory) and floating-point operations per step (each
            generator's own count);
   qemu     instructions per <name>_step on the Cortex-M4F (QEMU mps2-an386,
            -singlestep -d exec: every executed instruction is one trace line; the
@@ -289,13 +289,24 @@ def objects(d: Path, name: str) -> dict:
 # host timing
 
 
-def step_ns(d: Path, name: str, n: int, reps: int, cc: str = "gcc") -> float:
+def step_timer(d: Path, name: str, cc: str = "gcc") -> Path:
+    """The step-timing program of one emitted folder (built once)."""
     src = d / "timer.c"
     src.write_text(STEP_TIMER.format(name=name, NAME=name.upper()))
     exe = d / f"timer_{cc}"
     if not exe.exists():
         sh([cc, "-std=c99", "-O2", f"-D{name.upper()}_NO_SIM", f"-I{d}", src, d / f"{name}.c", "-o", exe, "-lm"])
-    return float(sh([exe, n, reps]).split()[0])
+    return exe
+
+
+def min_ns(exes: dict, n: int, reps: int, rounds: int) -> dict:
+    """min over `rounds` alternating runs (each: min of `reps` loops of n steps) of every
+    program: a busy machine slows single runs, rarely all of them."""
+    best = {k: 1e30 for k in exes}
+    for _ in range(rounds):
+        for k, exe in exes.items():
+            best[k] = min(best[k], float(sh([exe, n, reps]).split()[0]))
+    return best
 
 
 # --------------------------------------------------------------------------
@@ -348,15 +359,15 @@ def integrator_ns(tree: Path, work: Path, n: int, reps: int) -> dict:
     driver = (ROOT / "tests" / "support" / "c_integrator.py").read_text()
     drv = re.search(r'_DRIVER = r"""(.*?)"""', driver, re.S).group(1)
     (work / "timer.c").write_text(INTEG_TIMER)
-    out = {}
+    exes = {}
     for M in sorted(int(k) for k in found):
         tu = work / f"fi{M}_run.c"
         tu.write_text((work / f"fi{M}.c").read_text() + drv)
         for cc in ("gcc", "clang"):
             exe = work / f"fi{M}_{cc}"
             sh([cc, *STRICT, "-O2", "-Wno-missing-prototypes", tu, work / "timer.c", "-o", exe, "-lm"])
-            out[(M, cc)] = float(sh([exe, n, reps]).strip())
-    return out
+            exes[(M, cc)] = exe
+    return exes
 
 
 def add_latency(work: Path) -> float:
@@ -378,7 +389,7 @@ def main() -> int:
     ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
     ap.add_argument("--only-integrator", action="store_true", help="the integrator table only")
     args = ap.parse_args()
-    n_steps, reps = (20_000, 3) if args.quick else (100_000, 7)
+    n_steps, reps = (5_000, 3) if args.quick else (20_000, 5)
     if args.only_integrator:
         work = Path(args.keep or tempfile.mkdtemp(prefix="fogen-bench-"))
         integrator_table({"old": generator_tree(args.old, work), "new": ROOT}, work, n_steps, reps)
@@ -426,19 +437,16 @@ def main() -> int:
         n = objs[("new", spec, "float")]["cm4"]["code"][cl]
         print(f"  control_law .text on the M4F (float): {o} → {n} B ({100 * (n / o - 1):+.0f} %)")
 
-    print(f"\n## Host: ns per <name>_step (-O2, NO_SIM, min of {reps} x {n_steps} steps, twice interleaved), "
-          "ops per step\n")
+    rounds = 3 if args.quick else 12
+    print(f"\n## Host: ns per <name>_step (-O2, NO_SIM; min over {rounds} alternating runs of min of {reps} x "
+          f"{n_steps} steps), ops per step\n")
     print("| spec | precision | gcc old | gcc new | new/old | clang old | clang new | new/old | ops old → new |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for spec in SPECS[:2]:
         for prec in ("double", "float"):
-            t = {}
-            for _ in range(2):                         # interleaved: drift hits both
-                for gen in ("old", "new"):
-                    for cc in ("gcc", "clang"):
-                        d = work / gen / spec / prec
-                        v = step_ns(d, info[gen][spec][prec]["name"], n_steps, reps, cc)
-                        t[(gen, cc)] = min(t.get((gen, cc), 1e30), v)
+            exes = {(gen, cc): step_timer(work / gen / spec / prec, info[gen][spec][prec]["name"], cc)
+                    for gen in ("old", "new") for cc in ("gcc", "clang")}
+            t = min_ns(exes, n_steps, reps, rounds)
             print(f"| {spec} | {prec} | {t[('old', 'gcc')]:.1f} | {t[('new', 'gcc')]:.1f} "
                   f"| {t[('new', 'gcc')] / t[('old', 'gcc')]:.2f} | {t[('old', 'clang')]:.1f} | {t[('new', 'clang')]:.1f} "
                   f"| {t[('new', 'clang')] / t[('old', 'clang')]:.2f} "
@@ -463,9 +471,13 @@ def main() -> int:
 
 
 def integrator_table(trees, work: Path, n_steps: int, reps: int) -> None:
-    print(f"\n## The integrator alone: ns per step, one component, -O2 (strict flags), min of {reps} x {n_steps}\n")
-    t_add = add_latency(work)
-    res = {gen: integrator_ns(tree, work / f"integ-{gen}", n_steps, reps) for gen, tree in trees.items()}
+    print(f"\n## The integrator alone: ns per step, one component, -O2 (strict flags), min over 6 alternating runs "
+          f"of min of {reps} x {n_steps}\n")
+    exes = {(gen, *key): exe for gen, tree in trees.items()
+            for key, exe in integrator_ns(tree, work / f"integ-{gen}", n_steps, reps).items()}
+    t = min_ns(exes, n_steps, reps, 6)
+    res = {gen: {(M, cc): v for (g, M, cc), v in t.items() if g == gen} for gen in trees}
+    t_add = min(add_latency(work) for _ in range(5))
     K = 4
     print(f"dependent double add: {t_add:.3f} ns (measured here)\n")
     print("| M | floor (M+K+1) adds | old gcc | old clang | new gcc | new clang | new gcc/clang | new gcc / floor |")

@@ -200,3 +200,58 @@ def test_build_hash_covers_the_printer_source(tmp_path):
         p.write_text(p.read_text() + "\n# a comment\n")
 
     assert _hash_with(tmp_path / "c", edit_flags) != base                 # the Makefile's flags
+
+
+def test_header_opens_with_the_firmware_capsule(ctrl2):
+    """The public part comes first: the guide (t, reset, estimates, -lm), the status enum,
+    the controller struct and init/step/accessors, before any internal function; every
+    prototype line fits in 100 columns."""
+    from fogen.codegen.signatures import WIDTH
+
+    code = emit(ctrl2)
+    h = code.files["chain2.h"]
+    guide = h[:h.index("#include <stdint.h>")]
+    for needle in ("chain2_init(&c, CHAIN2_H, est0)", "time since init", "Reset: call chain2_init again",
+                   "chain2_estimates(&c, est)", "Link with -lm"):
+        assert needle in guide, needle
+    order = [h.index(s) for s in ("typedef enum", "} chain2_ctrl;", "chain2_status chain2_init(",
+                                  "chain2_status chain2_step(", "chain2_status chain2_last_status(", "void chain2_control_law(",
+                                  "chain2_sim_init(")]
+    assert order == sorted(order)
+    for sig in code.manifest.functions:
+        for line in sig.wrapped("chain2", "chain2_real").splitlines():
+            assert len(line) <= WIDTH, line
+    body = [line for line in (h + code.files["chain2.c"]).splitlines()[4:] if not line.startswith(" * Spec")]
+    assert max(len(line) for line in body) <= WIDTH
+
+
+def test_intermediates_are_locals_with_derivation_names(ctrl2):
+    """control_law: every intermediate a const local, named quantities commented, literals
+    in shortest round-trip form; work[] unused (nothing crosses a part)."""
+    code = emit(ctrl2, "float")
+    c = code.files["chain2.c"]
+    body = c[c.index("void chain2_control_law("):c.index("\n}\n", c.index("void chain2_control_law("))]
+    assert "work[" not in body.split("{", 1)[1] and code.sizes["WORK_SIZE"] == 1
+    assert re.search(r"const chain2_real v\d+ = .*;  /\* z2 \*/", body)
+    assert re.search(r"/\* alpha1 \*/", body) and re.search(r"/\* dalpha1/dx1 \*/", body)
+    assert "0.00999999978" not in c and "1e-06f" in code.files["chain2.h"]      # G_MIN in float
+
+
+def test_makefile_flags_come_from_the_registry_and_build_clean(ctrl2, tmp_path):
+    """The emitted Makefile's CFLAGS / ARM_CFLAGS are the registry's strict and firmware
+    flags (fogen.toolchain.compilers), and `make` / `make cortex-m4` build warning-free."""
+    import shutil
+
+    from fogen.toolchain.compilers import C_WARNINGS, CORTEX_M4_CPU, CROSS_CC, FIRMWARE_CODEGEN, WARNINGS
+
+    code = emit(ctrl2)
+    mk = code.files["Makefile"]
+    assert f"CFLAGS ?= {' '.join(('-std=c99', '-O2', *WARNINGS, *C_WARNINGS))}\n" in mk
+    assert f"ARM_CFLAGS ?= {' '.join(('-std=c99', *CORTEX_M4_CPU, *FIRMWARE_CODEGEN, *WARNINGS, *C_WARNINGS))}\n" in mk
+    for name, text in code.files.items():
+        (tmp_path / name).write_text(text)
+    targets = ["all"] + (["cortex-m4"] if shutil.which(CROSS_CC) else [])
+    for target in targets:
+        proc = subprocess.run(["make", "-s", target, f"CC={find_cc()}"], cwd=tmp_path, capture_output=True, text=True)
+        assert proc.returncode == 0 and not proc.stderr.strip(), (target, proc.stdout + proc.stderr)
+    assert (tmp_path / "chain2.o").exists()

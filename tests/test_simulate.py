@@ -232,3 +232,14 @@ def test_sampled_mode_through_the_cli(tmp_path):
                  "--no-plots", "--mode", "joint"]) == 0
     side = json.loads((out / "paper_second_order.csv.json").read_text())
     assert side["mode"] == "joint" and side["substeps"] is None
+
+
+def test_sampled_uncontrolled_divergence_stops_with_a_message():
+    spec, ctrl, code = _setup("paper_second_order.yaml", 40.0)
+    res = simulate(ctrl, code, t_end=40.0, uncontrolled=True, progress=False, mode="sampled")
+    assert res.stopped and "at t = " in res.stopped and ("x1" in res.stopped or "x2" in res.stopped)
+    assert np.all(res.column("u") == 0.0) and np.all(res.status == 0)
+    assert res.t[-1] < 40.0 and len(res.data) > 10
+    assert np.all(np.isfinite(res.data[:-1]))
+    est = res.data[:, -ctrl.model.n_est:]
+    assert np.all(est == est[0])                   # no controller: the estimates stay put

@@ -38,6 +38,7 @@ from fogen.codegen.signatures import (
     expression_signature,
     simulation_signatures,
     wrap,
+    wrap_c,
     wrapper_signatures,
 )
 from fogen.codegen.cprinter import CPrinter
@@ -170,10 +171,17 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     )
     files = {}
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
-        files[out] = env.get_template(tpl).render(template=tpl, **context)
+        text = env.get_template(tpl).render(template=tpl, **context)
+        files[out] = text if out == "Makefile" else _wrap_body(text)
     manifest = _manifest(m, precision, history, bh, sizes, signatures, step)
     files[f"{prefix}.json"] = manifest.to_json()
     return EmittedCode(prefix, precision, bh, files, functions, sizes, manifest)
+
+
+def _wrap_body(text: str) -> str:
+    """The C at WIDTH columns (fogen.codegen.signatures.wrap_c); the 4-line banner stays as it is."""
+    lines = text.split("\n")
+    return "\n".join(lines[:4]) + "\n" + wrap_c("\n".join(lines[4:]))
 
 
 def _make_flags() -> dict[str, str]:

@@ -213,3 +213,98 @@ STATUS = {
 
 #: Status codes with which the sample was taken (u is new, the estimates advanced).
 TAKEN = ("OK", "BEYOND_HORIZON")
+
+
+def wrap_c(text: str, width: int = WIDTH) -> str:
+    """Break the lines of generated C longer than `width`: a trailing comment moves
+    onto its own line above the code, a comment is re-wrapped at word boundaries, a
+    statement or declaration breaks after a comma (else before || / &&) inside
+    parentheses with the continuation indented by 4. Preprocessor directives are only
+    relieved of their trailing comments. The generated C has no string literals
+    outside #include, so no break lands inside one."""
+    out: list[str] = []
+    for line in text.split("\n"):
+        out.extend(_wrap_line(line, width))
+    return "\n".join(out)
+
+
+_TRAILING = re.compile(r"^(?P<code>.*?\S)\s+(?P<comment>/\*(?:(?!\*/).)*\*/)\s*$")
+
+
+def _wrap_line(line: str, width: int) -> list[str]:
+    if len(line) <= width:
+        return [line]
+    indent = line[:len(line) - len(line.lstrip())]
+    body = line.strip()
+    if body.startswith(("/*", "*")):
+        return _wrap_comment(line, width)
+    m = _TRAILING.match(line)
+    if m and not m.group("code").strip().startswith(("/*", "*")):
+        code = m.group("code")
+        return _wrap_comment(indent + m.group("comment"), width) + _wrap_line(code, width)
+    if body.startswith("#"):
+        return [line]
+    return _wrap_code(line, width, indent)
+
+
+def _wrap_comment(line: str, width: int) -> list[str]:
+    indent = line[:len(line) - len(line.lstrip())]
+    body = line.strip()
+    if body.startswith("/*") and body.endswith("*/"):            # one complete comment
+        text, first, cont, close = body[2:-2], indent + "/*", indent + " *", " */"
+    elif body.startswith("/*"):                                  # the first line of a block
+        text, first, cont, close = body[2:], indent + "/*", indent + " *", ""
+    else:                                                        # inside a block: " * text" (maybe "*/")
+        ends = body.endswith("*/")
+        text = body[1:-2] if ends else body[1:]
+        first = cont = indent + "*"
+        close = " */" if ends else ""
+    words = text.split()
+    if not words:
+        return [line]
+    lead = text[:len(text) - len(text.lstrip())] or " "           # keep the indentation of the text
+    first, cont = first + lead[:-1], cont + lead[:-1]
+    lines, cur = [], first
+    for w in words:
+        if len(cur) + 1 + len(w) > width and cur not in (first, cont):
+            lines.append(cur)
+            cur = cont + "  " if cont.endswith("*" + lead[:-1]) and len(lead) > 1 else cont
+        cur += " " + w
+    lines.append(cur + close)
+    return lines
+
+
+def _break_points(line: str, start: int) -> list[int]:
+    """Indices at which a code line may break, best first: after ', ' or after an
+    opening '(' (the generated C has no comma operator), else before ' || ' / ' && ',
+    else before ' + ' / ' * ' inside parentheses."""
+    depth, commas, logic, arith = 0, [], [], []
+    for k in range(start, len(line)):
+        ch = line[k]
+        if ch in "([":
+            depth += 1
+            if ch == "(" and k + 1 < len(line) and line[k + 1] != ")":
+                commas.append(k + 1)
+        elif ch in ")]":
+            depth -= 1
+        elif line.startswith(", ", k):
+            commas.append(k + 1)
+        elif line.startswith(" || ", k) or line.startswith(" && ", k):
+            logic.append(k)
+        elif depth >= 1 and (line.startswith(" + ", k) or line.startswith(" * ", k)):
+            arith.append(k)
+    return commas or logic or arith
+
+
+def _wrap_code(line: str, width: int, indent: str) -> list[str]:
+    lines = []
+    cont = indent + "    "
+    while len(line) > width:
+        points = [p for p in _break_points(line, len(indent)) if len(cont) < p <= width]
+        if not points:
+            break
+        p = points[-1]
+        lines.append(line[:p].rstrip())
+        line = cont + line[p:].lstrip()
+    lines.append(line)
+    return lines

@@ -70,7 +70,7 @@ def _env() -> jinja2.Environment:
     )
 
 
-def _table(values, fmt, per_line: int = 4) -> str:
+def _table(values, fmt, per_line: int = 3) -> str:
     vals = [fmt(float(v)) for v in values]
     lines = []
     for i in range(0, len(vals), per_line):
