@@ -106,9 +106,10 @@ class CPrinter:
         one function; parts keep large designs (n = 7) quick to build."""
         one, zero = self.literal(1.0), self.literal(0.0)
         labels = fn.labels or (None,) * len(fn.instructions)
-        reg: dict[int, str] = {}           # CasADi work register -> current value (local name or literal)
-        stmts: list[tuple[str, str | None, tuple[str, ...], int | None, int | None]] = []
-        # (text, defined local, locals read, input port, output port)
+        reg: dict[int, str] = {}           # CasADi work register -> current value (local, literal, scalar port)
+        stmts: list[tuple[str, str | None, tuple[str, ...], tuple[int, ...], int | None]] = []
+        # (text, defined local, locals read, input ports read, output port)
+        scalar_port = {p.name: k for k, p in enumerate(fn.inputs) if p.scalar}   # passed by value: no copy
         counter = 0
 
         def opnd(k: int) -> str:
@@ -117,6 +118,9 @@ class CPrinter:
 
         def locals_in(*ks: int) -> tuple[str, ...]:
             return tuple(reg[k] for k in ks if reg[k].startswith("v"))
+
+        def ports_in(*ks: int) -> tuple[int, ...]:
+            return tuple(scalar_port[reg[k]] for k in ks if reg[k] in scalar_port)
 
         for ins, label in zip(fn.instructions, labels):
             op, i, o = ins.op, ins.inputs, ins.outputs
@@ -129,19 +133,22 @@ class CPrinter:
             if op == ca.OP_OUTPUT:
                 port = fn.outputs[o[0]]
                 dst = f"*{port.name}" if port.scalar else f"{port.name}[{o[1]}]"
-                stmts.append((f"{dst} = {reg[i[0]]};", None, locals_in(i[0]), None, o[0]))
+                stmts.append((f"{dst} = {reg[i[0]]};", None, locals_in(i[0]), ports_in(i[0]), o[0]))
                 continue
             if op == ca.OP_INPUT:
                 port = fn.inputs[i[0]]
-                rhs = port.name if port.scalar else f"{port.name}[{i[1]}]"
-                pin, reads = i[0], ()
+                if port.scalar:                # a value parameter: used by name
+                    reg[o[0]] = port.name
+                    continue
+                rhs = f"{port.name}[{i[1]}]"
+                pins, reads = (i[0],), ()
             else:
                 rhs = self._expression(op, i, opnd, one, zero)
-                pin, reads = None, locals_in(*i[:_arity(op)])
+                pins, reads = ports_in(*i[:_arity(op)]), locals_in(*i[:_arity(op)])
             name = f"v{counter}"
             counter += 1
             comment = f"  /* {label} */" if label else ""
-            stmts.append((f"const {self.real} {name} = {rhs};{comment}", name, reads, pin, None))
+            stmts.append((f"const {self.real} {name} = {rhs};{comment}", name, reads, pins, None))
             reg[o[0]] = name
 
         # cut into parts; values used after their part travel through work[]
@@ -177,7 +184,7 @@ class CPrinter:
             lines += [s[0] for s in chunk]
             stores = [v for v in crossing if part_of[v] == p]
             lines += [f"work[{slot[v]}] = {v};  /* to part {last_use[v] + 1} */" for v in stores]
-            parts.append(CodePart(tuple(lines), tuple(sorted({s[3] for s in chunk if s[3] is not None})),
+            parts.append(CodePart(tuple(lines), tuple(sorted({k for s in chunk for k in s[3]})),
                                   tuple(sorted({s[4] for s in chunk if s[4] is not None})),
                                   bool(needed or stores)))
         return FunctionBody(tuple(parts), len(free_after))
