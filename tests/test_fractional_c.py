@@ -1,7 +1,6 @@
 """The C integrator rendered from templates/fracint.{h,c}.j2: strict
 compilation, agreement with the Python twin, API properties."""
 
-import ctypes
 import re
 import subprocess
 import tempfile

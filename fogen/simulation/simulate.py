@@ -149,7 +149,7 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
                progress: bool) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
-    n, n_est = m.n, m.n_est
+    n = m.n
     lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
     dtype = lib.dtype
     sim_struct = lib.struct("sim")
