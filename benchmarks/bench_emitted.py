@@ -464,9 +464,11 @@ def main() -> int:
                       f"| {CLOCK_HZ / c['old'] / 1e3:.1f} → {CLOCK_HZ / c['new'] / 1e3:.1f} kHz |")
 
     integrator_table(trees, work, n_steps, reps)
-    if not args.keep:
-        shutil.rmtree(work / "old", ignore_errors=True)
-    print(f"\nwork folder: {work}")
+    if args.keep:
+        print(f"\nwork folder: {work} (old generator: a git worktree; `git worktree remove` it when done)")
+    else:
+        sh(["git", "-C", ROOT, "worktree", "remove", "--force", trees["old"]])
+        shutil.rmtree(work, ignore_errors=True)
     return 0
 
 
