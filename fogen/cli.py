@@ -3,7 +3,8 @@
     fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--force] [--report]
     fogen verify SPEC [--points N] [--seed S] [--precision double|float]
     fogen show SPEC [--latex]
-    fogen simulate SPEC [-o DIR] [--uncontrolled] [--t-end T] [--step H] [--robust sg|sign|atan10]
+    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--substeps M] [--uncontrolled] [--t-end T] [--step H]
+                   [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
     fogen paper [-o DIR] [--quick]
     fogen examples [NAME]
@@ -259,8 +260,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
     out_dir = check_output_dir(args.output if args.output else Path("out") / spec.name)
     ctrl = _derive(ui, spec)
     with ui.stage(f"emitting C ({spec.precision})"):
-        code = emit(ctrl, spec.precision)
-    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet)
+        code = emit(ctrl, spec.precision, substeps=args.substeps)
+    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode)
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
         csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
@@ -280,7 +281,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
         stopped=result.stopped, csv=str(csv_path), plots=[str(p) for p in plots], rows=len(result.data),
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
-        dr_method=result.dr_method, precision=spec.precision)
+        dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,
+        solver=result.solver)
     return EXIT_DIVERGED if result.stopped else EXIT_OK
 
 
@@ -402,6 +404,10 @@ def make_parser() -> argparse.ArgumentParser:
                    help="robust-term variant replacing sg(z_n, eps) in u and the D_hat law")
     m.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
     m.add_argument("--no-plots", action="store_true", help="write the CSV only")
+    m.add_argument("--mode", choices=("sampled", "joint"), default="sampled",
+                   help="sampled: the shipped step with u held, plant on h/substeps (default); "
+                        "joint: plant and controller integrated together")
+    m.add_argument("--substeps", type=_count(1, "the number of substeps"), help="plant nodes per sample in sampled mode (default 10)")
     m.set_defaults(func=cmd_simulate)
 
     pp = sub.add_parser("paper", parents=[common], help="reproduce the paper's simulation study into docs/paper/", **kw)

@@ -52,12 +52,12 @@ class Plant:
         self.f, self.n = f, n
         self.template = FixedMemoryIntegrator(scheme, np.zeros(n), np.zeros(n), graded_startup=False)
         self.M, self.K = scheme.M, scheme.K
-        self.size = 1 + n + 2 + 2 * n + n * (self.M + self.K)
+        self.size = 1 + n + 1 + 2 * n + n * (self.M + self.K)
 
     def pack(self, x, it) -> np.ndarray:
         if it is None:
             return np.concatenate([[0.0], x, np.zeros(self.size - 1 - self.n)])
-        return np.concatenate([[1.0], x, [it.k, it.pos], it.y0, it.C, it.z.ravel(), it.win.ravel()])
+        return np.concatenate([[1.0], x, [it.k], it.y0, it.C, it.z.ravel(), it.win.ravel()])
 
     def unpack(self, s):
         n, M, K = self.n, self.M, self.K
@@ -65,8 +65,8 @@ class Plant:
         if s[0] == 0.0:
             return x, None
         it = copy.copy(self.template)
-        it.k, it.pos = int(s[1 + n]), int(s[2 + n])
-        at = 3 + n
+        it.k = int(s[1 + n])
+        at = 2 + n
         it.y0 = np.array(s[at:at + n]); at += n
         it.C = np.array(s[at:at + n]); at += n
         it.z = np.array(s[at:at + n * M]).reshape(M, n); at += n * M
