@@ -473,9 +473,8 @@ def _has_sampled_mode() -> bool:
 @pytest.mark.skipif(not _has_sampled_mode(), reason="fogen.simulation.simulate has no mode='sampled' yet")
 def test_sampled_preset_stays_bounded_for_1e4_seconds(controller_of):
     """The bundled sampled example, u held between samples, 10^4 s: the run does not stop, the
-    estimates stay finite, the stored D_hat exceeds D_max by at most one step of the law,
-    h^alpha eta sup|z_n| (docs/method.md#d-max-projection; D_bar, which u uses, is within [0, D_max]
-    by construction), and z_1 stays small over the last quarter."""
+    estimates stay finite, the stored D_hat stays in [0, D_max] (the step projects it through its
+    history, docs/method.md#d-max-projection), and z_1 stays small over the last quarter."""
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import simulate
 
@@ -484,10 +483,9 @@ def test_sampled_preset_stays_bounded_for_1e4_seconds(controller_of):
     res = simulate(ctrl, emit(ctrl), mode="sampled", substeps=10, t_end=1e4, progress=False)
     assert res.stopped is None and res.t[-1] == pytest.approx(1e4)
     m = ctrl.model
-    D_max, alpha, h = float(m.D_max), float(m.alpha), float(m.h)
+    D_max = float(m.D_max)
     D = res.column("D")
-    z_n = res.column(f"z{m.n}")
-    assert D.max() <= D_max + h ** alpha * float(m.eta) * np.abs(z_n).max()
+    assert 0.0 <= D.min() and D.max() <= D_max
     for s in m.estimates:
         assert np.all(np.isfinite(res.column(s.name)))
     quarter = res.t >= 0.75 * 1e4

@@ -71,6 +71,42 @@ def test_step_integrates_the_laws_like_the_python_twin(controller_of):
         est = y
 
 
+def test_d_max_is_a_hard_bound_through_the_history(controller_of):
+    """With design.D_max the step keeps the STORED D_hat in [0, D_max] (docs/method.md#d-max-projection):
+    a corrected value beyond the bound is set to it and the committed f is the one whose corrector
+    gives the bound, so the fractional memory does not push it back out. Against the Python twin
+    with the same projection; the plant is held at a state that drives D_hat up."""
+    from support.helpers import with_modifications
+
+    ctrl = controller_of(with_modifications(_spec(eta=40), D_max=0.5, boundary_layer=sp.Rational(1, 10)))
+    code = emit(ctrl)
+    st = Step(code)
+    m = ctrl.model
+    h, iD, D_max = m.h, m.n_est - 1, float(m.D_max)
+    est0 = np.zeros(m.n_est)
+    x, r, dr = np.array([0.8, -0.6]), 0.0, 0.0
+    assert st.init(h, est0) == 0
+    law = lambda t, e: st.cf("adaptive_law", t, x, r, dr, e)[0]
+    scheme = design_scheme(m.alpha, h, m.horizon, m.tol, graded_startup=True)
+    twin = FixedMemoryIntegrator(scheme, est0, law(0.0, est0), graded_startup=False)
+    est_c = np.zeros(m.n_est)
+    clamped = 0
+    for k in range(400):
+        assert st.step(k * h, x, r, dr)[0] == 0
+        st.lib.estimates(st.mem, est_c)
+        if k == 0:
+            continue
+        tn = twin.next_time()
+        y = twin.correct(law(tn, twin.predict()))
+        f = law(tn, y)
+        clamped += y[iD] > D_max
+        y, f = twin.clamp(iD, 0.0, D_max, y, f)
+        twin.commit(y, f)
+        np.testing.assert_allclose(est_c, y, rtol=1e-12, atol=1e-14)
+        assert 0.0 <= est_c[iD] <= D_max
+    assert clamped > 100          # the bound was active for most of the run
+
+
 @pytest.mark.parametrize("bad", ["nan_x", "inf_r", "nan_t"])
 def test_non_finite_input_keeps_last_u(controller_of, bad):
     ctrl = controller_of(_spec())

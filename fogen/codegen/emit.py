@@ -201,6 +201,8 @@ def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str
         out.append((f"GAMMA{i}", "{ " + vals + " }", f"Gamma_{i}, {G.rows} x {G.cols} row-major"))
     out += [("ETA", lit(float(m.eta)), "eta"), ("A", lit(float(m.a)), "a: eps(t) = exp(-a t)"),
             ("EPS_MIN", lit(float(m.eps_min)), "eps floor (0: the paper)")]
+    if m.D_max is not None:
+        out.append(("D_MAX", lit(float(m.D_max)), "D_hat is kept in [0, D_MAX] (projection through its history)"))
     return out
 
 
@@ -272,7 +274,8 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
             TableSet("sim", scheme, True, guard, "the joint closed-loop simulation: step h, graded start-up"),
             TableSet("plant", plant, False, guard, f"the sampled plant: step h / {substeps}, plain start")]
     core = f"{m.name}_fi"
-    source = render_core(core, real, hist, sets, hist_literal, next_time_guard=guard, sub_max="guarded")
+    source = render_core(core, real, hist, sets, hist_literal, next_time_guard=guard, sub_max="guarded",
+                         clamp=m.D_max is not None)
     doc = integrator_doc(core, scheme, hist, "ctrl (the controller's estimates), sim (joint closed loop), "
                          "plant (sampled plant)")
     sub_max = scheme.graded.m if (scheme.graded is not None and not scheme.classical) else 1
@@ -282,7 +285,8 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
     return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
                 g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), substeps=substeps,
                 h_plant=hist_literal(plant.h), sub_max=sub_max, classical=scheme.classical,
-                finite=_finite_test(precision))
+                finite=_finite_test(precision),
+                d_max=None if m.D_max is None else printer.literal(float(m.D_max)))
 
 
 def _finite_test(precision: str) -> dict[str, str]:

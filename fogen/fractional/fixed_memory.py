@@ -341,6 +341,17 @@ class FixedMemoryIntegrator:
     def correct(self, f_pred) -> np.ndarray:
         return self.C + self._implicit_weight() * np.asarray(f_pred, dtype=float)
 
+    def clamp(self, i: int, lo: float, hi: float, y, f) -> tuple[np.ndarray, np.ndarray]:
+        """Projection of component i of a corrected y onto [lo, hi] through the history (the
+        C's <core>_clamp): a y[i] outside becomes the bound b and f[i] = (b - C_i)/w, the value
+        whose corrector gives b, so the committed history holds y[i] = b. Returns (y, f)."""
+        y = np.array(y, dtype=float)
+        f = np.array(f, dtype=float)
+        if y[i] > hi or y[i] < lo:
+            y[i] = hi if y[i] > hi else lo
+            f[i] = (y[i] - self.C[i]) / self._implicit_weight()
+        return y, f
+
     def commit(self, y_next, f_next) -> None:
         f_next = np.asarray(f_next, dtype=float).ravel()
         s = self.s
