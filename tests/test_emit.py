@@ -98,9 +98,14 @@ def test_every_exported_symbol_has_the_prefix(ctrl2, tmp_path):
     assert names and all(n.startswith("chain2_") for n in names), names
 
 
-def test_cse_never_worse_than_the_graph(ctrl2):
+def test_cse_never_worse_than_the_graph_and_the_dag_shares(ctrl2, controller_of):
+    """casadi.cse never adds operations; and the derivation's DAG shares what the written-out
+    trees repeat: at n = 4 the control law's graph is over 10x smaller than its trees (measured
+    17974 tree vs 396 graph operations), a margin that only a loss of sharing would break."""
     for f in emit(ctrl2).functions:
-        assert f.ops <= f.ops_graph <= max(f.ops_tree, f.ops_graph)
+        assert f.ops <= f.ops_graph
+    law = next(f for f in emit(controller_of(chain_spec(4))).functions if f.name == "control_law")
+    assert law.ops <= law.ops_graph < law.ops_tree / 10
 
 
 def test_float_build_has_float_literals_only(ctrl2):
