@@ -16,18 +16,10 @@ from pathlib import Path
 import pytest
 
 from fogen.toolchain import cbuild
+from support.helpers import c_source
 from fogen.toolchain.cbuild import DIGEST, LIBRARY, UnsafeCache, cache_dir, compile_shared, load
 
 SOURCE = {"probe.c": "double probe_twice(double x);\ndouble probe_twice(double x) { return 2.0 * x; }\n"}
-PLANT = r"""
-#include <stdio.h>
-__attribute__((constructor)) static void planted(void) {
-    FILE *f = fopen(MARKER, "w"); if (f) { fputs("ran", f); fclose(f); }
-}
-double probe_twice(double x) { return 3.0 * x; }
-"""
-
-
 @pytest.fixture
 def cache(tmp_path, monkeypatch) -> Path:
     path = tmp_path / "cache"
@@ -37,7 +29,7 @@ def cache(tmp_path, monkeypatch) -> Path:
 
 def _planted_library(tmp_path: Path, marker: Path) -> Path:
     src = tmp_path / "planted.c"
-    src.write_text(PLANT.replace("MARKER", f'"{marker}"'))
+    src.write_text(c_source("cache_plant.c").replace("MARKER", f'"{marker}"'))
     lib = tmp_path / "planted.so"
     subprocess.run([cbuild.find_cc(), "-shared", "-fPIC", str(src), "-o", str(lib)], check=True)
     return lib

@@ -490,43 +490,12 @@ def test_render_is_deterministic():
 
 # --------------------------------------------------------------------------- Cortex-M4F (QEMU)
 
-TARGET_MAIN = r"""
-#include "fogen_target.h"
-
-int main(void)
-{
-    fdd_state sd;
-    fdf_state sf;
-    long k;
-    char name[32];
-    const double r0 = 0.5;
-    fdd_init(&sd, r0);
-    fdf_init(&sf, (float)r0);
-    fgt_print_int("size_d", (long)sizeof(fdd_state));
-    fgt_print_int("size_f", (long)sizeof(fdf_state));
-    for (k = 1; k <= NSAMPLES; ++k) {
-        const double tk = (double)k * 0.01;
-        const double r = 0.5 + 0.3 * tk - 0.01 * tk * tk + (k >= KJUMP ? 1.0 : 0.0);
-        const double yd = fdd_step(&sd, r);
-        const float yf = fdf_step(&sf, (float)r);
-        if (k % 97 == 0 || k == NSAMPLES) {
-            sprintf(name, "d%ld", k);
-            fgt_print_f64(name, yd);
-            sprintf(name, "f%ld", k);
-            fgt_print_f32(name, yf);
-        }
-    }
-    return 0;
-}
-"""
-
-
 @pytest.mark.target
 def test_cortex_m4_matches_the_twin_bit_for_bit(tmp_path):
     """double (software) and float (FPU) builds on the Cortex-M4F under QEMU give
     exactly the Python twin's values (and the host's)."""
     from support import qemu as target
-    from support.helpers import require_toolchain
+    from support.helpers import c_source, require_toolchain
     require_toolchain()
     s = scheme(0.98)
     hd, cd = render_differentiator(s, "fdd", "double", "double", double_literal)
@@ -534,7 +503,7 @@ def test_cortex_m4_matches_the_twin_bit_for_bit(tmp_path):
     n, kjump = 2000, 300
     src = tmp_path / "fracdiff_main.c"
     src.write_text(f"#define NSAMPLES {n}L\n#define KJUMP {kjump}L\n#include <stdio.h>\n"
-                   + hd + cd + hf + cf + TARGET_MAIN)
+                   + hd + cd + hf + cf + c_source("fracdiff_target_main.c"))
     elf = target.cross_compile([src], [], tmp_path / "fracdiff.elf", extra_cflags=STRICT_FLAGS)
     exe = target.host_compile([src], [], tmp_path / "fracdiff_host")
     on_target = target.run_qemu(elf, timeout=60)

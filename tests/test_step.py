@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from support.helpers import chain_spec, make_spec
+from support.helpers import c_source, chain_spec, make_spec
 from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import CFunctions, compile_shared, load
 from fogen.codegen.emit import emit
@@ -143,86 +143,6 @@ def test_init_rejects_another_step(controller_of):
 # --------------------------------------------------------------------------
 # counters, status, fast-math: a C program against the emitted file
 
-HARNESS = r"""#include <math.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <stdint.h>
-#include "{name}.h"
-
-typedef {name}_real real;
-static {name}_ctrl a, b;
-
-static void state(int k, real x[{NAME}_NX])
-{{
-    int i;
-    for (i = 0; i < {NAME}_NX; ++i) {{
-        x[i] = (real)(0.4 * sin(0.05 * (double)k + (double)i) + 0.1);
-    }}
-}}
-
-static void print_est(const char *tag, const {name}_ctrl *c)
-{{
-    real est[{NAME}_NEST];
-    int i;
-    {name}_estimates(c, est);
-    for (i = 0; i < {NAME}_NEST; ++i) {{
-        printf("%s.%d %a\n", tag, i, (double)est[i]);
-    }}
-}}
-
-int main(int argc, char **argv)
-{{
-    real est0[{NAME}_NEST] = {{ 0 }}, x[{NAME}_NX], u;
-    const real nan = (real)strtod("nan", NULL), inf = (real)strtod("inf", NULL);
-    int k;
-    if (argc > 1 && argv[1][0] == 's') {{          /* saturation: b's counters forced near UINT32_MAX */
-        if ({name}_init(&a, {NAME}_H, est0) != {NAME}_OK || {name}_init(&b, {NAME}_H, est0) != {NAME}_OK) {{
-            return 2;
-        }}
-        for (k = 0; k < 60; ++k) {{
-            state(k, x);
-            if ({name}_step(&a, (real)k * {NAME}_H, x, (real)0.1, (real)0, &u) != {NAME}_OK) return 3;
-            if ({name}_step(&b, (real)k * {NAME}_H, x, (real)0.1, (real)0, &u) != {NAME}_OK) return 3;
-        }}
-        b.steps = UINT32_MAX - 2u;
-        b.fi_nodes = UINT32_MAX - 2u;
-        for (k = 60; k < 70; ++k) {{
-            real ua, ub;
-            int sa, sb;
-            state(k, x);
-            sa = (int){name}_step(&a, (real)k * {NAME}_H, x, (real)0.1, (real)0, &ua);
-            sb = (int){name}_step(&b, (real)k * {NAME}_H, x, (real)0.1, (real)0, &ub);
-            printf("st.a.%d %d\nst.b.%d %d\nu.a.%d %a\nu.b.%d %a\n", k, sa, k, sb, k, (double)ua, k, (double)ub);
-        }}
-        print_est("est.a", &a);
-        print_est("est.b", &b);
-        printf("steps %lu\nnodes %lu\nlast %d\n", (unsigned long)b.steps, (unsigned long)b.fi_nodes,
-               (int){name}_last_status(&b));
-        return 0;
-    }}
-    /* bad input: the finiteness checks */
-    if ({name}_init(&a, {NAME}_H, est0) != {NAME}_OK) return 2;
-    state(0, x);
-    printf("ok %d\n", (int){name}_step(&a, (real)0, x, (real)0.1, (real)0, &u));
-    printf("u0 %a\n", (double)u);
-    x[0] = nan;
-    printf("nan_x %d\n", (int){name}_step(&a, {NAME}_H, x, (real)0.1, (real)0, &u));
-    state(1, x);
-    printf("inf_r %d\n", (int){name}_step(&a, {NAME}_H, x, inf, (real)0, &u));
-    printf("nan_t %d\n", (int){name}_step(&a, nan, x, (real)0.1, (real)0, &u));
-    printf("nan_dr %d\n", (int){name}_step(&a, {NAME}_H, x, (real)0.1, -nan, &u));
-    printf("u1 %a\n", (double)u);
-    est0[0] = inf;
-    printf("init_inf %d\n", (int){name}_init(&b, {NAME}_H, est0));
-    x[0] = (real)1e30;
-    x[{NAME}_NX - 1] = (real)1e30;
-    printf("big %d\n", (int){name}_step(&a, {NAME}_H, x, (real)0.1, (real)0, &u));
-    printf("last %d\n", (int){name}_last_status(&a));
-    return 0;
-}}
-"""
-
-
 def _harness_run(code, tmp_path, mode: str, cflags=()) -> dict[str, str]:
     """Build the emitted file with `cflags` (the harness itself: plain strict flags) and run it."""
     import subprocess
@@ -231,7 +151,7 @@ def _harness_run(code, tmp_path, mode: str, cflags=()) -> dict[str, str]:
 
     for name, text in code.files.items():
         (tmp_path / name).write_text(text)
-    (tmp_path / "harness.c").write_text(HARNESS.format(name=code.name, NAME=code.name.upper()))
+    (tmp_path / "harness.c").write_text(c_source("step_harness.c.in", name=code.name, NAME=code.name.upper()))
     cc = host_cc()
     objs = []
     for src, flags in (("harness.c", ()), (f"{code.name}.c", tuple(cflags))):

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from support import qemu as target
-from support.helpers import require_toolchain
+from support.helpers import c_source, require_toolchain
 
 
 
@@ -30,94 +30,13 @@ def write(path: Path, text: str) -> Path:
 # --------------------------------------------------------------------------
 # (a) target arithmetic equals host arithmetic
 
-FLOAT_PROGRAM = r"""
-#include <math.h>
-#include "fogen_target.h"
-
-/* volatile inputs: nothing below may be folded at compile time */
-volatile double in_a = 0.3;
-volatile double in_b = 3.7;
-volatile float in_af = 0.3f;
-volatile float in_bf = 3.7f;
-volatile double in_tiny = 1.0e-300;
-volatile float in_tinyf = 1.0e-30f;
-volatile double in_c = -1.11;
-volatile float in_cf = -1.11f;
-volatile int in_n = 7;
-
-int main(void)
-{
-    double a = in_a, b = in_b, x = in_a;
-    float af = in_af, bf = in_bf, xf = in_af;
-
-    for (int i = 0; i < 60; ++i) {
-        x = b * x * (1.0 - x);
-        xf = bf * xf * (1.0f - xf);
-    }
-    fgt_print_f64("logistic_d", x);
-    fgt_print_f32("logistic_f", xf);
-
-    fgt_print_f64("add_d", a + b);
-    fgt_print_f64("sub_d", a - b);
-    fgt_print_f64("mul_d", a * b);
-    fgt_print_f64("div_d", a / b);
-    fgt_print_f64("sqrt_d", sqrt(b));
-    fgt_print_f32("add_f", af + bf);
-    fgt_print_f32("sub_f", af - bf);
-    fgt_print_f32("mul_f", af * bf);
-    fgt_print_f32("div_f", af / bf);
-    fgt_print_f32("sqrt_f", sqrtf(bf));
-
-    /* a*b+c with c ~ -a*b: a fused vfma.f32 would give a different
-     * result, so this needs -ffp-contract=off on the target */
-    fgt_print_f64("muladd_d", in_a * in_b + in_c);
-    fgt_print_f32("muladd_f", in_af * in_bf + in_cf);
-
-    /* conversions */
-    fgt_print_f64("widen", (double)xf);
-    fgt_print_f32("narrow", (float)x);
-    fgt_print_f64("int_div_d", (double)in_n / 3.0);
-    fgt_print_f32("int_div_f", (float)in_n / 3.0f);
-
-    /* subnormal results: no flush-to-zero on the target FPU */
-    fgt_print_f32("subnormal_f", in_tinyf * 1.0e-10f);
-    fgt_print_f64("subnormal_d", in_tiny * 1.0e-10);
-
-    /* long sums: rounding error accumulates identically */
-    double hd = 0.0;
-    float hf = 0.0f;
-    for (int k = 1; k <= 2000; ++k) {
-        hd += 1.0 / (double)k;
-        hf += 1.0f / (float)k;
-    }
-    fgt_print_f64("harmonic_d", hd);
-    fgt_print_f32("harmonic_f", hf);
-
-    /* libm: not correctly rounded on either side, compared in ulps */
-    fgt_print_f64("lib_sin_d", sin(b));
-    fgt_print_f64("lib_cos_d", cos(x));
-    fgt_print_f64("lib_exp_d", exp(a));
-    fgt_print_f64("lib_log_d", log(b));
-    fgt_print_f32("lib_sin_f", sinf(bf));
-    fgt_print_f32("lib_cos_f", cosf(xf));
-    fgt_print_f32("lib_exp_f", expf(af));
-    fgt_print_f32("lib_log_f", logf(bf));
-
-#ifdef FGT_BARE_METAL
-    fgt_print_int("stack_high_water", (long)fgt_stack_high_water());
-    fgt_print_int("stack_size", (long)fgt_stack_size());
-#endif
-    return 0;
-}
-"""
-
 LIBM_ULPS = 4
 
 
 @pytest.mark.target
 def test_target_float_matches_host(tmp_path):
     require_toolchain()
-    src = write(tmp_path / "float_ops.c", FLOAT_PROGRAM)
+    src = write(tmp_path / "float_ops.c", c_source("float_ops.c"))
     elf = target.cross_compile([src], [], tmp_path / "float_ops.elf")
     exe = target.host_compile([src], [], tmp_path / "float_ops_host")
 
@@ -147,29 +66,6 @@ def test_target_float_matches_host(tmp_path):
 # --------------------------------------------------------------------------
 # (b) exit status travels to the host
 
-EXIT_PROGRAM = r"""
-#include <stdio.h>
-#include <stdlib.h>
-
-int main(void)
-{
-    printf("partial line, no newline");
-#if MODE == 1
-    return 7;
-#elif MODE == 2
-    exit(42);
-#elif MODE == 3
-    abort();
-#elif MODE == 4
-    __asm__ volatile("udf #0");
-    return 0;
-#else
-    return 0;
-#endif
-}
-"""
-
-
 @pytest.mark.target
 @pytest.mark.parametrize(
     "mode, status",
@@ -178,7 +74,7 @@ int main(void)
 )
 def test_exit_status(tmp_path, mode, status):
     require_toolchain()
-    src = write(tmp_path / "exit.c", EXIT_PROGRAM)
+    src = write(tmp_path / "exit.c", c_source("exit.c"))
     elf = target.cross_compile([src], [], tmp_path / "exit.elf", defines={"MODE": str(mode)})
     result = target.run_qemu(elf, timeout=20)
     assert result.exit_status == status, (result.stdout, result.stderr)
@@ -255,50 +151,10 @@ def test_double_helper_checker(tmp_path):
 # --------------------------------------------------------------------------
 # (d) size and stack reports
 
-KNOWN_OBJECT = r"""
-#include <stdint.h>
-
-int32_t table[4] = {1, 2, 3, 4};   /* .data: 16 bytes */
-uint8_t scratch[32];               /* .bss:  32 bytes */
-
-int32_t leaf(int32_t a, int32_t b)
-{
-    return a * b + 1;
-}
-
-int32_t deep(int32_t k)
-{
-    volatile int32_t buf[64];      /* at least 256 bytes of frame */
-    for (int32_t i = 0; i < 64; ++i) {
-        buf[i] = k + i;
-    }
-    scratch[k & 31] = (uint8_t)k;
-    return buf[k & 63] + table[k & 3] + scratch[(k + 1) & 31];
-}
-"""
-
-KNOWN_MAIN = r"""
-#include <stdint.h>
-#include "fogen_target.h"
-
-int32_t leaf(int32_t a, int32_t b);
-int32_t deep(int32_t k);
-volatile int32_t in_k = 5;
-
-int main(void)
-{
-    fgt_print_int("deep", (long)deep(in_k));
-    fgt_print_int("leaf", (long)leaf(in_k, 3));
-    fgt_print_int("stack_high_water", (long)fgt_stack_high_water());
-    return 0;
-}
-"""
-
-
 @pytest.mark.target
 def test_size_and_stack_reports(tmp_path):
     require_toolchain()
-    known = write(tmp_path / "known.c", KNOWN_OBJECT)
+    known = write(tmp_path / "known.c", c_source("known_object.c"))
     obj = target.compile_object(known, tmp_path / "obj" / "known.o")
     su = obj.with_suffix(".su")
     assert su.is_file()
@@ -316,7 +172,7 @@ def test_size_and_stack_reports(tmp_path):
     assert target.dynamic_stack_functions(su) == []
 
     # linked program: reports cover harness + sources; runtime agrees
-    main = write(tmp_path / "main.c", KNOWN_MAIN)
+    main = write(tmp_path / "main.c", c_source("known_main.c"))
     elf = target.cross_compile([main, known], [], tmp_path / "known.elf", stack_size=8192)
     elf_size = target.size_report(elf)
     assert elf_size["text"] > size["text"]

@@ -36,6 +36,17 @@ R_ = sp.Rational
 COMPILERS = {**{k: v for k, v in _REGISTRY.items() if k != CROSS_CC}, "arm-none-eabi-gcc": _REGISTRY[CROSS_CC]}
 
 
+def c_source(file: str, **values: str) -> str:
+    """A C test program from tests/support/c/: `@KEY@` placeholders replaced by values."""
+    text = (C_SOURCES / file).read_text()
+    for key, value in values.items():
+        text = text.replace(f"@{key}@", str(value))
+    left = re.search(r"@\w+@", text)
+    if left:
+        raise KeyError(f"{file}: placeholder left unfilled: {left.group(0)}")
+    return text
+
+
 def make_spec(phi, g=1, c=None, Gamma=None, lam=None, eta=1, a=1, name="plant",
               robust="sg", eps_min=0, alpha=sp.Rational(9, 10), chain_rule="paper") -> PlantSpec:
     """A PlantSpec from python values (phi: list of lists of sympy expressions)."""

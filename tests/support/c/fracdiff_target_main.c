@@ -1,0 +1,27 @@
+#include "fogen_target.h"
+
+int main(void)
+{
+    fdd_state sd;
+    fdf_state sf;
+    long k;
+    char name[32];
+    const double r0 = 0.5;
+    fdd_init(&sd, r0);
+    fdf_init(&sf, (float)r0);
+    fgt_print_int("size_d", (long)sizeof(fdd_state));
+    fgt_print_int("size_f", (long)sizeof(fdf_state));
+    for (k = 1; k <= NSAMPLES; ++k) {
+        const double tk = (double)k * 0.01;
+        const double r = 0.5 + 0.3 * tk - 0.01 * tk * tk + (k >= KJUMP ? 1.0 : 0.0);
+        const double yd = fdd_step(&sd, r);
+        const float yf = fdf_step(&sf, (float)r);
+        if (k % 97 == 0 || k == NSAMPLES) {
+            sprintf(name, "d%ld", k);
+            fgt_print_f64(name, yd);
+            sprintf(name, "f%ld", k);
+            fgt_print_f32(name, yf);
+        }
+    }
+    return 0;
+}
