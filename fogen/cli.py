@@ -3,7 +3,8 @@
     fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--force] [--report]
     fogen verify SPEC [--points N] [--seed S] [--precision double|float]
     fogen show SPEC [--latex]
-    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--substeps M] [--uncontrolled] [--t-end T] [--step H]
+    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--substeps M] [--dr exact|on-target] [--uncontrolled]
+                   [--t-end T] [--step H]
                    [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
     fogen paper [-o DIR] [--quick]
@@ -251,6 +252,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import plot, simulate, write_csv
 
+    if args.dr == "on-target" and args.mode != "sampled":
+        raise FogenError("option --dr on-target needs --mode sampled (the joint driver has no samples of r)")
     overrides, labels = _precision_override(args)
     labels.update({"simulation.t_end": "option --t-end", "simulation.h": "option --step",
                    "design.robust": "option --robust"})
@@ -261,7 +264,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
     ctrl = _derive(ui, spec)
     with ui.stage(f"emitting C ({spec.precision})"):
         code = emit(ctrl, spec.precision, substeps=args.substeps)
-    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode)
+    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode,
+                      dr=args.dr)
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
         csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
@@ -408,6 +412,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="sampled: the shipped step with u held, plant on h/substeps (default); "
                         "joint: plant and controller integrated together")
     m.add_argument("--substeps", type=_count(1, "the number of substeps"), help="plant nodes per sample in sampled mode (default 10)")
+    m.add_argument("--dr", choices=("exact", "on-target"), default="exact",
+                   help="D^alpha r: exact (closed form or quadrature, default) or on-target (sampled mode: "
+                        "<name>_ref_step from the samples of r, as firmware computes it)")
     m.set_defaults(func=cmd_simulate)
 
     pp = sub.add_parser("paper", parents=[common], help="reproduce the paper's simulation study into docs/paper/", **kw)

@@ -21,8 +21,9 @@ def test_build_writes_then_is_up_to_date(tmp_path):
     first = fogen("build", GOOD, cwd=tmp_path)
     assert first.returncode == 0, first.stderr
     out = tmp_path / "generated" / "paper_second_order"
-    assert sorted(p.name for p in out.iterdir()) == ["Makefile", "paper_second_order.c", "paper_second_order.h",
-                                                   "paper_second_order.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["CMakeLists.txt", "Makefile", "arm-none-eabi.cmake",
+                                                   "main_paper_second_order.c", "paper_second_order.c",
+                                                   "paper_second_order.h", "paper_second_order.json"]
     assert "wrote" in first.stdout and "control_law" in first.stdout
     second = fogen("build", GOOD, cwd=tmp_path)
     assert second.returncode == 0 and "up to date" in second.stdout and "nothing derived" in second.stdout

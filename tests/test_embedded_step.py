@@ -972,7 +972,7 @@ def test_size_report_with_step(controllers, emitted, tmp_path):
         assert rep.step_ops is not None and rep.ops["step"] == rep.step_ops.total
         assert rep.ops["step"] == 2 * rep.ops["control_law"] + rep.ops["input_gain"] + 1 + rep.step_ops.integrator
         for (t, prec), b in rep.builds.items():
-            assert set(b.state_bytes) == {"ctrl", "sim", "smp"}
+            assert set(b.state_bytes) == {"ctrl", "ref", "sim", "smp"}
             assert b.state_bytes["ctrl"] >= _min_ctrl_bytes(emitted[(key, prec)][1])
             for f in ("init", "step", "smp_run"):
                 fb = b.functions[f]

@@ -126,7 +126,7 @@ def test_sg_is_finite_when_epsilon_underflows(controller_of):
 def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatch):
     code = emit(ctrl2)
     out = tmp_path / "gen" / "chain2"
-    assert len(write(code, out)) == len(code.files) == 4
+    assert len(write(code, out)) == len(code.files) == 7   # .h .c .json Makefile CMakeLists.txt toolchain main
     stamp = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
     assert write(code, out) == []
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamp

@@ -95,3 +95,16 @@ def test_design_constants_agree_with_the_manifest(tmp_path):
     for i, G in enumerate(d["Gamma"], 1):
         flat = [v for row in G for v in row]
         assert [float(got[f"GAMMA{i}_{j}"]) for j in range(len(flat))] == flat
+
+
+def test_reference_differentiator_is_declared_for_firmware():
+    """<name>_ref_* (D^alpha r on the target) are in the manifest as firmware functions
+    (group controller: not left out by NO_SIM; the probe above checks their C
+    declarations), smp_run_ref in the simulation group, with the struct kind "ref"."""
+    code = emit(derive(build_model(load_spec(EXAMPLES / "paper_second_order.yaml"))))
+    m = code.manifest
+    groups = {f.name: f.group for f in m.functions}
+    assert {groups[n] for n in ("ref_init", "ref_step", "ref_beyond_horizon", "ref_size")} == {"controller"}
+    assert groups["smp_run_ref"] == "simulation"
+    assert [p.kind for p in m.function("ref_step").params] == ["ref", "real"] and m.function("ref_step").returns == "real"
+    assert m.sizes["REF_WINDOW"] >= 1 and m.sizes["REF_MODES"] >= 1

@@ -323,6 +323,10 @@ def driver_ops(code: EmittedCode) -> dict[str, int]:
     sample = st.total + graphs["plant_rhs"] + 2 * nx   # the step, f with the new u, the mean
     out.update(smp_run=code.sizes["SUBSTEPS"] * node + sample, smp_init=st.total + graphs["plant_rhs"] + plant["init"],
                smp_read=0, smp_size=0, smp_times=0)
+    if "REF_WINDOW" in code.sizes:     # <name>_ref_step (templates/ref.c.j2): the difference, then per mode
+        K, M = code.sizes["REF_WINDOW"], code.sizes["REF_MODES"]   # 2 products and 3 sums, per window slot 2
+        out.update(ref_init=0, ref_step=2 if M == 0 else 1 + 5 * M + 2 * K, ref_beyond_horizon=0, ref_size=0)
+        out["smp_run_ref"] = out["smp_run"] + out["ref_step"]
     return out
 
 

@@ -36,6 +36,8 @@ from fogen.codegen.signatures import (
     CSignature,
     controller_signatures,
     expression_signature,
+    reference_signatures,
+    reference_simulation_signatures,
     simulation_signatures,
     wrap,
     wrap_c,
@@ -47,12 +49,18 @@ from fogen.design.model import PlantModel
 from fogen.core.errors import FogenError
 from fogen.core.precision import Precision
 from fogen.fractional.c_render import TableSet, integrator_doc, render_core
+from fogen.fractional.differentiator import MODE_FLUSH, design_differentiator
 from fogen.fractional.fixed_memory import design_scheme
 from fogen.core.resources import templates_dir
 from fogen.toolchain.compilers import C_WARNINGS, CORTEX_M4_CPU, FIRMWARE_CODEGEN, WARNINGS
 
 TEMPLATE_DIR = templates_dir()
 TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
+#: Firmware integration beside the C (docs/firmware.md): CMake project, arm-none-eabi
+#: toolchain file and the example main_<name>.c (the last only with a controller step).
+CMAKE_TEMPLATES = ("CMakeLists.txt.j2", "arm-none-eabi.cmake.j2")
+EXAMPLE_TEMPLATE = "main.c.j2"
+TOOLCHAIN_FILE = "arm-none-eabi.cmake"
 SUBSTEPS = 10                                  # default plant nodes per sample of the sampled driver
 
 
@@ -131,7 +139,8 @@ def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
         head = (Path(out_dir) / f"{name}.h").read_text().splitlines()[:4]
     except OSError:
         return False
-    files_present = all((Path(out_dir) / f).exists() for f in (f"{name}.c", "Makefile", f"{name}.json"))
+    files_present = all((Path(out_dir) / f).exists()
+                        for f in (f"{name}.c", "Makefile", f"{name}.json", "CMakeLists.txt"))
     return files_present and any(line.strip() == f"* Build {build}" for line in head)
 
 
@@ -159,13 +168,16 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
              "WORK_SIZE": max([1, *(b.work_size for b in bodies)])}
     step = _step_context(m, printer, real, precision, history, sizes, substeps)
     signatures = _signatures(functions, step is not None)
+    ref = _ref_context(m, history) if step is not None else None
+    if ref is not None:
+        sizes.update(REF_WINDOW=ref["K"], REF_MODES=ref["M"])
     env = _template_env()
     context = dict(
         step=step, prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, history=history,
         model=m, version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
         functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
         literal=printer.literal, design=_design_macros(m, printer), status=list(STATUS.items()),
-        taken=TAKEN, make=_make_flags(),
+        taken=TAKEN, make=_make_flags(), ref=ref, cmake=_cmake_flags(), toolchain_file=TOOLCHAIN_FILE,
         proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},
         sig={sig.name: sig for sig in signatures},
     )
@@ -173,21 +185,67 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
         text = env.get_template(tpl).render(template=tpl, **context)
         files[out] = text if out == "Makefile" else _wrap_body(text)
+    for tpl, out in zip(CMAKE_TEMPLATES, ("CMakeLists.txt", TOOLCHAIN_FILE)):
+        files[out] = env.get_template(tpl).render(template=tpl, **context)
+    if step is not None:
+        files[f"main_{prefix}.c"] = _wrap_example(env.get_template(EXAMPLE_TEMPLATE).render(
+            template=EXAMPLE_TEMPLATE, **context))
     manifest = _manifest(m, precision, history, bh, sizes, signatures, step)
     files[f"{prefix}.json"] = manifest.to_json()
     return EmittedCode(prefix, precision, bh, files, functions, sizes, manifest)
 
 
 def _wrap_body(text: str) -> str:
-    """The C at WIDTH columns (fogen.codegen.signatures.wrap_c); the 4-line banner stays as it is."""
+    """The C at WIDTH columns (fogen.codegen.signatures.wrap_c); the banner (templates/banner.j2,
+    up to its closing line) stays as it is."""
     lines = text.split("\n")
-    return "\n".join(lines[:4]) + "\n" + wrap_c("\n".join(lines[4:]))
+    end = next(k for k, line in enumerate(lines) if line.rstrip().endswith("*/")) + 1
+    return "\n".join(lines[:end]) + "\n" + wrap_c("\n".join(lines[end:]))
 
 
 def _make_flags() -> dict[str, str]:
     """The emitted Makefile's flags, from the one registry (fogen.toolchain.compilers)."""
     return {"CFLAGS": " ".join(("-std=c99", "-O2", *WARNINGS, *C_WARNINGS)),
             "ARM_CFLAGS": " ".join(("-std=c99", *CORTEX_M4_CPU, *FIRMWARE_CODEGEN, *WARNINGS, *C_WARNINGS))}
+
+
+def _wrap_example(text: str) -> str:
+    """_wrap_body for the example, whose C has string literals (wrap_c would break inside
+    them): a line with a string literal stays as the template writes it."""
+    lines = text.split("\n")
+    end = next(k for k, line in enumerate(lines) if line.rstrip().endswith("*/")) + 1
+    return "\n".join(lines[:end] + [line if '"' in line else wrap_c(line) for line in lines[end:]])
+
+
+def _cmake_flags() -> dict[str, str]:
+    """The flags of the emitted CMake files (CMake lists), from fogen.toolchain.compilers:
+    the strict warnings (the C standard comes from the C_STANDARD property) and the
+    Cortex-M4F code generation of the toolchain file."""
+    strict = (*WARNINGS, *C_WARNINGS)
+    return {"STRICT": "\n    ".join(" ".join(strict[k:k + 4]) for k in range(0, len(strict), 4)),
+            "CPU": " ".join(CORTEX_M4_CPU), "FIRMWARE": " ".join((*CORTEX_M4_CPU, *FIRMWARE_CODEGEN))}
+
+
+def _ref_context(m: PlantModel, history: str) -> dict:
+    """The on-target differentiator of the reference (<name>_ref_*, templates/ref.*.j2): the
+    scheme of fogen.fractional.differentiator for the build's alpha, h, horizon and tol,
+    its tables in the history type (the literals denote the twin's values exactly)."""
+    s = design_differentiator(float(m.alpha), float(m.h), float(m.horizon), float(m.tol))
+    hist = CPrinter(history, f"{m.name}_hist_real").literal
+
+    def table(values) -> str:
+        vals = [hist(float(v)) for v in values]
+        return "\n".join("    " + ", ".join(vals[k:k + 3]) + "," for k in range(0, len(vals), 3))
+
+    out = dict(scheme=s, classical=s.classical, K=s.K, M=s.M, memory=s.memory_per_state,
+               horizon_steps=int(min(s.horizon_steps, 2 ** 32 - 1)), tol_text="%.1e" % s.tol,
+               valid_text="%g" % s.valid_horizon, fit_text="%g" % s.fit_horizon,
+               err_text="%.2e" % s.kernel_rel_err)
+    if s.classical:
+        out.update(inv_h=hist(s.b[0]))
+    else:
+        out.update(b=table(s.b), F=table(s.F), B=table(s.B), tiny=hist(MODE_FLUSH))
+    return out
 
 
 def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str]]:
@@ -210,7 +268,8 @@ def _signatures(functions, with_step: bool) -> tuple[CSignature, ...]:
     """Every public C function of the build, in header order."""
     out = [expression_signature(f) for f in functions] + list(wrapper_signatures())
     if with_step:
-        out += [*controller_signatures(), *simulation_signatures()]
+        out += [*controller_signatures(), *reference_signatures(), *simulation_signatures(),
+                *reference_simulation_signatures()]
     return tuple(out)
 
 
@@ -234,7 +293,8 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
         name=m.name, precision=str(precision), history=str(history), fogen_version=__version__,
         spec_hash=m.spec_hash, build_hash=bh,
         files={"header": f"{m.name}.h", "source": f"{m.name}.c", "makefile": "Makefile",
-               "manifest": f"{m.name}.json"},
+               "manifest": f"{m.name}.json", "cmake": "CMakeLists.txt", "cmake_toolchain_arm": TOOLCHAIN_FILE,
+               **({"example": f"main_{m.name}.c"} if step is not None else {})},
         sizes=dict(sizes), alpha=float(m.alpha), h=m.h, substeps=step["substeps"] if step else None,
         g_min=step["g_min"] if step else None,
         status={k: v for k, (v, _) in STATUS.items()} if step else {},

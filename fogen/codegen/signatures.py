@@ -8,6 +8,7 @@ construction. A parameter's `kind` is one of
     real     the build's scalar type <name>_real
     i32      int32_t        u32    uint32_t
     ctrl     <name>_ctrl    sim    <name>_sim    smp    <name>_smp   (structs: passed by pointer)
+    ref      <name>_ref     (the on-target differentiator of the reference)
 
 and a return type one of void, i32, u32, real, status (<name>_status, the
 enum of STATUS). An array parameter has `size` (a size macro such as "NX",
@@ -46,8 +47,8 @@ def size_value(size: str | int, sizes: dict[str, int]) -> int:
     return total
 
 
-KINDS = ("real", "i32", "u32", "ctrl", "sim", "smp")
-STRUCTS = ("ctrl", "sim", "smp")
+KINDS = ("real", "i32", "u32", "ctrl", "sim", "smp", "ref")
+STRUCTS = ("ctrl", "sim", "smp", "ref")
 RETURNS = ("void", "i32", "u32", "real", "status")
 _CTYPES = {"i32": "int32_t", "u32": "uint32_t"}
 
@@ -157,6 +158,38 @@ def controller_signatures() -> tuple[CSignature, ...]:
         CSignature("last_status", "status", (c_in,), "The status of the last init or step.", "controller"),
         CSignature("ctrl_size", "u32", (), "sizeof(<name>_ctrl), for callers that allocate it from another "
                    "language.", "controller"),
+    )
+
+
+def reference_signatures() -> tuple[CSignature, ...]:
+    """D^alpha r on the target (<name>_ref_*): the fixed-memory Caputo differentiator of
+    the sampled reference, part of firmware builds (group controller)."""
+    ref = CParam("ref", "ref", "inout", doc="the differentiator (caller-owned)")
+    return (
+        CSignature("ref_init", "void", (ref, CParam("r0", "real", doc="r(0), the reference at sample 0")),
+                   "Prepare ref for a run (also: reset) at sample 0; D^alpha r(0) = 0.", "controller"),
+        CSignature("ref_step", "real", (ref, CParam("r", "real", doc="r(k H), the reference at sample k >= 1")),
+                   "D^alpha r(k H) from the samples so far (a non-finite r: returned, ref unchanged).",
+                   "controller"),
+        CSignature("ref_beyond_horizon", "i32", (CParam("ref", "ref", "in", doc="the differentiator"),),
+                   "1 once the last sample lies past the validated horizon, else 0.", "controller"),
+        CSignature("ref_size", "u32", (), "sizeof(<name>_ref), for callers that allocate it from another "
+                   "language.", "controller"),
+    )
+
+
+def reference_simulation_signatures() -> tuple[CSignature, ...]:
+    """The sampled simulation with D^alpha r from <name>_ref_step (left out by <NAME>_NO_SIM)."""
+    return (
+        CSignature("smp_run_ref", "i32", (
+            CParam("s", "smp", "inout", doc="the sampled simulation (caller-owned)"),
+            CParam("ref", "ref", "inout", doc="the reference's differentiator (ref_init(ref, r0) first)"),
+            CParam("n", "i32", doc="how many"),
+            CParam("rdr", "real", "inout", size="*", doc="rdr[2k] = r at the end of interval k (in); "
+                   "rdr[2k+1] receives ref_step(ref, rdr[2k]) (out)"),
+            CParam("dist", "real", size="*"), CParam("log", "real", "out", size="*"), CParam("bound", "real")),
+            "smp_run with dr = ref_step(ref, r) at each sample instead of an input. Returns the plant "
+            "nodes done.", "simulation"),
     )
 
 

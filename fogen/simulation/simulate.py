@@ -14,7 +14,11 @@ Two drivers, both in the emitted C (left out of firmware by <NAME>_NO_SIM):
 
 Python supplies r, D^alpha r and d at the node times the C reports (`sim_times`,
 `smp_times`), reads the state back and writes the CSV, its sidecar JSON and the
-plots; z_i and alpha_i for the log come from the same CasADi graph `<name>_errors`
+plots. D^alpha r (option dr): "exact", the closed form or the numerical quadrature of
+fogen.fractional.caputo at each node; "on-target" (sampled mode), what firmware computes
+from the samples of r alone: `<name>_ref_step`, the fixed-memory L1 differentiator
+(`<name>_smp_run_ref`; docs/differentiator.md), D^alpha r(0) = 0, the value of the last
+sample held between samples in the log; z_i and alpha_i for the log come from the same CasADi graph `<name>_errors`
 is printed from.
 """
 
@@ -40,6 +44,7 @@ from fogen.fractional.caputo import reference_signal, signal_function
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
+DR_METHODS = ("exact", "on-target")     # D^alpha r: closed form / quadrature, or <name>_ref_step
 
 
 @dataclass
@@ -106,16 +111,23 @@ class _Progress:
 
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
-             substeps: int | None = None, plant: SimulationModel | None = None) -> SimulationResult:
+             substeps: int | None = None, plant: SimulationModel | None = None,
+             dr: str = "exact") -> SimulationResult:
     """The closed loop of the model's simulation section through the emitted C.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
     (substeps: default the code's; another value re-emits the C with it); "joint": plant
     and controller integrated together (the paper's continuous-time loop).
     plant: another simulation section (theta, x0, initial estimates, r, d) for the same
-    controller build, e.g. one case of a sweep; default the model's own."""
+    controller build, e.g. one case of a sweep; default the model's own.
+    dr: "exact" (default) or "on-target": D^alpha r from the samples of r by the emitted
+    <name>_ref_step, as firmware computes it (sampled mode only)."""
     if mode not in MODES:
         raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
+    if dr not in DR_METHODS:
+        raise FogenError(f"unknown D^alpha r method {dr!r} (one of {', '.join(DR_METHODS)})")
+    if dr == "on-target" and mode != "sampled":
+        raise FogenError("dr 'on-target' needs mode 'sampled' (the joint driver has no samples of r)")
     if plant is not None:
         ctrl = dataclasses.replace(ctrl, model=dataclasses.replace(ctrl.model, simulation=plant))
     m = ctrl.model
@@ -125,8 +137,10 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
-    run = _run_sampled if mode == "sampled" else _run_joint
-    return run(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end), uncontrolled, progress)
+    t_end = float(t_end if t_end is not None else m.simulation.t_end)
+    if mode == "sampled":
+        return _run_sampled(ctrl, code, t_end, uncontrolled, progress, on_target=dr == "on-target")
+    return _run_joint(ctrl, code, t_end, uncontrolled, progress)
 
 
 def _inputs(ctrl: Controller):
@@ -204,7 +218,7 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
 
 
 def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-                 progress: bool) -> SimulationResult:
+                 progress: bool, on_target: bool = False) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -222,6 +236,10 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     r_all, dr_all, d_all = ref.value(times), ref.caputo(times), dist(times)
     refs = np.ascontiguousarray(np.column_stack([r_all[::S], dr_all[::S]]), dtype=dtype)   # at the samples
     dists = np.ascontiguousarray(d_all, dtype=dtype)
+    if on_target:               # D^alpha r from the samples: <name>_ref_step fills refs[:, 1]
+        ref_state = lib.struct("ref")
+        lib.ref_init(ref_state, float(refs[0, 0]))
+        refs[:, 1] = 0.0        # D^alpha r(0) = 0 on the target; the rest is written by smp_run_ref
     status = lib.smp_init(smp, x0, est0, theta, float(refs[0, 0]), float(refs[0, 1]), float(dists[0]),
                           0 if uncontrolled else 1)
     if status != 0:
@@ -236,7 +254,12 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     names = ["t", "u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates), "status"]
     while done_s < n_samples:
         want = min(chunk, n_samples - done_s)
-        got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:], DIVERGENCE_BOUND))
+        if on_target:
+            got = int(lib.smp_run_ref(smp, ref_state, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:],
+                                      DIVERGENCE_BOUND))
+        else:
+            got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:],
+                                  DIVERGENCE_BOUND))
         done += got
         done_s += want
         if got < want * S or not np.all(np.isfinite(log[done - 1])):
@@ -249,6 +272,8 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     times = times[:done]
     if not np.array_equal(log[:, 0], times):
         raise FogenError("internal: the sampled driver's node times differ from smp_times()")
+    if on_target:               # the dr each sample's step got, held until the next sample
+        dr_all = np.repeat(refs[:, 1].astype(np.float64), S)[:len(times)]
     inputs = np.column_stack([r_all[:done], dr_all[:done], d_all[:done]])
     u, x, est = log[:, 1], log[:, 2:2 + n], log[:, 2 + n:2 + n + m.n_est]
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
@@ -256,6 +281,10 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
                   f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
                   f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes")
     res.status = log[:, -1].astype(int)
+    if on_target:
+        res.dr_method = (f"D^alpha r: on-target, {m.name}_ref_step from the samples of r (fixed-memory L1, "
+                         f"window {code.manifest.sizes['REF_WINDOW']}, {code.manifest.sizes['REF_MODES']} modes), "
+                         "held between samples")
     refused = {name: int(np.count_nonzero(res.status[::S] == value)) for name, value in code.manifest.status.items()
                if name.startswith("ERR_")}
     for name, count in refused.items():
