@@ -3,10 +3,11 @@
     fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--force] [--report]
     fogen verify SPEC [--points N] [--seed S] [--precision double|float]
     fogen show SPEC [--latex]
-    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--substeps M] [--uncontrolled] [--t-end T] [--step H]
+    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--solver pece|implicit|implicit-trapezoid]
+                   [--substeps M] [--uncontrolled] [--t-end T] [--step H]
                    [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
-    fogen paper [-o DIR] [--quick]
+    fogen paper [-o DIR] [--quick] [--deployable]
     fogen examples [NAME]
     fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
     fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]
@@ -251,6 +252,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import plot, simulate, write_csv
 
+    if args.solver != "pece" and args.mode != "joint":
+        raise FogenError(f"option --solver {args.solver} integrates the continuous-time loop: give --mode joint")
     overrides, labels = _precision_override(args)
     labels.update({"simulation.t_end": "option --t-end", "simulation.h": "option --step",
                    "design.robust": "option --robust"})
@@ -261,7 +264,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
     ctrl = _derive(ui, spec)
     with ui.stage(f"emitting C ({spec.precision})"):
         code = emit(ctrl, spec.precision, substeps=args.substeps)
-    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode)
+    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode,
+                      solver=args.solver)
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
         csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
@@ -282,7 +286,7 @@ def cmd_simulate(args, ui: _Ui) -> int:
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
         dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,
-        solver=result.solver)
+        solver=result.solver, solver_id=result.solver_id)
     return EXIT_DIVERGED if result.stopped else EXIT_OK
 
 
@@ -407,6 +411,10 @@ def make_parser() -> argparse.ArgumentParser:
     m.add_argument("--mode", choices=("sampled", "joint"), default="sampled",
                    help="sampled: the shipped step with u held, plant on h/substeps (default); "
                         "joint: plant and controller integrated together")
+    m.add_argument("--solver", choices=("pece", "implicit", "implicit-trapezoid"), default="pece",
+                   help="joint mode: pece = the emitted C (default); implicit = the continuous-time reference "
+                        "(fractional backward Euler solved by Newton); implicit-trapezoid = the product "
+                        "trapezoid solved by Newton")
     m.add_argument("--substeps", type=_count(1, "the number of substeps"), help="plant nodes per sample in sampled mode (default 10)")
     m.set_defaults(func=cmd_simulate)
 

@@ -40,6 +40,10 @@ from fogen.fractional.caputo import reference_signal, signal_function
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
+#: what integrates the joint loop: "pece" = the emitted C (fixed-memory product-trapezoidal PECE);
+#: the implicit references (fogen.simulation.implicit): "implicit" = fractional backward Euler,
+#: "implicit-trapezoid" = the product trapezoid's corrector solved by Newton
+SOLVERS = ("pece", "implicit", "implicit-trapezoid")
 
 
 @dataclass
@@ -57,6 +61,7 @@ class SimulationResult:
     h: float = 0.0                 # controller sampling period
     substeps: int | None = None    # plant nodes per sample (sampled mode)
     solver: str = ""               # what integrated the plant
+    solver_id: str = "pece"        # one of SOLVERS
     status: np.ndarray | None = None   # sampled: status of the last sample, per row
 
     def column(self, name: str) -> np.ndarray:
@@ -77,6 +82,7 @@ class SimulationResult:
         """What the CSV's companion <csv>.json records about the run."""
         return {"name": self.name, "mode": self.mode, "h": self.h, "substeps": self.substeps,
                 "plant_step": self.h / self.substeps if self.substeps else self.h, "solver": self.solver,
+                "solver_id": self.solver_id,
                 "rows": int(len(self.data)), "t_end": float(self.t[-1]) if len(self.data) else 0.0,
                 "stopped": self.stopped, "dr_method": self.dr_method, "columns": self.columns}
 
@@ -106,16 +112,24 @@ class _Progress:
 
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
-             substeps: int | None = None, plant: SimulationModel | None = None) -> SimulationResult:
+             substeps: int | None = None, plant: SimulationModel | None = None,
+             solver: str = "pece") -> SimulationResult:
     """The closed loop of the model's simulation section through the emitted C.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
     (substeps: default the code's; another value re-emits the C with it); "joint": plant
     and controller integrated together (the paper's continuous-time loop).
     plant: another simulation section (theta, x0, initial estimates, r, d) for the same
-    controller build, e.g. one case of a sweep; default the model's own."""
+    controller build, e.g. one case of a sweep; default the model's own.
+    solver (mode "joint" only): "pece" the emitted C driver, "implicit" / "implicit-trapezoid"
+    the Newton-solved implicit product rules of fogen.simulation.implicit (the continuous-time
+    reference, in Python on the build's CasADi graphs)."""
     if mode not in MODES:
         raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
+    if solver not in SOLVERS:
+        raise FogenError(f"unknown solver {solver!r} (one of {', '.join(SOLVERS)})")
+    if solver != "pece" and mode != "joint":
+        raise FogenError(f"solver {solver!r} integrates the joint continuous-time loop: it needs mode 'joint'")
     if plant is not None:
         ctrl = dataclasses.replace(ctrl, model=dataclasses.replace(ctrl.model, simulation=plant))
     m = ctrl.model
@@ -125,6 +139,9 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
+    if solver != "pece":
+        return _run_joint_implicit(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end),
+                                   uncontrolled, solver)
     run = _run_sampled if mode == "sampled" else _run_joint
     return run(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end), uncontrolled, progress)
 
@@ -201,6 +218,21 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
                      f"not simulation.h = {float(m.simulation.h):g}")
     return _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, "joint", None,
                    f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up")
+
+
+def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+                        solver: str) -> SimulationResult:
+    from fogen.simulation.implicit import RULES, describe, run_joint_implicit
+
+    t0 = time.perf_counter()
+    rule = RULES[solver]
+    times, x, u, inputs, est, stopped, notes = run_joint_implicit(ctrl, code, t_end, uncontrolled, rule,
+                                                                 DIVERGENCE_BOUND)
+    ref, _ = _inputs(ctrl)
+    res = _result(ctrl, code, times, x, u, inputs, est, stopped, time.perf_counter() - t0, ref, notes, "joint",
+                  None, describe(rule, float(ctrl.model.h)))
+    res.solver_id = solver
+    return res
 
 
 def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
