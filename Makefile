@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml examples/paper_second_order_sampled.yaml
 
-.PHONY: demo test regen bench paper clean
+.PHONY: demo test regen bench paper paper-deployable clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,11 +14,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev,bench,sweep]'
 	touch $(STAMP)
 
-## demo: build and verify the paper's second-order example
+## demo: build and verify the paper's Example 1 (tracking) and its `sampled` preset, simulate both as they
+## ship (sampled mode), one comparison line each and an overlay plot of u (out/demo/demo_u_overlay.png)
 demo: $(STAMP)
-	$(BIN)/fogen build examples/paper_second_order.yaml
-	$(BIN)/fogen verify examples/paper_second_order.yaml
-	$(BIN)/fogen simulate examples/paper_second_order_tracking.yaml -o out/demo
+	$(BIN)/python scripts/demo.py -o out/demo
 
 ## test: the whole test suite
 test: $(STAMP)
@@ -28,9 +27,13 @@ test: $(STAMP)
 regen: $(STAMP)
 	for spec in $(EXAMPLES); do $(BIN)/fogen build --force $$spec || exit 1; done
 
-## paper: the paper's simulation study, figures and claims table into docs/paper/
+## paper: the paper's simulation study, figures and claims table into docs/paper/ (a few minutes)
 paper: $(STAMP)
 	$(BIN)/fogen paper
+
+## paper-deployable: the long runs of the deployable table (600 s) and the 1e4 s goals into docs/paper/deployable/
+paper-deployable: $(STAMP)
+	$(BIN)/fogen paper --deployable
 
 ## bench: benchmarks (timing lives here, never in tests)
 bench: $(STAMP)

@@ -291,10 +291,14 @@ def cmd_simulate(args, ui: _Ui) -> int:
 
 
 def cmd_paper(args, ui: _Ui) -> int:
-    from fogen.study.paper import run_study
+    from fogen.study.paper import run_deployable, run_study
 
-    out_dir = check_output_dir(args.output)
-    study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    if args.deployable:
+        out_dir = check_output_dir(args.output if args.output else Path("docs/paper/deployable"))
+        study = run_deployable(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    else:
+        out_dir = check_output_dir(args.output if args.output else Path("docs/paper"))
+        study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
     ui.result(f"wrote {out_dir / 'README.md'}")
     return EXIT_OK if study.ok else EXIT_VERIFY_FAILED
 
@@ -419,8 +423,10 @@ def make_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=cmd_simulate)
 
     pp = sub.add_parser("paper", parents=[common], help="reproduce the paper's simulation study into docs/paper/", **kw)
-    pp.add_argument("-o", "--output", default="docs/paper", help="output folder (default docs/paper)")
+    pp.add_argument("-o", "--output", help="output folder (default docs/paper, with --deployable docs/paper/deployable)")
     pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
+    pp.add_argument("--deployable", action="store_true",
+                    help="the long runs of the deployable-variant table (600 s) and the 1e4 s goal runs (minutes)")
     pp.set_defaults(func=cmd_paper)
 
     s = sub.add_parser("show", parents=[common], help="print the derived design", **kw)

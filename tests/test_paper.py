@@ -26,13 +26,19 @@ from fogen.study.figures import FIGURES, draw_figure, parse_source, png_text
 from fogen.study.metrics import RIPPLE_WINDOW, chaos_check, chaos_metrics, ripple, run_metrics, total_variation_rate
 from fogen.study.readme import METRIC_COLUMNS
 from fogen.study.rho import RhoWindow, rho_analysis, theta_values
+from fogen.fractional.stability import onset_time
+from fogen.study.metrics import chattering_onset, deployable_rows
 from fogen.study.runs import (
-    EPS_MIN_MORE, EX1, MODES, OUTSIDE_THEOREM_1, QUICK_T_END, REFINE_H, RUNS, SOLVERS, Run, prepare, run_by_id,
-    run_spec,
+    DEPLOYABLE_RUNS, EPS_MIN_MORE, EX1, MODES, OUTSIDE_THEOREM_1, QUICK_T_END, REFINE_H, RUNS, SOLVERS, VARIANTS,
+    Run, prepare, preset_layer, run_by_id, run_spec,
 )
 from fogen.study.tables import Table, sha256_file
-from fogen.study.thresholds import BAND_MAX, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, UNSTABLE_GROWTH, ZERO_TOL
-from fogen.study.verdicts import FAILS, HOLDS, NOT_MEASURED, SOME, claims_table
+from fogen.study.thresholds import (
+    BAND_MAX, GOAL_TV, GOAL_Z1, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, UNSTABLE_GROWTH, ZERO_TOL,
+)
+from fogen.study.verdicts import (
+    BOTH, FAILS, HOLDS, NOT_CONTINUOUS, NOT_MEASURED, NOT_SURVIVING, SOME, claims_table, goal_rows,
+)
 from support.helpers import ROOT, graded_time_grid
 
 EST = {2: ["theta_v1_1", "theta_v2_1", "theta_v2_2", "rho1", "D"],
@@ -80,6 +86,14 @@ def smooth_u(t):
 
 def chatter_u(t):
     return smooth_u(t) + 3 * (-1.0) ** np.arange(t.size)
+
+
+def onset_u(t):
+    """Smooth until ONSET_T, then alternating by 3 at every step."""
+    return smooth_u(t) + np.where(t >= ONSET_T, 3 * (-1.0) ** np.arange(t.size), 0.0)
+
+
+ONSET_T = 5.0
 
 
 def band(t):
@@ -131,6 +145,19 @@ def scenario(out: Path, kind: str) -> Path:
     zc = decay if good else stays
     write_run(runs / "chua_controlled.csv", 3, x1=zc, x2=zc, x3=zc, z1=zc, z2=zc, z3=zc, u=smooth_u,
               alpha1=lambda t: np.exp(-t), alpha2=lambda t: np.exp(-2 * t))
+    # continuous time (implicit reference): as the discretised runs
+    for run_id in ("ex1_stab_implicit", "ex1_track_sg_implicit", "ex1_track_sg_implicit_trapezoid"):
+        write_run(runs / f"{run_id}.csv", 2, x1=z_track, z1=z_track, z2=z_track, u=smooth_u)
+    for run_id in ("chua_controlled_100", "chua_controlled_implicit"):
+        write_run(runs / f"{run_id}.csv", 3, x1=zc, x2=zc, x3=zc, z1=zc, z2=zc, z3=zc, u=smooth_u)
+    # the paper's design sampled: smooth, then chattering from t = 5 with a growing D_hat
+    for run in RUNS:
+        if run.group == "sampled":
+            write_run(runs / f"{run.id}.csv", 2, z1=band, z2=band, u=onset_u, D=lambda t: 1 + t)
+        elif run.group in ("deployable", "goal"):
+            n = 3 if run.example == "chua_hartley.yaml" else 2
+            write_run(runs / f"{run.id}.csv", n, z1=band, z2=band, u=smooth_u if good else chatter_u,
+                      D=lambda t: 5 * (1 - np.exp(-t)))
     return runs
 
 
@@ -461,9 +488,10 @@ def check_readme_against_metrics(text: str, data: dict) -> None:
     rows = tables["Claims of section 5"][1:]
     assert [int(r[0]) for r in rows] == [c.number for c in want]
     for row, c, stored in zip(rows, want, data["claims"], strict=True):
-        assert row[1:] == [c.claim, c.metric, c.value, f"**{c.verdict}**"], c.number
+        assert row[1:] == [c.claim, c.metric, c.value, f"**{c.verdict}**", c.continuous or "-"], c.number
         assert stored == {"number": c.number, "claim": c.claim, "metric": c.metric, "value": c.value,
-                          "verdict": c.verdict}
+                          "verdict": c.verdict, "continuous": c.continuous}
+    check_deployable_tables(tables, data)
     # the metrics table
     head, *rows = tables["Metrics of every run"]
     assert head == ["run"] + [h for _, h in METRIC_COLUMNS]
@@ -495,6 +523,44 @@ def check_readme_against_metrics(text: str, data: dict) -> None:
         assert f"- `{name}` = {value:g}: " in text, name
 
 
+def check_deployable_tables(tables: dict, data: dict) -> None:
+    """The deployable, goal and sampled tables: recomputed from the stored run metrics,
+    and the README cells are those numbers."""
+    metrics = data["metrics"]
+    runs = RUNS if data.get("kind", "paper") == "paper" else DEPLOYABLE_RUNS
+    want = deployable_rows(metrics, runs)
+    assert data["deployable"] == json.loads(json.dumps(want))
+    rows = tables.get("Deployable variants (Example 1 tracking)", [[]])[1:]
+    assert len(rows) == len(want)
+    for row, r in zip(rows, want):
+        assert row[:4] == [r["variant"], f"{r['h']:g}", r["mode"], f"{r['t_end']:g}"]
+        for cell, key in zip(row[4:9], ("u_tv_lq", "z1_lq", "u_sup", "D_final", "D_sup")):
+            assert _same_number(cell, r[key]), (r["id"], key, cell)
+        assert (row[9] == "-") == (r["diverged_at"] is None)
+        # a diverged run is one that stopped early: its t_last
+        m = metrics[r["id"]]
+        assert (r["diverged_at"] is not None) == bool(m.get("stopped_early"))
+    goals = goal_rows(metrics, {g["run"]: g["D_max"] for g in data["goals"]})
+    assert data["goals"] == json.loads(json.dumps(goals))
+    rows = tables["Goals of the deployable design"][1:]
+    if goals:
+        assert [r[1] for r in rows] == [g["run"] for g in goals]
+        for row, g in zip(rows, goals):
+            assert _same_number(row[2], g["u_tv_lq"]) and _same_number(row[3], g["z1_lq"])
+            assert row[-1] == ("**yes**" if g["met"] else "**no**")
+            if g["kind"] == "short":
+                assert g["met"] == (g["u_tv_lq"] <= GOAL_TV and g["z1_lq"] <= GOAL_Z1 and not g["diverged"])
+            else:
+                assert g["met"] == (not g["diverged"] and g["D_sup"] is not None and g["D_sup"] <= g["D_max"])
+    if data.get("kind", "paper") == "paper":
+        rows = tables["The paper's design, sampled"][1:]
+        assert [r[0] for r in rows] == [r["id"] for r in data["sampled"]]
+        for row, r in zip(rows, data["sampled"]):
+            for cell, key in zip(row[4:8], ("onset", "D_at_onset", "t_star_D1", "t_star_D_onset")):
+                assert _same_number(cell, r[key]), (r["id"], key, cell)
+            assert r["t_star_D1"] == pytest.approx(onset_time(r["alpha"], r["h"], 1.0, r["a"], r["k0"]))
+
+
 def test_readme_numbers_are_the_metrics_json_numbers(study):
     data = json.loads((study.out_dir / "metrics.json").read_text())
     check_readme_against_metrics(study.readme.read_text(), data)
@@ -503,11 +569,16 @@ def test_readme_numbers_are_the_metrics_json_numbers(study):
     assert flags == {True, False}
 
 
-def test_committed_docs_paper_readme_agrees_with_its_metrics_json():
-    readme, metrics = ROOT / "docs" / "paper" / "README.md", ROOT / "docs" / "paper" / "metrics.json"
+@pytest.mark.parametrize("folder", ["paper", "paper/deployable"])
+def test_committed_docs_paper_readme_agrees_with_its_metrics_json(folder):
+    readme, metrics = ROOT / "docs" / folder / "README.md", ROOT / "docs" / folder / "metrics.json"
     if not (readme.exists() and metrics.exists()):
-        pytest.skip("docs/paper not generated")
-    check_readme_against_metrics(readme.read_text(), json.loads(metrics.read_text()))
+        pytest.skip(f"docs/{folder} not generated")
+    data = json.loads(metrics.read_text())
+    if data.get("kind", "paper") == "paper":
+        check_readme_against_metrics(readme.read_text(), data)
+    else:
+        check_deployable_tables(readme_tables(readme.read_text()), data)
 
 
 def test_every_figure_in_the_readme_exists_and_names_its_csv_sha256(study):
@@ -529,6 +600,8 @@ def test_every_figure_in_the_readme_exists_and_names_its_csv_sha256(study):
 def test_readme_sections_and_runs(study):
     text = study.readme.read_text()
     for heading in ("## Claims of section 5", "## Where we differ from the paper", "## Runs",
+                    "## Continuous time: the implicit reference", "## The paper's design, sampled",
+                    "## Deployable variants (Example 1 tracking)", "## Goals of the deployable design",
                     "## Metrics of every run", "## The approximation error rho", "## Chaos check", "## Figures"):
         assert heading in text
     assert "robust-term variant" in text and "liu" not in text.lower()
@@ -564,7 +637,15 @@ def test_the_runs_cover_the_study():
     assert all(OUTSIDE_THEOREM_1 in r.label for r in remedy)
     refine = [r for r in RUNS if r.group == "refine"]
     assert [r.h for r in refine] == list(REFINE_H) and all(r.robust == "sg" and not r.eps_min for r in refine)
-    assert {(r.mode, r.solver) for r in RUNS} == {("joint", "pece")}
+    assert {(r.mode, r.solver) for r in RUNS} == {("joint", "pece"), ("joint", "implicit"),
+                                                  ("joint", "implicit-trapezoid"), ("sampled", "pece")}
+    implicit = {r.id: r for r in RUNS if r.solver == "implicit"}
+    assert {"ex1_stab_implicit", "ex1_track_sg_implicit", "chua_controlled_implicit"} <= set(implicit)
+    assert implicit["chua_controlled_implicit"].t_end == 100.0
+    assert {r.h for r in RUNS if r.group == "sampled"} == {0.01, 0.001}
+    cells = {(r.variant, r.h, r.mode, r.t_end) for r in RUNS + DEPLOYABLE_RUNS if r.group == "deployable"}
+    assert cells == {(v, h, mode, T) for v in VARIANTS for h in (0.01, 0.001) for mode in ("joint", "sampled")
+                     for T in (40.0, 600.0)}
     for run in RUNS:
         assert "liu" not in run.label.lower()
         spec = run_spec(run)
@@ -575,11 +656,66 @@ def test_the_runs_cover_the_study():
 
 
 def test_run_mode_and_solver_are_checked():
-    assert (MODES, SOLVERS) == (("joint",), ("pece",))
-    with pytest.raises(ValueError, match="mode 'sampled'"):
-        Run("x", EX1, mode="sampled")
-    with pytest.raises(ValueError, match="solver 'implicit'"):
-        Run("x", EX1, solver="implicit")
+    assert (MODES, SOLVERS) == (("joint", "sampled"), ("pece", "implicit", "implicit-trapezoid"))
+    with pytest.raises(ValueError, match="mode 'held'"):
+        Run("x", EX1, mode="held")
+    with pytest.raises(ValueError, match="solver 'rk4'"):
+        Run("x", EX1, solver="rk4")
+    with pytest.raises(ValueError, match="mode 'joint'"):
+        Run("x", EX1, mode="sampled", solver="implicit")
+
+
+def test_deployable_variants_are_the_spec_keys():
+    """Each variant is its modifications and nothing else; the layer is the one the
+    sampled preset derives at that h."""
+    for run in (r for r in RUNS + DEPLOYABLE_RUNS if r.group == "deployable"):
+        d = run_spec(run).design
+        layer = run.variant != "paper"
+        assert (d.eps_min == preset_layer(run.h)) == layer, run.id
+        assert (d.D_max is not None) == (run.variant == "layer + cap"), run.id
+        assert (d.leakage.sigma_theta > 0) == (run.variant == "layer + sigma-leakage"), run.id
+        assert d.dead_zone == (run.variant == "layer + dead zone"), run.id
+    assert float(preset_layer(0.01)) == pytest.approx(0.467) and preset_layer(0.001) < preset_layer(0.01)
+
+
+def test_verdict_split_continuous_time_against_discretisation():
+    zero = {"z1_lq": 0.0, "z2_lq": 0.0, "z3_lq": 0.0, "x_lq": 0.0, "x_final": 0.0, "t_last": 40.0}
+    off = dict(zero, z1_lq=0.5, x_lq=0.5)
+    stopped = dict(zero, stopped_early=1.0, t_last=20.0)
+
+    def row(number, disc, cont):
+        ids = {2: (("ex1_stab", "ex1_track_sg"), ("ex1_stab_implicit", "ex1_track_sg_implicit")),
+               7: (("chua_controlled", "chua_controlled_100"), ("chua_controlled_implicit",))}[number]
+        m = {i: disc for i in ids[0]} | {i: cont for i in ids[1]}
+        return claims_table(m)[number - 1]
+
+    for number in (2, 7):
+        assert (row(number, off, zero).verdict, row(number, off, zero).continuous) == (FAILS, NOT_SURVIVING)
+        assert row(number, off, off).continuous == NOT_CONTINUOUS
+        assert (row(number, zero, zero).verdict, row(number, zero, zero).continuous) == (HOLDS, BOTH)
+        assert row(number, zero, stopped).continuous == NOT_CONTINUOUS          # a run that ended early
+        assert "run ended at t = 20" in row(number, zero, stopped).value
+    assert claims_table({"ex1_stab": zero, "ex1_track_sg": zero})[1].continuous == "continuous time not measured"
+    # the other claims have no continuous-time runs
+    assert all(c.continuous == "" for c in claims_table({}) if c.number not in (2, 7))
+
+
+def test_chattering_onset_and_the_sampled_rows(study):
+    t = time_grid(12.0)
+    assert chattering_onset(t, smooth_u(t)) is None
+    onset = chattering_onset(t, onset_u(t))
+    # 3 per step at h = 0.01 is 600/s: past SMOOTH_TV within the first few steps after ONSET_T
+    assert ONSET_T <= onset <= ONSET_T + 0.05
+    # a burst that calms down again is not the onset; chattering that stops before the end is none
+    burst = onset_u(t) + np.where((t > 1.5) & (t < 2.5), 2 * (-1.0) ** np.arange(t.size), 0.0)
+    assert chattering_onset(t, burst) == onset
+    assert chattering_onset(t, np.where(t < 10.0, onset_u(t), smooth_u(t))) is None
+    rows = {r["id"]: r for r in study.sampled}
+    assert set(rows) == {r.id for r in RUNS if r.group == "sampled"}
+    for r in rows.values():
+        assert r["onset"] == pytest.approx(chattering_onset(time_grid(), onset_u(time_grid())))
+        assert r["D_at_onset"] == pytest.approx(1 + r["onset"], rel=1e-3)
+        assert r["t_star_D_onset"] == pytest.approx(onset_time(0.95, r["h"], r["D_at_onset"], 1.0, 31.0))
 
 
 def test_overrides_are_applied():

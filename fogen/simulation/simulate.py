@@ -113,7 +113,7 @@ class _Progress:
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
              substeps: int | None = None, plant: SimulationModel | None = None,
-             solver: str = "pece") -> SimulationResult:
+             solver: str = "pece", samples_only: bool = False) -> SimulationResult:
     """The closed loop of the model's simulation section through the emitted C.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
@@ -123,7 +123,9 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     controller build, e.g. one case of a sweep; default the model's own.
     solver (mode "joint" only): "pece" the emitted C driver, "implicit" / "implicit-trapezoid"
     the Newton-solved implicit product rules of fogen.simulation.implicit (the continuous-time
-    reference, in Python on the build's CasADi graphs)."""
+    reference, in Python on the build's CasADi graphs).
+    samples_only (mode "sampled"): log only the sample nodes t = k h (u is held between them,
+    so TV(u) is the same), not every plant node: long runs in a tenth of the memory."""
     if mode not in MODES:
         raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
     if solver not in SOLVERS:
@@ -142,8 +144,10 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     if solver != "pece":
         return _run_joint_implicit(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end),
                                    uncontrolled, solver)
-    run = _run_sampled if mode == "sampled" else _run_joint
-    return run(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end), uncontrolled, progress)
+    horizon = float(t_end if t_end is not None else m.simulation.t_end)
+    if mode == "sampled":
+        return _run_sampled(ctrl, code, horizon, uncontrolled, progress, samples_only)
+    return _run_joint(ctrl, code, horizon, uncontrolled, progress)
 
 
 def _inputs(ctrl: Controller):
@@ -236,7 +240,7 @@ def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncon
 
 
 def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-                 progress: bool) -> SimulationResult:
+                 progress: bool, samples_only: bool = False) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -259,28 +263,44 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     if status != 0:
         raise FogenError(f"{m.name}_smp_init failed with status {status}")
     width = code.sizes["SMP_LOG"]
-    log = np.zeros((len(times), width), dtype=dtype)         # rows: [t, u, x, est, status]
+    # rows: [t, u, x, est, status]; samples_only: the sample nodes (and a last node where the run stopped)
+    log = np.zeros((n_samples + 2 if samples_only else len(times), width), dtype=dtype)
     lib.smp_read(smp, log[0])
     bar = _Progress(t_end, progress)
     stopped = None
-    done_s, done = 0, 1
+    done_s, done, rows = 0, 1, 1
+    kept = [0]
     chunk = max(1, 4000 // S)
+    buf = np.zeros((chunk * S, width), dtype=dtype) if samples_only else None
     names = ["t", "u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates), "status"]
     while done_s < n_samples:
         want = min(chunk, n_samples - done_s)
-        got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:], DIVERGENCE_BOUND))
+        got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:],
+                              buf if samples_only else log[done:], DIVERGENCE_BOUND))
+        if samples_only:
+            idx = list(range(S - 1, got, S))
+            if got < want * S and (not idx or idx[-1] != got - 1):
+                idx.append(got - 1)
+            log[rows:rows + len(idx)] = buf[idx]
+            kept += [done + i for i in idx]
+            rows += len(idx)
+        else:
+            rows = done + got
         done += got
         done_s += want
-        if got < want * S or not np.all(np.isfinite(log[done - 1])):
-            stopped = _stop_reason(log[done - 1], names, n, float(log[done - 1, 0]))
+        if got < want * S or not np.all(np.isfinite(log[rows - 1])):
+            stopped = _stop_reason(log[rows - 1], names, n, float(log[rows - 1, 0]))
             break
-        bar.update(float(log[done - 1, 0]))
+        bar.update(float(log[rows - 1, 0]))
     bar.close()
     wall = time.perf_counter() - t0
-    log = log[:done].astype(np.float64)
-    times = times[:done]
+    log = log[:rows].astype(np.float64)
+    keep = np.array(kept) if samples_only else np.arange(done)
+    times = times[keep]
     if not np.array_equal(log[:, 0], times):
         raise FogenError("internal: the sampled driver's node times differ from smp_times()")
+    r_all, dr_all, d_all = r_all[keep], dr_all[keep], d_all[keep]
+    done = len(keep)
     inputs = np.column_stack([r_all[:done], dr_all[:done], d_all[:done]])
     u, x, est = log[:, 1], log[:, 2:2 + n], log[:, 2 + n:2 + n + m.n_est]
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
@@ -288,7 +308,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
                   f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
                   f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes")
     res.status = log[:, -1].astype(int)
-    refused = {name: int(np.count_nonzero(res.status[::S] == value)) for name, value in code.manifest.status.items()
+    refused = {name: int(np.count_nonzero(res.status[::1 if samples_only else S] == value)) for name, value in code.manifest.status.items()
                if name.startswith("ERR_")}
     for name, count in refused.items():
         if count:

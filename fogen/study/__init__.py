@@ -27,15 +27,17 @@ from pathlib import Path
 import numpy as np
 
 from fogen.study.figures import FIGURES, FigureOut, draw_figure, drawable
-from fogen.study.metrics import ChaosCheck, chaos_check, chaos_metrics, run_metrics, sweep_rows
+from fogen.study.metrics import (
+    ChaosCheck, chaos_check, chaos_metrics, deployable_rows, run_metrics, sampled_rows, sweep_rows,
+)
 from fogen.study.readme import render_readme
 from fogen.study.rho import RHO_RUNS, rho_analysis, theta_values
-from fogen.study.runs import RUNS, Run, RunOutcome, prepare, run_by_id, simulate_runs
+from fogen.study.runs import DEPLOYABLE_RUNS, RUNS, Run, RunOutcome, prepare, run_by_id, run_spec, simulate_runs
 from fogen.study.tables import Table
 from fogen.study.thresholds import THRESHOLDS
-from fogen.study.verdicts import ClaimRow, claims_table
+from fogen.study.verdicts import GOALS, ClaimRow, claims_table, goal_rows
 
-__all__ = ["StudyResult", "analyse", "run_study"]
+__all__ = ["StudyResult", "analyse", "run_study", "run_deployable"]
 
 
 @dataclass
@@ -50,6 +52,10 @@ class StudyResult:
     rho: dict[str, list[dict]]          # run id -> one RhoSeries.summary() (with "index") per rho_{i-1}
     chaos: ChaosCheck | None
     figures: list[FigureOut]
+    sampled: list[dict] = field(default_factory=list)      # the paper's design sampled: onset, divergence
+    deployable: list[dict] = field(default_factory=list)   # the deployable-variant table
+    goals: list[dict] = field(default_factory=list)        # the deployable design's goals
+    kind: str = "paper"                                    # paper | deployable (which README)
     readme: Path | None = None
     problems: list[str] = field(default_factory=list)
 
@@ -67,6 +73,15 @@ def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Seq
     runs = tuple(RUNS if runs is None else runs)
     outcomes = simulate_runs(Path(out_dir), runs, quick=quick, progress=progress)
     return analyse(out_dir, runs, quick=quick, outcomes=outcomes)
+
+
+def run_deployable(out_dir: Path = Path("docs/paper/deployable"), quick: bool = False,
+                   runs: Sequence[Run] | None = None, progress: bool = True) -> StudyResult:
+    """The long cells of the deployable table (600 s) and the 1e4 s goal runs
+    (runs.DEPLOYABLE_RUNS) into out_dir: `fogen paper --deployable`."""
+    runs = tuple(DEPLOYABLE_RUNS if runs is None else runs)
+    outcomes = simulate_runs(Path(out_dir), runs, quick=quick, progress=progress)
+    return analyse(out_dir, runs, quick=quick, outcomes=outcomes, kind="deployable")
 
 
 def _collect(csv_dir: Path, runs: tuple[Run, ...], outcomes: dict[str, RunOutcome],
@@ -112,7 +127,7 @@ def _json_default(v):
 
 
 def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
-            outcomes: dict[str, RunOutcome] | None = None) -> StudyResult:
+            outcomes: dict[str, RunOutcome] | None = None, kind: str = "paper") -> StudyResult:
     """Everything after the simulations, from the CSV files in out_dir/runs: metrics,
     chaos check, rho analysis, figures (out_dir/figures), claims, metrics.json, README.md.
     Runs without a CSV are reported as missing."""
@@ -147,12 +162,26 @@ def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
         except Exception as exc:          # reported, the other figures go on
             problems.append(f"figure {fig_def.id}: {type(exc).__name__}: {exc}")
 
+    try:
+        sampled = sampled_rows(tables, metrics, runs)
+    except Exception as exc:              # reported, the rest of the study goes on
+        problems.append(f"sampled rows: {type(exc).__name__}: {exc}")
+        sampled = []
+    by_id = {r.id: r for r in runs}
+    d_max = {}
+    for _, run_id, _ in GOALS:
+        if run_id in metrics and run_id in by_id:
+            spec_d_max = run_spec(by_id[run_id]).design.D_max
+            d_max[run_id] = None if spec_d_max is None else float(spec_d_max)
     study = StudyResult(out_dir, quick, runs, outcomes, metrics, claims_table(metrics, runs),
-                        sweep_rows(tables, runs), rho, chaos, figures, problems=problems)
+                        sweep_rows(tables, runs), rho, chaos, figures, sampled=sampled,
+                        deployable=deployable_rows(metrics, runs), goals=goal_rows(metrics, d_max), kind=kind,
+                        problems=problems)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "metrics.json").write_text(json.dumps(
-        {"quick": quick, "thresholds": {k: v for k, (v, _) in THRESHOLDS.items()}, "metrics": metrics,
-         "rho": rho, "claims": [dataclasses.asdict(c) for c in study.claims]}, indent=1, sort_keys=True,
+        {"quick": quick, "kind": kind, "thresholds": {k: v for k, (v, _) in THRESHOLDS.items()}, "metrics": metrics,
+         "rho": rho, "claims": [dataclasses.asdict(c) for c in study.claims], "sampled": sampled,
+         "deployable": study.deployable, "goals": study.goals}, indent=1, sort_keys=True,
         default=_json_default) + "\n")
     study.readme = out_dir / "README.md"
     study.readme.write_text(render_readme(study))

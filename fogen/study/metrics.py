@@ -13,7 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fogen.simulation.metrics import RIPPLE_WINDOW, last_quarter, max_abs, ripple, total_variation_rate
+from fogen.simulation.metrics import (
+    RIPPLE_WINDOW, last_quarter, max_abs, ripple, rolling_variation_rate, total_variation_rate,
+)
 from fogen.study.runs import RUNS, Run
 from fogen.study.tables import Table
 from fogen.study.thresholds import BOUNDED_MAX, CHAOS_SEPARATION, UNSTABLE_GROWTH
@@ -142,4 +144,66 @@ def sweep_rows(tables: dict[str, Table], runs: Sequence[Run] = RUNS) -> list[dic
         rows.append(dict(id=run.id, robust=run.robust or "sg", a=run.a, h=run.h,
                          u_tv_lq=total_variation_rate(tab.t[lq], tab.col("u")[lq]),
                          z1_lq=max_abs(tab.col("z1"), lq), z2_lq=max_abs(tab.col("z2"), lq)))
+    return rows
+
+
+ONSET_WINDOW = 1.0      # s: the rolling window of the measured chattering onset
+
+
+def chattering_onset(t: np.ndarray, u: np.ndarray, window: float = ONSET_WINDOW) -> float | None:
+    """The measured onset of sustained chattering: the first t_k >= t_0 + window from which
+    on the total variation of u over the preceding `window` seconds, per second, exceeds
+    SMOOTH_TV at every sample to the end of the run (a transient that calms down again is
+    not an onset); None if it is not above SMOOTH_TV at the end."""
+    from fogen.study.thresholds import SMOOTH_TV
+
+    t = np.asarray(t, dtype=float)
+    rate = rolling_variation_rate(t, u, window)
+    eligible = t >= t[0] + window
+    calm = np.flatnonzero(eligible & ~(rate > SMOOTH_TV))
+    last_eligible = np.flatnonzero(eligible)
+    if last_eligible.size == 0 or not rate[last_eligible[-1]] > SMOOTH_TV:
+        return None
+    start = calm[-1] + 1 if calm.size else last_eligible[0]
+    return float(t[start])
+
+
+def sampled_rows(tables: dict[str, Table], metrics: dict[str, dict], runs: Sequence[Run] = RUNS) -> list[dict]:
+    """The paper's design run sampled (group 'sampled'): measured chattering onset and
+    divergence time, and the predicted onset t* = ln((lambda* - k0 h^a)/(D_hat h^a))/a
+    (fogen.fractional.stability.onset_time, lambda* = min(lambda*_ZOH, lambda*_PECE),
+    k0 = c_1 + ... + c_n) for D_hat = 1 (the convention of fogen verify's sampled-data
+    check) and for the measured D_hat at the measured onset."""
+    from fogen.fractional.stability import onset_time, sampled_limit
+    from fogen.study.runs import run_spec
+
+    rows = []
+    for run in runs:
+        if run.group != "sampled" or run.id not in tables:
+            continue
+        tab, m = tables[run.id], metrics[run.id]
+        spec = run_spec(run)
+        alpha, h, a = float(spec.alpha), float(spec.simulation.h), float(spec.design.a)
+        k0 = float(sum(spec.design.c))
+        onset = chattering_onset(tab.t, tab.col("u"))
+        D_onset = float(np.interp(onset, tab.t, tab.col("D"))) if onset is not None else None
+        rows.append(dict(id=run.id, h=h, alpha=alpha, a=a, k0=k0, lambda_star=sampled_limit(alpha),
+                         onset=onset, D_at_onset=D_onset,
+                         t_star_D1=onset_time(alpha, h, 1.0, a, k0),
+                         t_star_D_onset=onset_time(alpha, h, D_onset, a, k0) if D_onset else None,
+                         diverged_at=m["t_last"] if m.get("stopped_early") else None, t_last=m["t_last"]))
+    return rows
+
+
+def deployable_rows(metrics: dict[str, dict], runs: Sequence[Run] = RUNS) -> list[dict]:
+    """One row per deployable-variant run present: TV(u)/s and max |z1| over the last
+    quarter, sup |u|, final D_hat, sup D_hat and the time the run diverged (if it did)."""
+    rows = []
+    for run in runs:
+        m = metrics.get(run.id)
+        if run.group != "deployable" or m is None:
+            continue
+        rows.append(dict(id=run.id, variant=run.variant, h=run.h, mode=run.mode, t_end=run.t_end,
+                         u_tv_lq=m["u_tv_lq"], z1_lq=m["z1_lq"], u_sup=m["u_sup"], D_final=m["D_final"],
+                         D_sup=m.get("est_sup_D"), diverged_at=m["t_last"] if m.get("stopped_early") else None))
     return rows

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from fogen.fractional.l1 import caputo_l1, caputo_l1_direct, l1_error_estimate, uniform_start
-from fogen.study import StudyResult, analyse, run_study
+from fogen.study import StudyResult, analyse, run_deployable, run_study
 from fogen.study.figures import FIGURES, FigureDef, FigureOut, draw_figure, parse_source, png_text
 from fogen.study.metrics import (
     RIPPLE_WINDOW, ChaosCheck, chaos_check, divergence, last_quarter, max_abs, ripple, run_metrics, separation,
@@ -39,7 +39,8 @@ __all__ = [
     "analyse", "caputo_l1", "caputo_l1_direct", "chain_rule_exprs", "chaos_check", "claims_table", "divergence",
     "draw_figure", "horizon", "l1_error_estimate", "last_quarter", "max_abs", "parse_source", "png_text",
     "prepare", "read_csv", "render_readme", "rho_analysis", "ripple", "run_by_id", "run_metrics", "run_spec",
-    "run_study", "separation", "sha256_file", "state_norm", "sweep_rows", "theta_values", "total_variation_rate",
+    "run_deployable", "run_study", "separation",
+    "sha256_file", "state_norm", "sweep_rows", "theta_values", "total_variation_rate",
     "uniform_start",
 ]
 
@@ -50,8 +51,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m fogen.study.paper", description="The paper's simulation study.")
     p.add_argument("-o", "--output", default="docs/paper")
     p.add_argument("--quick", action="store_true", help=f"cut every horizon to {QUICK_T_END:g} s")
+    p.add_argument("--deployable", action="store_true", help="the long deployable runs into OUTPUT/deployable")
     args = p.parse_args(argv)
-    study = run_study(Path(args.output), quick=args.quick)
+    if args.deployable:
+        study = run_deployable(Path(args.output) / "deployable", quick=args.quick)
+    else:
+        study = run_study(Path(args.output), quick=args.quick)
     for c in study.claims:
         print(f"claim {c.number}: {c.verdict}: {c.value}")
     print(f"fogen paper: wrote {study.readme}")

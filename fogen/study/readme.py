@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 from fogen.simulation.metrics import RIPPLE_WINDOW
 from fogen.study.figures import parse_source
 from fogen.study.runs import CHUA_T_UNCONTROLLED, OUTSIDE_THEOREM_1, PROPOSED, QUICK_T_END, VARIANT, Run
-from fogen.study.thresholds import CHAOS_DELTA, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, ZERO_TOL
+from fogen.study.thresholds import CHAOS_DELTA, GOAL_TV, GOAL_Z1, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, ZERO_TOL
 from fogen.study.verdicts import HOLDS, fmt
 
 if TYPE_CHECKING:
@@ -71,8 +71,15 @@ def section_header(study: StudyResult) -> list[str]:
 
 
 def section_claims(study: StudyResult) -> list[str]:
-    L = ["## Claims of section 5", "", md_row(["#", "claim", "metric", "measured", "verdict"]), md_row(["---"] * 5)]
-    L += [md_row([c.number, c.claim, c.metric, c.value, f"**{c.verdict}**"]) for c in study.claims]
+    L = ["## Claims of section 5", "",
+         "The verdict is the one of the emitted C's joint PECE (the runs without a solver suffix). Where the study "
+         "also has the continuous-time reference (mode joint, solver implicit: the loop integrated by fractional "
+         "backward Euler, Newton-solved, see [Continuous time](#continuous-time-the-implicit-reference)), the last "
+         "column says whether the claim fails in continuous time already or only in the discretised loop.", "",
+         md_row(["#", "claim", "metric", "measured", "verdict", "continuous time vs discretisation"]),
+         md_row(["---"] * 6)]
+    L += [md_row([c.number, c.claim, c.metric, c.value, f"**{c.verdict}**", c.continuous or "-"])
+          for c in study.claims]
     L += ["", "Thresholds (constants in `fogen/study/thresholds.py`, fixed from what the words mean, not tuned):", ""]
     L += [f"- `{name}` = {value:g}: {meaning}" for name, (value, meaning) in THRESHOLDS.items()]
     L += ["", "LQ: over the last quarter of the horizon. TV(u)/s: sum of abs(u[k+1] - u[k]) over the samples, "
@@ -225,6 +232,109 @@ def section_chaos(study: StudyResult) -> list[str]:
     return L + [""]
 
 
+def _m(study, run_id: str, key: str) -> str:
+    m = study.metrics.get(run_id)
+    return fmt(m.get(key)) if m else "-"
+
+
+def section_continuous(study: StudyResult) -> list[str]:
+    L = ["## Continuous time: the implicit reference", "",
+         "`fogen simulate --mode joint --solver implicit` (`fogen/simulation/implicit.py`) integrates the joint "
+         "loop D^a [x; est] = F(t, x, est) by an implicit product rule on full memory, each step solved by "
+         "Newton with the CasADi Jacobian of F; every sg(z_n, eps) node is an unknown sigma = tanh(p) of its own "
+         "with eps sinh(p) = z_n, so the step is solvable however small the paper's eps(t) = exp(-a t) gets. "
+         "`implicit` is the fractional backward Euler (product rectangle, order 1): its amplification on "
+         "D^a y = -lambda y tends to 0 as lambda h^a grows (L-stable-like), so the stiff fast mode "
+         "(k0 + D_hat/eps) of the loop is damped, not alternated. `implicit-trapezoid` solves the "
+         "explicit PECE's own corrector (order 1 + a) exactly; it is A- but not L-stable. Backward Euler is the "
+         "default reference for that reason; the two differ here by the TV(u)/s of the last quarter (tracking, "
+         f"h = 0.01): {_m(study, 'ex1_track_sg_implicit', 'u_tv_lq')} (backward Euler) against "
+         f"{_m(study, 'ex1_track_sg_implicit_trapezoid', 'u_tv_lq')} (trapezoid), and "
+         f"{_m(study, 'ex1_track_sg', 'u_tv_lq')} on the emitted PECE. Order 1 and 1 + a on Mittag-Leffler "
+         "solutions, agreement with the full-memory explicit solver and with the emitted C where both are stable, "
+         "and stability where the explicit one grows are tests (`tests/test_simulation_implicit.py`). A node "
+         "whose step Newton does not solve ends the run (its status says where).", "",
+         md_row(["run", "solver", "t_last", "status", "TV(u)/s (LQ)", "max abs z1 (LQ)", "max abs z2 (LQ)",
+                 "max abs x (LQ)", "sup abs u", "final D_hat"]), md_row(["---"] * 10)]
+    for run in study.runs:
+        if run.group != "continuous" and run.id not in ("ex1_stab", "ex1_track_sg", "chua_controlled"):
+            continue
+        m = study.metrics.get(run.id)
+        out = study.outcomes.get(run.id)
+        if not m:
+            continue
+        status = f"stopped: {out.stopped}" if out and out.stopped else "complete"
+        L.append(md_row([run.id, run.solver, fmt(m["t_last"]), status, fmt(m["u_tv_lq"]), fmt(m["z1_lq"]),
+                         fmt(m["z2_lq"]), fmt(m["x_lq"]), fmt(m["u_sup"]), fmt(m["D_final"])]))
+    return L + [""]
+
+
+def section_sampled(study: StudyResult) -> list[str]:
+    L = ["## The paper's design, sampled", "",
+         "The paper's Example 1 tracking design run the way it ships (mode sampled: `<name>_step` every h, u held, "
+         "plant on h/10; the CSV keeps the sample nodes). Measured onset: the first t from which on the total "
+         "variation of u over the preceding second exceeds SMOOTH_TV per second at every sample to the end of the "
+         "run (sustained chattering; the start-up transient is not counted). Predicted: "
+         "t* = (1/a) ln((lambda* - k0 h^a)/(D_hat h^a)), lambda* = min(lambda*_ZOH, lambda*_PECE), k0 = c1 + c2 "
+         "(the formula of `fogen verify`'s sampled-data check, docs/method.md#sampled-data-check), for "
+         "D_hat = 1 (verify's convention when D_hat(0) = 0) and for the measured D_hat at the measured onset.", "",
+         md_row(["run", "h", "lambda*", "k0 h^a", "measured onset [s]", "D_hat at onset", "predicted t* (D_hat = 1)",
+                 "predicted t* (D_hat at onset)", "diverged at [s]", "t_last"]), md_row(["---"] * 10)]
+    for r in study.sampled:
+        L.append(md_row([r["id"], f"{r['h']:g}", fmt(r["lambda_star"]), fmt(r["k0"] * r["h"] ** r["alpha"]),
+                         fmt(r["onset"]), fmt(r["D_at_onset"]), fmt(r["t_star_D1"]), fmt(r["t_star_D_onset"]),
+                         fmt(r["diverged_at"]) if r["diverged_at"] is not None else "no (capped)", fmt(r["t_last"])]))
+    return L + [""]
+
+
+def section_deployable(study: StudyResult) -> list[str]:
+    L = ["## Deployable variants (Example 1 tracking)", "",
+         "Each variant is the paper's design with spec keys (docs/method.md#deployable-modifications): "
+         "`layer` = `design.boundary_layer` at the eps_inf that `preset: sampled` with D_max = 20 gives at that h "
+         "(0.467 at h = 0.01), no bound on D_hat; `layer + cap` = `preset: sampled`, D_max = 20 "
+         "(examples/paper_second_order_sampled.yaml); `layer + sigma-leakage` = the layer and "
+         "`design.leakage` sigma_theta = sigma_rho = sigma_D = 1e-3; `layer + dead zone` = the layer and "
+         "`design.dead_zone: true`. joint: the continuous-time loop on the emitted PECE; sampled: as it ships. "
+         "LQ: the last quarter.", ""]
+    if study.kind == "paper":
+        L += ["The 600 s cells are in [deployable/README.md](deployable/README.md) (`fogen paper --deployable`, "
+              "`make paper-deployable`: they take minutes, mostly the h = 0.001 sampled runs).", ""]
+    L += [md_row(["variant", "h", "mode", "T [s]", "TV(u)/s (LQ)", "max abs z1 (LQ)", "sup abs u", "final D_hat",
+                  "sup D_hat", "diverged at"]), md_row(["---"] * 10)]
+    for r in study.deployable:
+        L.append(md_row([r["variant"], f"{r['h']:g}", r["mode"], f"{r['t_end']:g}", fmt(r["u_tv_lq"]),
+                         fmt(r["z1_lq"]), fmt(r["u_sup"]), fmt(r["D_final"]), fmt(r["D_sup"]),
+                         fmt(r["diverged_at"]) if r["diverged_at"] is not None else "-"]))
+    return L + [""]
+
+
+def section_goals(study: StudyResult) -> list[str]:
+    L = ["## Goals of the deployable design", "",
+         f"40 s runs: TV(u)/s <= GOAL_TV = {GOAL_TV:g} and max abs z1 <= GOAL_Z1 = {GOAL_Z1:g} over the last quarter, "
+         "no divergence. Long runs: no divergence and sup D_hat <= D_max (every estimate's sup is given too).", "",
+         md_row(["goal", "run", "TV(u)/s (LQ)", "max abs z1 (LQ)", "sup D_hat", "D_max", "sup abs estimate",
+                 "t_last", "diverged", "met"]), md_row(["---"] * 10)]
+    for g in study.goals:
+        L.append(md_row([g["goal"], g["run"], fmt(g["u_tv_lq"]), fmt(g["z1_lq"]), fmt(g["D_sup"]),
+                         fmt(g["D_max"]), fmt(g["est_sup"]), fmt(g["t_last"]), "yes" if g["diverged"] else "no",
+                         "**yes**" if g["met"] else "**no**"]))
+    if not study.goals:
+        L.append("| (no goal run present) |" + " |" * 9)
+    return L + [""]
+
+
+def section_deployable_header(study: StudyResult) -> list[str]:
+    L = ["# Deployable variants: the long runs", "",
+         "Generated by `fogen paper --deployable` (`make paper-deployable`) from the CSV files in `runs/` (not "
+         "committed); do not edit by hand. The 40 s cells and the rest of the study: [../README.md](../README.md).",
+         ""]
+    if study.quick:
+        L += [f"**Quick mode**: every horizon cut to {QUICK_T_END:g} s. The numbers below are NOT meaningful.", ""]
+    if study.problems:
+        L += ["**Problems in this study run:**", ""] + [f"- {p}" for p in study.problems] + [""]
+    return L
+
+
 def section_figures(study: StudyResult) -> list[str]:
     L = ["## Figures", ""]
     for f in study.figures:
@@ -236,12 +346,16 @@ def section_figures(study: StudyResult) -> list[str]:
     return L
 
 
-SECTIONS = (section_header, section_claims, section_differences, section_runs, section_metrics, section_sweep,
-            section_remedy, section_rho, section_chaos, section_figures)
+SECTIONS = (section_header, section_claims, section_differences, section_continuous, section_sampled,
+            section_deployable, section_goals, section_runs, section_metrics, section_sweep, section_remedy,
+            section_rho, section_chaos, section_figures)
+DEPLOYABLE_SECTIONS = (section_deployable_header, section_deployable, section_goals, section_runs, section_metrics)
 
 
 def render_readme(study: StudyResult) -> str:
-    """docs/paper/README.md from the study: claims, differences, runs, metrics, sweep,
-    remedy, rho, chaos and figures (SECTIONS, in order)."""
-    lines = [line for section in SECTIONS for line in section(study)]
+    """docs/paper/README.md from the study: claims, differences, continuous time, the paper's
+    design sampled, deployable variants, goals, runs, metrics, sweep, remedy, rho, chaos and
+    figures (SECTIONS, in order); for the deployable study (kind "deployable") DEPLOYABLE_SECTIONS."""
+    sections = DEPLOYABLE_SECTIONS if study.kind == "deployable" else SECTIONS
+    lines = [line for section in sections for line in section(study)]
     return "\n".join(lines).rstrip() + "\n"

@@ -27,10 +27,13 @@ EXAMPLES = examples_dir()
 QUICK_T_END = 2.0          # quick mode: every run is cut to this horizon (tests; verdicts not meaningful)
 OUTSIDE_THEOREM_1 = "outside Theorem 1"
 
-#: how the loop is closed: "joint" = controller and plant integrated together by one scheme
-MODES = ("joint",)
-#: the fractional integrator of the closed loop: "pece" = the fixed-memory PECE scheme
-SOLVERS = ("pece",)
+#: how the loop is closed: "joint" = controller and plant integrated together by one scheme (the
+#: continuous-time loop); "sampled" = the shipped <name>_step every h, u held, plant on h/10
+MODES = ("joint", "sampled")
+#: the fractional integrator of a joint loop: "pece" = the emitted C's fixed-memory PECE; "implicit" =
+#: fractional backward Euler solved by Newton (the continuous-time reference, fogen.simulation.implicit);
+#: "implicit-trapezoid" = the product trapezoid solved by Newton
+SOLVERS = ("pece", "implicit", "implicit-trapezoid")
 
 PROPOSED = "proposed sg(z2, eps)"
 VARIANT = {"sign": "robust-term variant sign(z2)", "atan10": "robust-term variant arctan(10 z2)"}
@@ -54,12 +57,16 @@ class Run:
     label: str = ""
     mode: str = "joint"            # one of MODES
     solver: str = "pece"           # one of SOLVERS
+    spec: tuple = ()               # further spec overrides ((key, value), ...): the deployable modifications
+    variant: str = ""              # deployable variant name (deployable table)
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"run {self.id}: mode {self.mode!r} is not one of {', '.join(MODES)}")
         if self.solver not in SOLVERS:
             raise ValueError(f"run {self.id}: solver {self.solver!r} is not one of {', '.join(SOLVERS)}")
+        if self.solver != "pece" and self.mode != "joint":
+            raise ValueError(f"run {self.id}: solver {self.solver!r} integrates the joint loop (mode 'joint')")
 
     @property
     def outside_theorem(self) -> bool:
@@ -113,6 +120,72 @@ RUNS: tuple[Run, ...] = (
 )
 
 
+EX1_SAMPLED = "paper_second_order_sampled.yaml"
+SAMPLED_H = (0.01, 0.001)       # the paper's design run the way it ships, at these sampling periods
+SAMPLED_T_CAP = 400.0           # horizon cap of those runs (they diverge before it at h = 0.01)
+PRESET_LAYER = "preset layer"   # spec value: the eps_inf that `preset: sampled` (D_max = 20) gives at the run's h
+CHUA_SAMPLED_D_MAX = 10         # our choice for the Chua-Hartley sampled preset: above its |d| <= 3.5
+CHUA_SAMPLED = (("design.preset", "sampled"), ("design.D_max", CHUA_SAMPLED_D_MAX))
+LEAKAGE = {"sigma_theta": 1e-3, "sigma_rho": 1e-3, "sigma_D": 1e-3}
+
+#: the deployable variants of Example 1 tracking: name -> (example, spec overrides)
+VARIANTS = {
+    "paper": (EX1_TRACK, ()),
+    "layer": (EX1_TRACK, (("design.boundary_layer", PRESET_LAYER),)),
+    "layer + cap": (EX1_SAMPLED, ()),
+    "layer + sigma-leakage": (EX1_TRACK, (("design.boundary_layer", PRESET_LAYER), ("design.leakage", LEAKAGE))),
+    "layer + dead zone": (EX1_TRACK, (("design.boundary_layer", PRESET_LAYER), ("design.dead_zone", True))),
+}
+DEPLOYABLE_H = (0.01, 0.001)
+DEPLOYABLE_SHORT = 40.0         # in `fogen paper`
+DEPLOYABLE_LONG = 600.0         # in `fogen paper --deployable`
+GOAL_LONG = 1e4                 # the issue's long horizon (fogen paper --deployable)
+
+
+def _variant_id(name: str) -> str:
+    return name.replace(" + ", "_").replace(" ", "_").replace("-", "_")
+
+
+def deployable_runs(t_end: float) -> tuple[Run, ...]:
+    return tuple(Run(f"dep_{_variant_id(v)}_h{_num(h)}_{mode}_T{_num(t_end)}", ex, robust="sg" if v == "paper" else None,
+                     h=h, t_end=t_end, mode=mode, spec=extra, variant=v, group="deployable",
+                     label=f"Example 1 tracking, {v}, h = {h:g}, {mode}, {t_end:g} s")
+                 for v, (ex, extra) in VARIANTS.items() for h in DEPLOYABLE_H for mode in ("joint", "sampled"))
+
+
+CONTINUOUS_RUNS: tuple[Run, ...] = (
+    Run("ex1_stab_implicit", EX1, solver="implicit", group="continuous",
+        label="Example 1, stabilisation, proposed sg(z2, eps), continuous time (implicit reference)"),
+    Run("ex1_track_sg_implicit", EX1_TRACK, robust="sg", solver="implicit", group="continuous",
+        label="Example 1, tracking, proposed sg(z2, eps), continuous time (implicit reference)"),
+    Run("ex1_track_sg_implicit_trapezoid", EX1_TRACK, robust="sg", solver="implicit-trapezoid", group="continuous",
+        label="Example 1, tracking, proposed sg(z2, eps), implicit product trapezoid (not L-stable)"),
+    Run("chua_controlled_100", CHUA, t_end=100.0, group="continuous",
+        label="Chua-Hartley, proposed control, 100 s (PECE)"),
+    Run("chua_controlled_implicit", CHUA, t_end=100.0, solver="implicit", group="continuous",
+        label="Chua-Hartley, proposed control, 100 s, continuous time (implicit reference)"),
+)
+SAMPLED_RUNS: tuple[Run, ...] = tuple(
+    Run(f"sampled_paper_h{_num(h)}", EX1_TRACK, robust="sg", h=h, t_end=SAMPLED_T_CAP, mode="sampled", group="sampled",
+        label=f"Example 1, tracking, the paper's design sampled at h = {h:g} (u held), capped at {SAMPLED_T_CAP:g} s")
+    for h in SAMPLED_H)
+GOAL_SHORT_RUNS: tuple[Run, ...] = (
+    Run("goal_chua_sampled_h0p01_T40", CHUA, h=0.01, t_end=40.0, mode="sampled", spec=CHUA_SAMPLED, group="goal",
+        label=f"Chua-Hartley, preset sampled (D_max = {CHUA_SAMPLED_D_MAX}), h = 0.01, sampled, 40 s"),
+    Run("goal_chua_sampled_h0p001_T40", CHUA, h=0.001, t_end=40.0, mode="sampled", spec=CHUA_SAMPLED, group="goal",
+        label=f"Chua-Hartley, preset sampled (D_max = {CHUA_SAMPLED_D_MAX}), h = 0.001, sampled, 40 s"),
+)
+GOAL_LONG_RUNS: tuple[Run, ...] = (
+    Run("goal_ex1_sampled_h0p01_T1e4", EX1_SAMPLED, h=0.01, t_end=GOAL_LONG, mode="sampled", group="goal",
+        label="Example 1 tracking, preset sampled, h = 0.01, sampled, 1e4 s"),
+    Run("goal_chua_sampled_h0p01_T1e4", CHUA, h=0.01, t_end=GOAL_LONG, mode="sampled", spec=CHUA_SAMPLED,
+        group="goal", label=f"Chua-Hartley, preset sampled (D_max = {CHUA_SAMPLED_D_MAX}), h = 0.01, sampled, 1e4 s"),
+)
+RUNS = RUNS + CONTINUOUS_RUNS + SAMPLED_RUNS + deployable_runs(DEPLOYABLE_SHORT) + GOAL_SHORT_RUNS
+#: `fogen paper --deployable`: the long cells of the deployable table and the 1e4 s goal runs
+DEPLOYABLE_RUNS: tuple[Run, ...] = deployable_runs(DEPLOYABLE_LONG) + GOAL_LONG_RUNS
+
+
 def run_by_id(run_id: str, runs: Sequence[Run] = RUNS) -> Run:
     for run in runs:
         if run.id == run_id:
@@ -141,8 +214,18 @@ def run_spec(run: Run, examples: Path = EXAMPLES):
         extra["simulation.r"] = run.r
     if run.x0_shift is not None:
         extra["simulation.x0"] = [x + _rational(s) for x, s in zip(spec.simulation.x0, run.x0_shift, strict=True)]
+    for key, value in run.spec:
+        if value == PRESET_LAYER:
+            value = preset_layer(run.h)
+        extra[key] = _rational(value) if isinstance(value, float) else value
     return simulation_overrides(spec, t_end=None if run.t_end is None else _rational(run.t_end),
                                 h=None if run.h is None else _rational(run.h), robust=run.robust, extra=extra)
+
+
+def preset_layer(h: float | None):
+    """eps_inf of `preset: sampled` with D_max = 20 (examples/paper_second_order_sampled.yaml)
+    at sampling period h (the example's if None): the layer of the 'layer' variants."""
+    return run_spec(Run("layer", EX1_SAMPLED, h=h)).design.eps_min
 
 
 def horizon(run: Run, spec, quick: bool) -> float:
@@ -172,8 +255,8 @@ class RunOutcome:
 
 def simulate_runs(out_dir: Path, runs: Sequence[Run], quick: bool = False,
                   progress: bool = True) -> dict[str, RunOutcome]:
-    """Simulate every run (fogen.simulation.simulate.simulate on the emitted C, mode
-    "joint", solver "pece") into out_dir/runs/<run>.csv; one controller build per
+    """Simulate every run (fogen.simulation.simulate.simulate: its mode and solver; sampled
+    runs log the sample nodes only) into out_dir/runs/<run>.csv; one controller build per
     distinct spec. quick cuts every horizon to QUICK_T_END. A run that fails is
     recorded in its RunOutcome (error) and the others go on."""
     from fogen.codegen.emit import emit
@@ -194,7 +277,8 @@ def simulate_runs(out_dir: Path, runs: Sequence[Run], quick: bool = False,
                 builds[spec] = (ctrl, emit(ctrl))
             ctrl, code = builds[spec]
             t_end = horizon(run, spec, quick)
-            res = simulate(ctrl, code, t_end=t_end, uncontrolled=run.uncontrolled, progress=progress)
+            res = simulate(ctrl, code, t_end=t_end, uncontrolled=run.uncontrolled, progress=progress,
+                           mode=run.mode, solver=run.solver, samples_only=run.mode == "sampled")
             path = write_csv(res, Path(out_dir) / "runs" / f"{run.id}.csv")
             outcomes[run.id] = RunOutcome(run, path, t_end, res.stopped, time.perf_counter() - t0,
                                           [n for n in [res.dr_method, *res.notes] if n])

@@ -35,6 +35,12 @@ CHAOS_SEPARATION = 0.1
 # (one significant digit), else "not resolved".
 RHO_RESOLVED = 0.1
 
+# The goals of the deployable design (the numbers, not the paper's claims): over the last
+# quarter of a 40 s run TV(u)/s at most GOAL_TV and max |z1| at most GOAL_Z1; over the long runs no
+# divergence and D_hat within [0, D_max].
+GOAL_TV = 2.0
+GOAL_Z1 = 0.02
+
 THRESHOLDS = {     # for the README and metrics.json: name -> (value, what it decides)
     "ZERO_TOL": (ZERO_TOL, "a signal '-> 0' when its max |.| over the last quarter is at most this"),
     "BAND_MAX": (BAND_MAX, "a 'small region near 0': max |z1| over the last quarter above ZERO_TOL and at most this"),
@@ -44,6 +50,8 @@ THRESHOLDS = {     # for the README and metrics.json: name -> (value, what it de
     "BOUNDED_MAX": (BOUNDED_MAX, "'bounded' in the chaos check: max_t |x(t)| at most this"),
     "CHAOS_DELTA": (CHAOS_DELTA, "initial separation of the two uncontrolled Chua-Hartley runs (on x1)"),
     "CHAOS_SEPARATION": (CHAOS_SEPARATION, "'chaotic': the two runs separate to at least this, both bounded"),
+    "GOAL_TV": (GOAL_TV, "deployable goal: TV(u)/s over the last quarter of a 40 s run at most this"),
+    "GOAL_Z1": (GOAL_Z1, "deployable goal: max abs z1 over the last quarter of a 40 s run at most this"),
     "RHO_RESOLVED": (RHO_RESOLVED, "rho is reported over a window only when the L1 error estimate of D^a alpha "
                                    "there is at most this fraction of sup |rho|, else 'not resolved'"),
 }

@@ -15,13 +15,17 @@ from dataclasses import dataclass
 
 from fogen.study.runs import RUNS, Run
 from fogen.study.thresholds import (
-    BAND_MAX, BOUNDED_MAX, CHAOS_DELTA, CHAOS_SEPARATION, SMOOTH_TV, UNSTABLE_GROWTH, ZERO_TOL,
+    BAND_MAX, BOUNDED_MAX, CHAOS_DELTA, CHAOS_SEPARATION, GOAL_TV, GOAL_Z1, SMOOTH_TV, UNSTABLE_GROWTH, ZERO_TOL,
 )
 
 HOLDS = "holds"
 FAILS = "does not hold"
 SOME = "holds only for some settings"
 NOT_MEASURED = "not measured"
+# continuous time (the implicit reference) against the discretised loop (the emitted PECE)
+NOT_CONTINUOUS = "does not hold in continuous time"
+NOT_SURVIVING = "holds in continuous time, does not survive the discretisation"
+BOTH = "holds in continuous time and discretised"
 
 
 @dataclass(frozen=True)
@@ -31,6 +35,23 @@ class ClaimRow:
     metric: str
     value: str
     verdict: str
+    continuous: str = ""      # for claims with implicit-reference runs: NOT_CONTINUOUS | NOT_SURVIVING | BOTH | ...
+
+
+def split(discretised: str, continuous: str) -> str:
+    """Where a claim fails: in continuous time (the implicit reference), or only in the
+    discretised loop."""
+    if continuous == NOT_MEASURED:
+        return "continuous time not measured"
+    if continuous == FAILS:
+        return NOT_CONTINUOUS
+    if continuous == SOME:
+        return "holds in continuous time only for some settings"
+    return BOTH if discretised == HOLDS else NOT_SURVIVING
+
+
+def _reached(m: dict) -> str:
+    return f" (run ended at t = {fmt(m['t_last'])})" if m.get("stopped_early") else ""
 
 
 def fmt(v) -> str:
@@ -70,19 +91,25 @@ def claim_unstable(metrics: dict, present: dict[str, Run]) -> ClaimRow:
 
 
 def claim_errors_vanish(metrics: dict, present: dict[str, Run]) -> ClaimRow:
-    """(2) z1, z2 -> 0 under the proposed control, stabilisation and tracking."""
-    parts, results = [], []
-    for run_id, name in (("ex1_stab", "stabilisation"), ("ex1_track_sg", "tracking")):
-        m = metrics.get(run_id)
-        if m and _have(m, "z1_lq", "z2_lq"):
-            ok = m["z1_lq"] <= ZERO_TOL and m["z2_lq"] <= ZERO_TOL
-            results.append(ok)
-            parts.append(f"{name}: max|z1| = {fmt(m['z1_lq'])}, max|z2| = {fmt(m['z2_lq'])} "
-                         f"({'-> 0' if ok else 'not -> 0'})")
+    """(2) z1, z2 -> 0 under the proposed control, stabilisation and tracking: on the emitted
+    PECE (the verdict) and in continuous time (the implicit reference)."""
+    verdicts, parts = [], []
+    for suffix, where in (("", ""), ("_implicit", "continuous time (implicit reference): ")):
+        results, these = [], []
+        for run_id, name in ((f"ex1_stab{suffix}", "stabilisation"), (f"ex1_track_sg{suffix}", "tracking")):
+            m = metrics.get(run_id)
+            if m and _have(m, "z1_lq", "z2_lq"):
+                ok = m["z1_lq"] <= ZERO_TOL and m["z2_lq"] <= ZERO_TOL and not m.get("stopped_early")
+                results.append(ok)
+                these.append(f"{name}: max|z1| = {fmt(m['z1_lq'])}, max|z2| = {fmt(m['z2_lq'])} "
+                             f"({'-> 0' if ok else 'not -> 0'}){_reached(m)}")
+        verdicts.append(_combine(results))
+        if these:
+            parts.append(where + "; ".join(these))
     return ClaimRow(2, "Under the proposed control z1 and z2 -> 0 (stabilisation r = 0 and tracking "
                        "r = sin(0.5 t))",
                     f"max |z1|, max |z2| over the last quarter <= ZERO_TOL = {ZERO_TOL:g}",
-                    "; ".join(parts) or "runs missing", _combine(results))
+                    "; ".join(parts) or "runs missing", verdicts[0], split(*verdicts))
 
 
 def claim_smooth_control(metrics: dict, present: dict[str, Run]) -> ClaimRow:
@@ -157,18 +184,25 @@ def claim_chaotic(metrics: dict, present: dict[str, Run]) -> ClaimRow:
 
 
 def claim_chua_origin(metrics: dict, present: dict[str, Run]) -> ClaimRow:
-    """(7) and the proposed control drives it to the origin."""
-    m = metrics.get("chua_controlled")
-    if m and _have(m, "x_lq", "z2_lq", "z3_lq"):
-        ok = max(m["x_lq"], m["z2_lq"], m["z3_lq"]) <= ZERO_TOL
-        value = (f"max|x| = {fmt(m['x_lq'])}, max|z2| = {fmt(m['z2_lq'])}, max|z3| = {fmt(m['z3_lq'])}, "
-                 f"final |x| = {fmt(m['x_final'])}")
-        verdict = HOLDS if ok else FAILS
-    else:
-        value, verdict = "run missing", NOT_MEASURED
+    """(7) and the proposed control drives it to the origin: the example's horizon and 100 s
+    on the emitted PECE (the verdict), 100 s in continuous time (the implicit reference)."""
+    verdicts, parts = [], []
+    for ids, where in ((("chua_controlled", "chua_controlled_100"), ""),
+                       (("chua_controlled_implicit",), "continuous time (implicit reference): ")):
+        results, these = [], []
+        for run_id in ids:
+            m = metrics.get(run_id)
+            if m and _have(m, "x_lq", "z2_lq", "z3_lq"):
+                ok = max(m["x_lq"], m["z2_lq"], m["z3_lq"]) <= ZERO_TOL and not m.get("stopped_early")
+                results.append(ok)
+                these.append(f"{fmt(m['t_last'])} s: max|x| = {fmt(m['x_lq'])}, max|z2| = {fmt(m['z2_lq'])}, "
+                             f"max|z3| = {fmt(m['z3_lq'])}, final |x| = {fmt(m['x_final'])}{_reached(m)}")
+        verdicts.append(_combine(results))
+        if these:
+            parts.append(where + "; ".join(these))
     return ClaimRow(7, "The proposed control drives Chua-Hartley to the origin (x, z2, z3 -> 0)",
-                    f"max |x|, max |z2|, max |z3| over the last quarter <= ZERO_TOL = {ZERO_TOL:g}",
-                    value, verdict)
+                    f"max |x|, max |z2|, max |z3| over the last quarter <= ZERO_TOL = {ZERO_TOL:g} (a run "
+                    "that ended early does not hold)", "; ".join(parts) or "run missing", verdicts[0], split(*verdicts))
 
 
 CLAIMS = (claim_unstable, claim_errors_vanish, claim_smooth_control, claim_sign_chatters, claim_arctan_band,
@@ -180,3 +214,35 @@ def claims_table(metrics: dict[str, dict], runs: Sequence[Run] = RUNS) -> list[C
     thresholds applied to the run metrics of the runs present in `metrics`."""
     present = {r.id: r for r in runs if r.id in metrics}
     return [claim(metrics, present) for claim in CLAIMS]
+
+
+#: the deployable design's goals: (what, run id, test); "short": TV and z1 at 40 s, "long": bounded
+GOALS = (
+    ("Example 1 tracking, preset sampled, h = 0.01, sampled, 40 s", "dep_layer_cap_h0p01_sampled_T40", "short"),
+    ("Example 1 tracking, preset sampled, h = 0.001, sampled, 40 s", "dep_layer_cap_h0p001_sampled_T40", "short"),
+    ("Chua-Hartley, preset sampled, h = 0.01, sampled, 40 s", "goal_chua_sampled_h0p01_T40", "short"),
+    ("Chua-Hartley, preset sampled, h = 0.001, sampled, 40 s", "goal_chua_sampled_h0p001_T40", "short"),
+    ("Example 1 tracking, preset sampled, h = 0.01, sampled, 1e4 s", "goal_ex1_sampled_h0p01_T1e4", "long"),
+    ("Example 1 tracking, preset sampled, h = 0.001, sampled, 600 s", "dep_layer_cap_h0p001_sampled_T600", "long"),
+    ("Chua-Hartley, preset sampled, h = 0.01, sampled, 1e4 s", "goal_chua_sampled_h0p01_T1e4", "long"),
+)
+
+
+def goal_rows(metrics: dict[str, dict], d_max: dict[str, float]) -> list[dict]:
+    """The goals whose runs are present: measured numbers and met / not met.
+    d_max: run id -> the D_max of its spec."""
+    rows = []
+    for what, run_id, kind in GOALS:
+        m = metrics.get(run_id)
+        if m is None:
+            continue
+        row = dict(goal=what, run=run_id, kind=kind, u_tv_lq=m["u_tv_lq"], z1_lq=m["z1_lq"],
+                   D_sup=m.get("est_sup_D"), est_sup=m.get("est_sup"), t_last=m["t_last"],
+                   diverged=bool(m.get("stopped_early")), D_max=d_max.get(run_id))
+        if kind == "short":
+            row["met"] = m["u_tv_lq"] <= GOAL_TV and m["z1_lq"] <= GOAL_Z1 and not row["diverged"]
+        else:
+            row["met"] = (not row["diverged"] and row["D_max"] is not None and row["D_sup"] is not None
+                          and row["D_sup"] <= row["D_max"])
+        rows.append(row)
+    return rows

@@ -1,0 +1,97 @@
+"""`make demo`: the paper's Example 1 (tracking) against its deployable `sampled` variant.
+
+Builds (the C into <output>/<name>/) and verifies examples/paper_second_order_tracking.yaml
+(the paper's design) and examples/paper_second_order_sampled.yaml (preset: sampled), simulates both in sampled
+mode (the firmware's step every h, u held; the CLI's default), prints one comparison
+line each and draws one overlay plot of u.
+
+    python scripts/demo.py [-o out/demo] [--t-end T]     (default 120 s)
+
+Exit status: 0 when both specs built, verified and ran (the paper's design chattering or
+diverging in the sampled loop is the point of the comparison, not a failure); 1 when a
+verification failed; 2 on bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO_T_END = 120.0
+SPECS = (("paper's design", ROOT / "examples" / "paper_second_order_tracking.yaml"),
+         ("sampled preset", ROOT / "examples" / "paper_second_order_sampled.yaml"))
+
+
+def comparison_line(label: str, res) -> str:
+    """TV(u)/s and max |z1| over the last quarter, sup |u|, final D_hat, diverged-at."""
+    from fogen.simulation.metrics import last_quarter, max_abs, total_variation_rate
+
+    t, u = res.t, res.column("u")
+    lq = last_quarter(t)
+    diverged = f"DIVERGED at t = {t[-1]:.4g} s" if res.stopped else f"no divergence in {t[-1]:g} s"
+    return (f"{label:>15}: TV(u)/s (last quarter) {total_variation_rate(t[lq], u[lq]):9.4g}, "
+            f"max|z1| (last quarter) {max_abs(res.column('z1'), lq):9.3g}, sup|u| {max_abs(u):9.4g}, "
+            f"final D_hat {res.column('D')[-1]:7.4g}, {diverged}")
+
+
+def overlay(results, path: Path) -> Path:
+    """One PNG: u of both runs against t."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    for (label, _), res, style in zip(SPECS, results, ({"lw": 0.4, "color": "tab:red"},
+                                                      {"lw": 1.4, "color": "tab:blue"})):
+        ax.plot(res.t, res.column("u"), label=f"{label}{' (diverged)' if res.stopped else ''}", **style)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("u")
+    ax.set_ylim(-30, 30)
+    ax.set_title("Example 1 tracking, sampled at h = 0.01 with u held: the paper's design vs preset sampled")
+    ax.legend(loc="upper right")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="scripts/demo.py", description=__doc__.splitlines()[0])
+    p.add_argument("-o", "--output", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("--t-end", type=float, default=DEMO_T_END,
+                   help=f"horizon [s] (default {DEMO_T_END:g}: the paper's design diverges before it)")
+    args = p.parse_args(argv)
+    if not args.t_end > 0:
+        p.error("--t-end must be > 0")
+
+    import sympy as sp
+
+    import fogen
+    from fogen.checks.verify import verify
+    from fogen.frontend.spec import load_spec, simulation_overrides
+    from fogen.simulation.simulate import simulate, write_csv
+
+    out = Path(args.output)
+    results, failed = [], False
+    for label, path in SPECS:
+        spec = load_spec(path)
+        spec = simulation_overrides(spec, t_end=sp.Rational(repr(args.t_end)))
+        b = fogen.build(spec, out=out / spec.name)
+        report = verify(b.derivation, b.code)
+        print(f"demo: {path.name}: C in {out / spec.name}, verify {'passed' if report.passed else 'FAILED'}",
+              flush=True)
+        for check in report.checks:
+            print(f"demo:     {check.name}: {getattr(check, 'status', 'ok' if check.passed else 'FAIL')}")
+        failed |= not report.passed
+        res = simulate(b.derivation, b.code, mode="sampled", progress=False, samples_only=True)
+        write_csv(res, out / f"{spec.name}.csv")
+        results.append(res)
+    print()
+    for (label, _), res in zip(SPECS, results):
+        print(comparison_line(label, res))
+    print(f"\ndemo: wrote {overlay(results, out / 'demo_u_overlay.png')} and the CSV files in {out}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
