@@ -696,8 +696,13 @@ def test_verdict_split_continuous_time_against_discretisation():
         assert row(number, zero, stopped).continuous == NOT_CONTINUOUS          # a run that ended early
         assert "run ended at t = 20" in row(number, zero, stopped).value
     assert claims_table({"ex1_stab": zero, "ex1_track_sg": zero})[1].continuous == "continuous time not measured"
+    # claim 3: the discretised loop chatters, the continuous-time one does not
+    chat, calm = {"u_tv_lq": 2 * SMOOTH_TV}, {"u_tv_lq": 0.5 * SMOOTH_TV}
+    row3 = claims_table({"ex1_stab": chat, "ex1_track_sg": chat, "ex1_stab_implicit": calm,
+                         "ex1_track_sg_implicit": calm})[2]
+    assert (row3.verdict, row3.continuous) == (FAILS, NOT_SURVIVING)
     # the other claims have no continuous-time runs
-    assert all(c.continuous == "" for c in claims_table({}) if c.number not in (2, 7))
+    assert all(c.continuous == "" for c in claims_table({}) if c.number not in (2, 3, 7))
 
 
 def test_chattering_onset_and_the_sampled_rows(study):

@@ -223,3 +223,24 @@ def test_cli_solver_option(tmp_path):
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["mode"] == "joint" and out["solver_id"] == "implicit-trapezoid"
+
+
+def test_joint_implicit_keeps_d_hat_within_d_max():
+    """preset: sampled (boundary layer and the D_max projection): the free law solved by
+    Newton, D_hat clamped through the history as the C drivers do; the run completes with
+    0 <= D_hat <= D_max at every node, D_hat reaches the bound, and the implicit and the
+    emitted PECE solution of this (explicitly stable) loop agree."""
+    import fogen
+    from fogen.simulation.metrics import last_quarter, max_abs
+    from fogen.simulation.simulate import simulate
+
+    b = fogen.build(ROOT / "examples" / "paper_second_order_sampled.yaml")
+    imp = simulate(b.derivation, b.code, mode="joint", solver="implicit", t_end=30.0, progress=False)
+    pece = simulate(b.derivation, b.code, mode="joint", t_end=30.0, progress=False)
+    assert imp.stopped is None and pece.stopped is None
+    D = imp.column("D")
+    d_max = float(b.derivation.model.D_max)
+    assert np.all((D >= 0.0) & (D <= d_max)) and np.max(D) == d_max
+    lq_i, lq_p = last_quarter(imp.t), last_quarter(pece.t)
+    assert max_abs(imp.column("z1"), lq_i) == pytest.approx(max_abs(pece.column("z1"), lq_p), rel=0.05)
+    assert imp.column("D")[-1] == pytest.approx(pece.column("D")[-1], rel=1e-3)       # first order: O(h)

@@ -41,8 +41,10 @@ multiplier that keeps the loop there (the equivalent control of a sliding mode).
 (*) with H = 0 is solved at every node by Newton from the predictor (C + w_0 F_{q-1}, the
 last sigma): W = [X; sigma], R(W) = [X - C - w_0 F(t_q, X, sigma); H(X, sigma)],
 W <- W - s R'(W)^{-1} R(W), s = 1, halved while |R|_2 does not decrease; converged when
-a full step has |dW|_inf <= tol (1 + |W|_inf).  A node Newton does not solve ends the run
-(`stopped` says where).  The history sums run by online fast convolution
+a full step has |dW|_inf <= tol (1 + |W|_inf); p is kept in [-700, 700] (e^p finite).  Where
+Newton stalls (z_n must cross the layer within one step: p moves by O(1) per Newton step in
+the saturated branches) it restarts from p = asinh(z_n/eps) of the predicted state and from
+p = 0.  A node Newton does not solve from any of them ends the run (`stopped` says where).  The history sums run by online fast convolution
 (product_integration.online_convolution), O(N log^2 N) for N nodes; the solve is in
 double whatever the build's precision.
 """
@@ -107,17 +109,22 @@ class ImplicitRun:
     A: np.ndarray                 # the algebraic unknowns there, shape (len(t), k)
     newton: np.ndarray            # Newton steps per node (0 at t = 0)
     stall: NewtonStall | None     # why the run ended early, if Newton did
+    restarted: int = 0            # nodes solved only from a restart value of the algebraic unknowns
 
 
 def solve_implicit(alpha: float, fj, y0, h: float, n_steps: int, rule: str = "euler", a0=(),
                    tol: float = NEWTON_TOL, max_iter: int = NEWTON_MAX_ITER, stop=None,
-                   bounds: tuple[float, float] | None = None) -> ImplicitRun:
+                   bounds: tuple[float, float] | None = None, restarts=None, clamp=None) -> ImplicitRun:
     """D^alpha y = F(t, y, a), H(t, y, a) = 0 on t_q = q h, q = 0..n_steps, by the implicit
     product `rule` (module docstring), full memory.  fj(q, t, y, a) -> (F, H, dF/d[y; a],
     dH/d[y; a]) at node q (q indexes the caller's precomputed inputs); a0: the algebraic
     unknowns at t = 0 (none for a plain ODE: H and its Jacobian then have 0 rows).
     stop(q, y) -> True ends the run after node q (divergence); bounds: every Newton iterate
-    of the algebraic unknowns is projected onto [lower, upper]."""
+    of the algebraic unknowns is projected onto [lower, upper]; restarts(q, t, y) -> further
+    starting values of the algebraic unknowns, tried in turn where Newton stalls; clamp(y, F,
+    C, w0) -> (y, F): applied to each solved node before it is committed (a projection
+    through the history: a clamped component commits F = (y - C)/w0, the value that solves
+    (*) at the clamped y)."""
     y0 = np.atleast_1d(np.asarray(y0, dtype=float))
     a0 = np.asarray(a0, dtype=float).ravel()
     dim, k = y0.size, a0.size
@@ -130,7 +137,7 @@ def solve_implicit(alpha: float, fj, y0, h: float, n_steps: int, rule: str = "eu
     newton = np.zeros(n_steps + 1, dtype=int)
     lhs = np.hstack([np.eye(dim), np.zeros((dim, k))])
     lower, upper = bounds if bounds is not None else (-np.inf, np.inf)
-    state = {"f": f0, "a": a0, "done": 0, "stall": None}
+    state = {"f": f0, "a": a0, "done": 0, "stall": None, "restarted": 0}
 
     class _Stop(Exception):
         pass
@@ -141,7 +148,22 @@ def solve_implicit(alpha: float, fj, y0, h: float, n_steps: int, rule: str = "eu
         return F, R, np.vstack([lhs - w * JF, JH])
 
     def newton_solve(q: int, t: float, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        W = np.concatenate([C + w * state["f"], state["a"]])
+        """From the predictor and the last algebraic unknowns; if Newton stalls there, again from
+        each of restarts(q, t, predictor) (other starting values of the algebraic unknowns)."""
+        y_pred = C + w * state["f"]
+        try:
+            return newton_from(q, t, C, np.concatenate([y_pred, state["a"]]))
+        except NewtonStall as first:
+            for a_start in (restarts(q, t, y_pred) if restarts is not None else ()):
+                try:
+                    out = newton_from(q, t, C, np.concatenate([y_pred, np.clip(a_start, lower, upper)]))
+                except NewtonStall:
+                    continue
+                state["restarted"] += 1
+                return out
+            raise first from None
+
+    def newton_from(q: int, t: float, C: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         F, R, JR = residual(q, t, C, W)
         it = 0
         for it in range(1, max_iter + 1):
@@ -176,6 +198,9 @@ def solve_implicit(alpha: float, fj, y0, h: float, n_steps: int, rule: str = "eu
         except NewtonStall as exc:
             state["stall"] = exc
             raise _Stop from None
+        if clamp is not None:
+            y, F = clamp(W[:dim].copy(), F.copy(), C, w)
+            W = np.concatenate([y, W[dim:]])
         Y[q], A[q], newton[q] = W[:dim], W[dim:], iters
         state["f"], state["a"], state["done"] = F, W[dim:], q
         if stop is not None and stop(q, W[:dim]):
@@ -187,7 +212,8 @@ def solve_implicit(alpha: float, fj, y0, h: float, n_steps: int, rule: str = "eu
     except _Stop:
         pass
     done = state["done"]
-    return ImplicitRun(h * np.arange(done + 1), Y[:done + 1], A[:done + 1], newton[:done + 1], state["stall"])
+    return ImplicitRun(h * np.arange(done + 1), Y[:done + 1], A[:done + 1], newton[:done + 1], state["stall"],
+                       state["restarted"])
 
 
 @dataclass
@@ -203,12 +229,15 @@ class ClosedLoop:
     n_sigma: int
 
 
-def closed_loop(ctrl, open_loop: bool = False) -> ClosedLoop:
+def closed_loop(ctrl, open_loop: bool = False, free_projection: bool = False) -> ClosedLoop:
     """The joint loop of the derivation (the expressions of `control_law` and `plant_rhs`,
     fogen.codegen.functions), converted to CasADi as the emitted C is, except that every
     sg node becomes an unknown sigma with its equation H. open_loop: u = 0 and the
-    estimates frozen (the C joint driver's uncontrolled run)."""
+    estimates frozen (the C joint driver's uncontrolled run). free_projection: the D_max
+    projection of the D_hat law, f - U(D_hat - D_max) max(0, f), without its switch U (the
+    free law f; the caller clamps D_hat through the history instead, as the C drivers do)."""
     import casadi as ca
+    import sympy as sp
 
     from fogen.codegen.casadi_graph import SympyToCasadi
     from fogen.codegen.functions import function_table
@@ -233,6 +262,8 @@ def closed_loop(ctrl, open_loop: bool = False) -> ClosedLoop:
                 H.append(e_eff * ca.sinh(p) - z)
                 sg_values.append(ca.asinh(z / e_eff))
                 return ca.tanh(p)
+            if type(e) is sp.Heaviside and free_projection:
+                return ca.SX(0.0)        # U(D_hat - D_max) of the projection (modifications.project)
             return super()._node(e)
 
     sources = {"t": t, "x": X[:n], "r": r, "dr": dr, "est": X[n:]}
@@ -277,7 +308,8 @@ def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, 
     m = ctrl.model
     sim = m.simulation
     h = float(m.h)
-    loop = closed_loop(ctrl, open_loop=uncontrolled)
+    d_max = None if m.D_max is None or uncontrolled else float(m.D_max)
+    loop = closed_loop(ctrl, open_loop=uncontrolled, free_projection=d_max is not None)
     n = loop.n
     n_steps = int(np.floor(t_end / h * (1 + 1e-12)))
     times = h * np.arange(n_steps + 1)
@@ -295,7 +327,23 @@ def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, 
     def stop(q, y):
         return not np.all(np.isfinite(y)) or np.max(np.abs(y[:n])) > divergence_bound
 
-    res = solve_implicit(float(m.alpha), fj, y0, h, n_steps, rule, a0, stop=stop, bounds=(-P_MAX, P_MAX))
+    def restarts(q, t, y):
+        """p = asinh(z_n/eps) of the predicted state (off the layer), and p = 0 (on it)."""
+        return [np.array(loop.SG(t, y, inputs[q, 0], inputs[q, 1])).ravel(), np.zeros(loop.n_sigma)]
+
+    clamp = None
+    if d_max is not None:
+        j = n + [s.name for s in m.estimates].index("D")
+
+        def clamp(y, F, C, w):
+            """D_hat in [0, D_max] through the history (docs/method.md#d-max-projection)."""
+            b = min(max(y[j], 0.0), d_max)
+            if b != y[j]:
+                y[j], F[j] = b, (b - C[j]) / w
+            return y, F
+
+    res = solve_implicit(float(m.alpha), fj, y0, h, n_steps, rule, a0, stop=stop, bounds=(-P_MAX, P_MAX),
+                         restarts=restarts if loop.n_sigma else None, clamp=clamp)
     rows = len(res.t)
     Y = res.Y
     u = np.array(loop.U.map(rows)(res.t[None, :], Y.T, res.A.T, inputs[:rows, 0][None, :],
@@ -309,7 +357,8 @@ def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, 
         stopped = (f"{', '.join(f'x{i + 1}' for i in bad)} beyond {divergence_bound:g} at t = {res.t[-1]:.6g} "
                    "(diverged)")
     notes.append(f"implicit solver: Newton steps per node max {int(res.newton.max(initial=0))}, mean "
-                 f"{float(res.newton[1:].mean()) if rows > 1 else 0.0:.2f}")
+                 f"{float(res.newton[1:].mean()) if rows > 1 else 0.0:.2f}"
+                 + (f"; {res.restarted} nodes solved from a restart of p (sg = tanh(p))" if res.restarted else ""))
     if code.precision != "double":
         notes.append(f"the implicit solver integrates in double (the build's precision is {code.precision})")
     return res.t, Y[:, :n], u, inputs[:rows], Y[:, n:], stopped, notes

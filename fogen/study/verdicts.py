@@ -113,7 +113,8 @@ def claim_errors_vanish(metrics: dict, present: dict[str, Run]) -> ClaimRow:
 
 
 def claim_smooth_control(metrics: dict, present: dict[str, Run]) -> ClaimRow:
-    """(3) the proposed u is smooth: main runs and the sweep."""
+    """(3) the proposed u is smooth: main runs and the sweep (the verdict), and the
+    continuous-time reference runs."""
     parts, results = [], []
     for run_id in ("ex1_stab", "ex1_track_sg", *(r.id for r in present.values()
                                                   if r.group == "sweep" and (r.robust or "sg") == "sg")):
@@ -124,9 +125,20 @@ def claim_smooth_control(metrics: dict, present: dict[str, Run]) -> ClaimRow:
             run = present.get(run_id)
             where = (f"a = {run.a:g}, h = {run.h:g}" if run is not None and run.group == "sweep" else run_id)
             parts.append(f"{where}: {fmt(m['u_tv_lq'])}/s ({'smooth' if ok else 'chatters'})")
+    cont, these = [], []
+    for run_id in ("ex1_stab_implicit", "ex1_track_sg_implicit"):
+        m = metrics.get(run_id)
+        if m and _have(m, "u_tv_lq"):
+            ok = m["u_tv_lq"] <= SMOOTH_TV and not m.get("stopped_early")
+            cont.append(ok)
+            these.append(f"{run_id}: {fmt(m['u_tv_lq'])}/s ({'smooth' if ok else 'chatters'}){_reached(m)}")
+    if these:
+        parts.append("continuous time (implicit reference): " + "; ".join(these))
+    verdict = _combine(results)
     return ClaimRow(3, "The proposed control u is smooth (no chattering)",
                     f"total variation of u per second over the last quarter <= SMOOTH_TV = {SMOOTH_TV:g} "
-                    "(main runs and the (a, h) sweep)", "; ".join(parts) or "runs missing", _combine(results))
+                    "(main runs and the (a, h) sweep)", "; ".join(parts) or "runs missing", verdict,
+                    split(verdict, _combine(cont)))
 
 
 def claim_sign_chatters(metrics: dict, present: dict[str, Run]) -> ClaimRow:
