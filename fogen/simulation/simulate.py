@@ -141,10 +141,9 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
-    if solver != "pece":
-        return _run_joint_implicit(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end),
-                                   uncontrolled, solver)
     horizon = float(t_end if t_end is not None else m.simulation.t_end)
+    if solver != "pece":
+        return _run_joint_implicit(ctrl, code, horizon, uncontrolled, solver)
     if mode == "sampled":
         return _run_sampled(ctrl, code, horizon, uncontrolled, progress, samples_only)
     return _run_joint(ctrl, code, horizon, uncontrolled, progress)
