@@ -3,11 +3,11 @@
     fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--force] [--report]
     fogen verify SPEC [--points N] [--seed S] [--precision double|float]
     fogen show SPEC [--latex]
-    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--substeps M] [--dr exact|on-target] [--uncontrolled]
-                   [--t-end T] [--step H]
+    fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--solver pece|implicit|implicit-trapezoid]
+                   [--substeps M] [--dr exact|on-target] [--uncontrolled] [--t-end T] [--step H]
                    [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
-    fogen paper [-o DIR] [--quick]
+    fogen paper [-o DIR] [--quick] [--deployable]
     fogen examples [NAME]
     fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
     fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]
@@ -254,6 +254,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
 
     if args.dr == "on-target" and args.mode != "sampled":
         raise FogenError("option --dr on-target needs --mode sampled (the joint driver has no samples of r)")
+    if args.solver != "pece" and args.mode != "joint":
+        raise FogenError(f"option --solver {args.solver} integrates the continuous-time loop: give --mode joint")
     overrides, labels = _precision_override(args)
     labels.update({"simulation.t_end": "option --t-end", "simulation.h": "option --step",
                    "design.robust": "option --robust"})
@@ -265,7 +267,7 @@ def cmd_simulate(args, ui: _Ui) -> int:
     with ui.stage(f"emitting C ({spec.precision})"):
         code = emit(ctrl, spec.precision, substeps=args.substeps)
     result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode,
-                      dr=args.dr)
+                      dr=args.dr, solver=args.solver)
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
         csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
@@ -286,15 +288,19 @@ def cmd_simulate(args, ui: _Ui) -> int:
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
         dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,
-        solver=result.solver)
+        solver=result.solver, solver_id=result.solver_id)
     return EXIT_DIVERGED if result.stopped else EXIT_OK
 
 
 def cmd_paper(args, ui: _Ui) -> int:
-    from fogen.study.paper import run_study
+    from fogen.study.paper import run_deployable, run_study
 
-    out_dir = check_output_dir(args.output)
-    study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    if args.deployable:
+        out_dir = check_output_dir(args.output if args.output else Path("docs/paper/deployable"))
+        study = run_deployable(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    else:
+        out_dir = check_output_dir(args.output if args.output else Path("docs/paper"))
+        study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
     ui.result(f"wrote {out_dir / 'README.md'}")
     return EXIT_OK if study.ok else EXIT_VERIFY_FAILED
 
@@ -411,6 +417,10 @@ def make_parser() -> argparse.ArgumentParser:
     m.add_argument("--mode", choices=("sampled", "joint"), default="sampled",
                    help="sampled: the shipped step with u held, plant on h/substeps (default); "
                         "joint: plant and controller integrated together")
+    m.add_argument("--solver", choices=("pece", "implicit", "implicit-trapezoid"), default="pece",
+                   help="joint mode: pece = the emitted C (default); implicit = the continuous-time reference "
+                        "(fractional backward Euler solved by Newton); implicit-trapezoid = the product "
+                        "trapezoid solved by Newton")
     m.add_argument("--substeps", type=_count(1, "the number of substeps"), help="plant nodes per sample in sampled mode (default 10)")
     m.add_argument("--dr", choices=("exact", "on-target"), default="exact",
                    help="D^alpha r: exact (closed form or quadrature, default) or on-target (sampled mode: "
@@ -418,8 +428,10 @@ def make_parser() -> argparse.ArgumentParser:
     m.set_defaults(func=cmd_simulate)
 
     pp = sub.add_parser("paper", parents=[common], help="reproduce the paper's simulation study into docs/paper/", **kw)
-    pp.add_argument("-o", "--output", default="docs/paper", help="output folder (default docs/paper)")
+    pp.add_argument("-o", "--output", help="output folder (default docs/paper, with --deployable docs/paper/deployable)")
     pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
+    pp.add_argument("--deployable", action="store_true",
+                    help="the long runs of the deployable-variant table (600 s) and the 1e4 s goal runs (minutes)")
     pp.set_defaults(func=cmd_paper)
 
     s = sub.add_parser("show", parents=[common], help="print the derived design", **kw)

@@ -45,6 +45,10 @@ from fogen.fractional.caputo import reference_signal, signal_function
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
 DR_METHODS = ("exact", "on-target")     # D^alpha r: closed form / quadrature, or <name>_ref_step
+#: what integrates the joint loop: "pece" = the emitted C (fixed-memory product-trapezoidal PECE);
+#: the implicit references (fogen.simulation.implicit): "implicit" = fractional backward Euler,
+#: "implicit-trapezoid" = the product trapezoid's corrector solved by Newton
+SOLVERS = ("pece", "implicit", "implicit-trapezoid")
 
 
 @dataclass
@@ -62,6 +66,7 @@ class SimulationResult:
     h: float = 0.0                 # controller sampling period
     substeps: int | None = None    # plant nodes per sample (sampled mode)
     solver: str = ""               # what integrated the plant
+    solver_id: str = "pece"        # one of SOLVERS
     status: np.ndarray | None = None   # sampled: status of the last sample, per row
 
     def column(self, name: str) -> np.ndarray:
@@ -82,6 +87,7 @@ class SimulationResult:
         """What the CSV's companion <csv>.json records about the run."""
         return {"name": self.name, "mode": self.mode, "h": self.h, "substeps": self.substeps,
                 "plant_step": self.h / self.substeps if self.substeps else self.h, "solver": self.solver,
+                "solver_id": self.solver_id,
                 "rows": int(len(self.data)), "t_end": float(self.t[-1]) if len(self.data) else 0.0,
                 "stopped": self.stopped, "dr_method": self.dr_method, "columns": self.columns}
 
@@ -112,7 +118,7 @@ class _Progress:
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
              substeps: int | None = None, plant: SimulationModel | None = None,
-             dr: str = "exact") -> SimulationResult:
+             dr: str = "exact", solver: str = "pece", samples_only: bool = False) -> SimulationResult:
     """The closed loop of the model's simulation section through the emitted C.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
@@ -121,13 +127,22 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     plant: another simulation section (theta, x0, initial estimates, r, d) for the same
     controller build, e.g. one case of a sweep; default the model's own.
     dr: "exact" (default) or "on-target": D^alpha r from the samples of r by the emitted
-    <name>_ref_step, as firmware computes it (sampled mode only)."""
+    <name>_ref_step, as firmware computes it (sampled mode only).
+    solver (mode "joint" only): "pece" the emitted C driver, "implicit" / "implicit-trapezoid"
+    the Newton-solved implicit product rules of fogen.simulation.implicit (the continuous-time
+    reference, in Python on the build's CasADi graphs).
+    samples_only (mode "sampled"): log only the sample nodes t = k h (u is held between them,
+    so TV(u) is the same), not every plant node: long runs in a tenth of the memory."""
     if mode not in MODES:
         raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
     if dr not in DR_METHODS:
         raise FogenError(f"unknown D^alpha r method {dr!r} (one of {', '.join(DR_METHODS)})")
     if dr == "on-target" and mode != "sampled":
         raise FogenError("dr 'on-target' needs mode 'sampled' (the joint driver has no samples of r)")
+    if solver not in SOLVERS:
+        raise FogenError(f"unknown solver {solver!r} (one of {', '.join(SOLVERS)})")
+    if solver != "pece" and mode != "joint":
+        raise FogenError(f"solver {solver!r} integrates the joint continuous-time loop: it needs mode 'joint'")
     if plant is not None:
         ctrl = dataclasses.replace(ctrl, model=dataclasses.replace(ctrl.model, simulation=plant))
     m = ctrl.model
@@ -137,10 +152,13 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
-    t_end = float(t_end if t_end is not None else m.simulation.t_end)
+    horizon = float(t_end if t_end is not None else m.simulation.t_end)
+    if solver != "pece":
+        return _run_joint_implicit(ctrl, code, horizon, uncontrolled, solver)
     if mode == "sampled":
-        return _run_sampled(ctrl, code, t_end, uncontrolled, progress, on_target=dr == "on-target")
-    return _run_joint(ctrl, code, t_end, uncontrolled, progress)
+        return _run_sampled(ctrl, code, horizon, uncontrolled, progress, samples_only,
+                            on_target=dr == "on-target")
+    return _run_joint(ctrl, code, horizon, uncontrolled, progress)
 
 
 def _inputs(ctrl: Controller):
@@ -217,8 +235,23 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
                    f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up")
 
 
+def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+                        solver: str) -> SimulationResult:
+    from fogen.simulation.implicit import RULES, describe, run_joint_implicit
+
+    t0 = time.perf_counter()
+    rule = RULES[solver]
+    times, x, u, inputs, est, stopped, notes = run_joint_implicit(ctrl, code, t_end, uncontrolled, rule,
+                                                                 DIVERGENCE_BOUND)
+    ref, _ = _inputs(ctrl)
+    res = _result(ctrl, code, times, x, u, inputs, est, stopped, time.perf_counter() - t0, ref, notes, "joint",
+                  None, describe(rule, float(ctrl.model.h)))
+    res.solver_id = solver
+    return res
+
+
 def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-                 progress: bool, on_target: bool = False) -> SimulationResult:
+                 progress: bool, samples_only: bool = False, on_target: bool = False) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -245,35 +278,51 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     if status != 0:
         raise FogenError(f"{m.name}_smp_init failed with status {status}")
     width = code.sizes["SMP_LOG"]
-    log = np.zeros((len(times), width), dtype=dtype)         # rows: [t, u, x, est, status]
+    # rows: [t, u, x, est, status]; samples_only: the sample nodes (and a last node where the run stopped)
+    log = np.zeros((n_samples + 2 if samples_only else len(times), width), dtype=dtype)
     lib.smp_read(smp, log[0])
     bar = _Progress(t_end, progress)
     stopped = None
-    done_s, done = 0, 1
+    done_s, done, rows = 0, 1, 1
+    kept = [0]
     chunk = max(1, 4000 // S)
+    buf = np.zeros((chunk * S, width), dtype=dtype) if samples_only else None
     names = ["t", "u", *(f"x{i}" for i in range(1, n + 1)), *(s.name for s in m.estimates), "status"]
     while done_s < n_samples:
         want = min(chunk, n_samples - done_s)
+        target = buf if samples_only else log[done:]
         if on_target:
-            got = int(lib.smp_run_ref(smp, ref_state, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:],
+            got = int(lib.smp_run_ref(smp, ref_state, want, refs[done_s + 1:], dists[done_s * S + 1:], target,
                                       DIVERGENCE_BOUND))
         else:
-            got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], log[done:],
+            got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], target,
                                   DIVERGENCE_BOUND))
+        if samples_only:
+            idx = list(range(S - 1, got, S))
+            if got < want * S and (not idx or idx[-1] != got - 1):
+                idx.append(got - 1)
+            log[rows:rows + len(idx)] = buf[idx]
+            kept += [done + i for i in idx]
+            rows += len(idx)
+        else:
+            rows = done + got
         done += got
         done_s += want
-        if got < want * S or not np.all(np.isfinite(log[done - 1])):
-            stopped = _stop_reason(log[done - 1], names, n, float(log[done - 1, 0]))
+        if got < want * S or not np.all(np.isfinite(log[rows - 1])):
+            stopped = _stop_reason(log[rows - 1], names, n, float(log[rows - 1, 0]))
             break
-        bar.update(float(log[done - 1, 0]))
+        bar.update(float(log[rows - 1, 0]))
     bar.close()
     wall = time.perf_counter() - t0
-    log = log[:done].astype(np.float64)
-    times = times[:done]
+    log = log[:rows].astype(np.float64)
+    keep = np.array(kept) if samples_only else np.arange(done)
+    times = times[keep]
     if not np.array_equal(log[:, 0], times):
         raise FogenError("internal: the sampled driver's node times differ from smp_times()")
     if on_target:               # the dr each sample's step got, held until the next sample
-        dr_all = np.repeat(refs[:, 1].astype(np.float64), S)[:len(times)]
+        dr_all = np.repeat(refs[:, 1].astype(np.float64), S)[:len(r_all)]
+    r_all, dr_all, d_all = r_all[keep], dr_all[keep], d_all[keep]
+    done = len(keep)
     inputs = np.column_stack([r_all[:done], dr_all[:done], d_all[:done]])
     u, x, est = log[:, 1], log[:, 2:2 + n], log[:, 2 + n:2 + n + m.n_est]
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
@@ -285,7 +334,8 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
         res.dr_method = (f"D^alpha r: on-target, {m.name}_ref_step from the samples of r (fixed-memory L1, "
                          f"window {code.manifest.sizes['REF_WINDOW']}, {code.manifest.sizes['REF_MODES']} modes), "
                          "held between samples")
-    refused = {name: int(np.count_nonzero(res.status[::S] == value)) for name, value in code.manifest.status.items()
+    at_samples = res.status[::1 if samples_only else S]
+    refused = {name: int(np.count_nonzero(at_samples == value)) for name, value in code.manifest.status.items()
                if name.startswith("ERR_")}
     for name, count in refused.items():
         if count:
