@@ -120,14 +120,19 @@ class Build:
 
 
 def build(spec: SpecLike, out: str | os.PathLike[str] | None = None, precision: str | None = None,
-          history: str | None = None) -> Build:
+          history: str | None = None, runtime_gains: bool = False) -> Build:
     """Derive the controller of `spec` and emit its C (precision: double | float, default the
-    spec's); with `out`, write the files there (only those that changed, all or none)."""
+    spec's); with `out`, write the files there (only those that changed, all or none).
+    runtime_gains: the gains as run-time inputs (<name>_set_gains; as design.runtime_gains: true)."""
     from fogen.codegen.emit import emit, write
     from fogen.design.derive import derive
     from fogen.design.model import build_model
 
     spec = load_spec(spec)
+    if runtime_gains and not spec.design.runtime_gains:
+        import dataclasses
+
+        spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
     if precision is not None and precision not in ("double", "float"):
         raise FogenError(f"precision must be double or float, not {precision!r}")
     ctrl = derive(build_model(spec))
@@ -217,6 +222,57 @@ class Controller:
         self.status = self._codes.get(code, str(code))
         if code != 0:
             raise FogenError(f"{self.name}_init failed: {self.status} ({code})")
+
+    @property
+    def gain_names(self) -> list[str]:
+        """The runtime gains' names in the layout <NAME>_GAIN_* (empty: constant gains)."""
+        return [g.name for g in sorted(self.manifest.gains, key=lambda g: g.index)]
+
+    def default_gains(self) -> dict[str, float]:
+        """name -> default value (<name>_gains_default); a runtime-gain build only."""
+        self._need_gains()
+        g = np.zeros(self.manifest.sizes["NGAINS"], dtype=self._lib.dtype)
+        self._lib.gains_default(g)
+        return {name: float(v) for name, v in zip(self.gain_names, g)}
+
+    @property
+    def gains(self) -> dict[str, float]:
+        """name -> the value in use (<name>_get_gains)."""
+        self._need_gains()
+        g = np.zeros(self.manifest.sizes["NGAINS"], dtype=self._lib.dtype)
+        self._lib.get_gains(self._struct, g)
+        return {name: float(v) for name, v in zip(self.gain_names, g)}
+
+    def set_gains(self, gains) -> None:
+        """<name>_set_gains: a mapping name -> value (the others keep their value in use) or the
+        whole vector in the layout <NAME>_GAIN_*. Raises FogenError when the C refuses them
+        (ERR_GAINS: not finite, not > 0, or a Gamma_i not symmetric positive definite); the
+        gains in use are then unchanged. A Gamma_i entry given by name sets its mirror too."""
+        self._need_gains()
+        if isinstance(gains, Mapping):
+            values = self.gains
+            unknown = sorted(set(gains) - set(values))
+            if unknown:
+                raise FogenError(f"{self.name}: no gain {', '.join(unknown)} (gains: {', '.join(values)})")
+            for name, value in gains.items():
+                values[name] = float(value)
+                m = re.fullmatch(r"(Gamma\d+)_(\d+)_(\d+)", name)
+                if m and f"{m.group(1)}_{m.group(3)}_{m.group(2)}" not in gains:
+                    values[f"{m.group(1)}_{m.group(3)}_{m.group(2)}"] = float(value)
+            vector = [values[n] for n in self.gain_names]
+        else:
+            vector = np.asarray(gains, dtype=float).ravel()
+            if vector.size != len(self.gain_names):
+                raise ValueError(f"{self.name}: {len(self.gain_names)} gains needed, got {vector.size}")
+        code = int(self._lib.set_gains(self._struct, self._lib.as_array(vector)))
+        if code != 0:
+            raise FogenError(f"{self.name}_set_gains refused the gains: {self._codes.get(code, code)} "
+                             "(a gain not finite or not > 0, or a Gamma_i not symmetric positive definite); "
+                             "the gains in use are unchanged")
+
+    def _need_gains(self) -> None:
+        if not self.manifest.gains:
+            raise FogenError(f"{self.name}: this build has constant gains (build with runtime_gains=True)")
 
     def step(self, t: float, x, r: float = 0.0, dr: float = 0.0) -> float:
         """One sample of `<name>_step`; returns u."""

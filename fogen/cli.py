@@ -1,7 +1,8 @@
 """The `fogen` command line.
 
-    fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--force] [--report]
-    fogen verify SPEC [--points N] [--seed S] [--precision double|float]
+    fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--runtime-gains]
+                [--force] [--report]
+    fogen verify SPEC [--points N] [--seed S] [--precision double|float] [--runtime-gains]
     fogen show SPEC [--latex]
     fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--substeps M] [--uncontrolled] [--t-end T] [--step H]
                    [--robust sg|sign|atan10]
@@ -99,15 +100,18 @@ class _Ui:
 
 # --- spec, options and output paths (checked before any work) ---------------------------
 
-def _load(ui: _Ui, spec_path: str, precision: str | None = None):
+def _load(ui: _Ui, spec_path: str, precision: str | None = None, runtime_gains: bool = False):
     """The validated spec and the build's precision; warnings go to stderr.
 
     --precision is checked by the spec's reader as if the YAML said it (constants
     in range, G_MIN of that precision), but the spec itself (and its hash in the
-    banner) stays the file's: the precision is an option of the build."""
+    banner) stays the file's: the precision is an option of the build. So is
+    --runtime-gains (= design.runtime_gains: true)."""
     from fogen.frontend.spec import load_spec, with_overrides
 
     spec = load_spec(spec_path)
+    if runtime_gains and not spec.design.runtime_gains:
+        spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
     checked = spec
     if precision and precision != spec.precision:
         checked = with_overrides(spec, {"precision": precision}, "option", {"precision": "option --precision"})
@@ -167,12 +171,13 @@ def cmd_build(args, ui: _Ui) -> int:
     from fogen.codegen.emit import build_hash, emit, stamp_matches, write
     from fogen.design.model import build_model
 
-    spec, precision = _load(ui, args.spec, args.precision)
+    spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
     history = args.history or precision
     out_dir = check_output_dir(args.output if args.output else Path("generated") / spec.name)
     model = build_model(spec)
     stamp = build_hash(model, precision, history)
-    ui.summary.update(command="build", name=spec.name, output=str(out_dir), precision=precision, history=history)
+    ui.summary.update(command="build", name=spec.name, output=str(out_dir), precision=precision, history=history,
+                      runtime_gains=spec.design.runtime_gains)
     if stamp_matches(out_dir, spec.name, stamp) and not args.report and not args.force:
         ui.result(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
         ui.summary.update(status="ok", build_hash=stamp, up_to_date=True, written=[])
@@ -227,7 +232,7 @@ def cmd_verify(args, ui: _Ui) -> int:
     from fogen.checks.verify import verify
     from fogen.codegen.emit import emit
 
-    spec, precision = _load(ui, args.spec, args.precision)
+    spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
     ctrl = _derive(ui, spec)
     with ui.stage(f"emitting C ({precision})"):
         code = emit(ctrl, precision)
@@ -378,6 +383,9 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's, else double)")
     b.add_argument("--history", choices=("double", "float"),
                    help="type of the integrator history (default: the scalar type; see docs/integrator.md)")
+    b.add_argument("--runtime-gains", action="store_true",
+                   help="the gains as a <name>_gains struct set at run time (<name>_set_gains), not constants "
+                        "(= design.runtime_gains: true; docs/method.md#runtime-gains)")
     b.add_argument("--force", action="store_true",
                    help="derive and write even when the output's build stamp matches")
     b.add_argument("--report", action="store_true",
@@ -391,6 +399,8 @@ def make_parser() -> argparse.ArgumentParser:
                    help="random points per check, N >= 1 (default 100)")
     v.add_argument("--seed", type=_count(0, "the seed"), default=1, help="seed of the random points, >= 0 (default 1)")
     v.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
+    v.add_argument("--runtime-gains", action="store_true",
+                   help="verify the runtime-gain build (random gains; and against the constant build)")
     v.set_defaults(func=cmd_verify)
 
     m = sub.add_parser("simulate", parents=[common, machine],

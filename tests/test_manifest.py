@@ -2,6 +2,7 @@
 function from the manifest's signature (a mismatch is "conflicting types"),
 and checks every size, status and layout macro against the manifest's number."""
 
+import dataclasses
 import json
 
 import pytest
@@ -29,15 +30,28 @@ def probe_source(m: Manifest) -> str:
         check(f"{P}_{key}", value, key)
     for key, value in m.status.items():
         check(f"{P}_{key}", value, key)
-    for slot in (*m.estimates, *m.theta):
+    for slot in (*m.estimates, *m.theta, *m.gains):
         check(slot.macro, slot.index, slot.macro)
+    if m.gains:              # the gains struct is the gain vector, nothing more
+        lines.append(f"typedef char {m.name}_check_gains_size[(sizeof({m.name}_gains) == "
+                     f"{m.sizes['NGAINS']} * sizeof({real})) ? 1 : -1];")
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.parametrize("source", ["paper_second_order", "chua_hartley", "chain4"])
+def _runtime(spec):
+    return dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
+
+
+@pytest.mark.parametrize("source", ["paper_second_order", "chua_hartley", "chain4",
+                                    "paper_second_order_sampled+runtime", "chain4+runtime"])
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_manifest_agrees_with_the_header(source, precision, tmp_path):
-    spec = chain_spec(4) if source == "chain4" else load_spec(EXAMPLES / f"{source}.yaml")
+    """Runtime-gain builds (+runtime) too: their gain layout, ERR_GAINS, set_gains and the drivers'
+    extra argument are declared in signatures.py and recorded in the manifest like the rest."""
+    name, _, flavour = source.partition("+")
+    spec = chain_spec(4) if name == "chain4" else load_spec(EXAMPLES / f"{name}.yaml")
+    if flavour:
+        spec = _runtime(spec)
     code = emit(derive(build_model(spec)), precision)
     for name, text in code.files.items():
         (tmp_path / name).write_text(text)
@@ -48,6 +62,18 @@ def test_manifest_agrees_with_the_header(source, precision, tmp_path):
     probe.write_text(probe_source(manifest))
     res = run([host_cc(), *STRICT_FLAGS, "-c", probe, "-o", tmp_path / "probe.o", f"-I{tmp_path}"])
     assert res.returncode == 0, res.stderr
+    names = {f.name for f in manifest.functions}
+    gain_functions = {"gains_default", "check_gains", "set_gains", "get_gains"}
+    assert (gain_functions <= names) if flavour else not (gain_functions & names)
+    if flavour:
+        assert [g.index for g in manifest.gains] == list(range(manifest.sizes["NGAINS"]))
+        assert manifest.status["ERR_GAINS"] == 6
+        for fn in ("control_law", "control", "adaptive_law"):
+            assert "gains" in [p.name for p in manifest.function(fn).params], fn
+        for fn in ("sim_init", "smp_init"):
+            assert manifest.function(fn).params[-1].kind == "gains", fn
+    else:
+        assert manifest.gains == () and '"gains"' not in code.files[f"{code.name}.json"]
 
 
 def test_a_wrong_manifest_is_caught(tmp_path):

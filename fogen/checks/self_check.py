@@ -71,6 +71,8 @@ def self_check(ctrl: Controller, points: int = POINTS, seed: int = SEED) -> Self
     for _ in range(points):
         v = rng.uniform(-1.5, 1.5, len(base))
         v[index[m.t]] = rng.uniform(0.0, 3.0)
+        for g in m.gains:                 # runtime gains: at their defaults (fogen verify varies them)
+            v[index[g.symbol]] = float(g.default)
         d, ad, alpha = (np.array(out).ravel() for out in probe(v))
         if not (np.all(np.isfinite(d)) and np.all(np.isfinite(ad)) and np.all(np.isfinite(alpha))):
             continue

@@ -19,6 +19,13 @@
    sampled loop at the spec's alpha and h (bisection on runs of the test equation through
    the emitted integrator and through the zero-order hold), against the gain
    (k0 + slope of the robust term at z_n = 0) h^alpha of the fast mode.
+
+Runtime gains (docs/method.md#runtime-gains): checks 1-3 draw the gains at random at every
+point (each positive gain in [default/2, 2 default], log-uniformly; Gamma_i a random
+symmetric positive definite matrix of the default's scale), so the C is compared with
+40-digit sympy at random gains. Check 4 holds at the default gains only (set_gains does not
+re-check it). 5. Runtime vs constant: the runtime-gain C at the default gains against the
+constant-gain C of the same design, every output, relative to its condition scale.
 """
 
 from __future__ import annotations
@@ -45,6 +52,10 @@ from fogen.core.errors import FogenError
 REL_TOL_PARTIALS = 1e-6
 REL_TOL_C = {"double": 1e-12, "float": 1e-4}
 REL_TOL_IDENTITY = 1e-9
+# runtime-gain C at the default gains vs the constant-gain C: the two differ only in how the
+# gains enter the rounding (sympy folds the constant design's rationals before CasADi sees them)
+REL_TOL_RUNTIME = {"double": 1e-15, "float": 1e-6}
+GAIN_SPREAD = 2.0               # random gains: default / GAIN_SPREAD .. default * GAIN_SPREAD
 SAMPLED_MARGIN = 0.5            # the sampled loop must keep its fast mode below SAMPLED_MARGIN lambda*
 SAMPLED_STEPS = 2048            # length of the stability runs (periods)
 SAMPLED_RTOL = 1e-4             # resolution of the bisection on lambda*
@@ -123,11 +134,34 @@ def _rel(err: float, ref: float, scale: float) -> float:
 
 
 class _Sampler:
-    """Random points in the space of controller inputs and plant parameters."""
+    """Random points in the space of controller inputs and plant parameters (and, with
+    runtime gains, of the gains: `random_gains`; else the defaults)."""
 
-    def __init__(self, ctrl: Controller, seed: int):
+    def __init__(self, ctrl: Controller, seed: int, random_gains: bool = True):
         self.m = ctrl.model
         self.rng = np.random.default_rng(seed)
+        self.random_gains = random_gains
+
+    def gains(self) -> dict[sp.Symbol, float]:
+        """Positive gains log-uniform in [default / GAIN_SPREAD, default GAIN_SPREAD]; Gamma_i =
+        s (A A'/q + I/2), A standard normal, s the mean of the default's diagonal."""
+        m, rng = self.m, self.rng
+        out = {g.symbol: float(g.default) for g in m.gains}
+        if not self.random_gains:
+            return out
+        spread = math.log(GAIN_SPREAD)
+        for g in m.gains:
+            if g.rule == "positive":
+                out[g.symbol] = float(g.default) * math.exp(rng.uniform(-spread, spread))
+        for G in m.Gamma:
+            q = G.rows
+            scale = float(np.mean([float(m.numeric(G[k, k])) for k in range(q)]))
+            A = rng.standard_normal((q, q))
+            S = scale * (A @ A.T / q + 0.5 * np.eye(q))
+            for j in range(q):
+                for k in range(j, q):
+                    out[G[j, k]] = float(S[j, k])
+        return out
 
     def point(self) -> dict[sp.Symbol, float]:
         m, rng = self.m, self.rng
@@ -135,10 +169,17 @@ class _Sampler:
               m.d: rng.uniform(-1, 1), m.u: rng.uniform(-1, 1)}
         pt.update({x: rng.uniform(-1.5, 1.5) for x in m.x})
         pt.update({s.symbol: rng.uniform(-2, 2) for s in m.estimates})
+        gains = self.gains() if m.gains else {}
+        pt.update(gains)
         if m.D_max is not None:    # both sides of both ends of the projection's range [0, D_max]
-            pt[m.D_hat] = rng.uniform(-0.25, 1.25) * float(m.D_max)
+            pt[m.D_hat] = rng.uniform(-0.25, 1.25) * _value(m.D_max, gains)
         pt.update({s.symbol: rng.uniform(0.5, 1.5) for s in m.theta_slots})
         return pt
+
+
+def _value(expr, gains: dict) -> float:
+    """A design value as a float: a number, or a runtime gain's symbol at the point's gains."""
+    return float(sp.sympify(expr).xreplace(gains)) if gains else float(expr)
 
 
 _NON_SMOOTH = (sp.Abs, sp.sign, sp.Heaviside, sp.Max, sp.Min)
@@ -299,18 +340,21 @@ def robust_value(robust: str, z: float, eps: float) -> float:
 
 class _Modifications:
     """The deployable modifications as the check computes them from the model's parameters,
-    independently of the derivation (docs/method.md#deployable-modifications)."""
+    independently of the derivation (docs/method.md#deployable-modifications); gains: the
+    values of the runtime gains at the point (empty: constant gains)."""
 
-    def __init__(self, m):
+    def __init__(self, m, gains: dict | None = None):
+        gains = gains or {}
         self.m = m
-        self.eps_min = float(m.eps_min)
-        self.D_max = None if m.D_max is None else float(m.D_max)
-        self.sigma = (float(m.sigma_theta), float(m.sigma_rho), float(m.sigma_D))
+        self.a = _value(m.a, gains)
+        self.eps_min = _value(m.eps_min, gains)
+        self.D_max = None if m.D_max is None else _value(m.D_max, gains)
+        self.sigma = tuple(_value(s, gains) for s in (m.sigma_theta, m.sigma_rho, m.sigma_D))
 
     def eps(self, t: float, D_hat: float) -> float:
         if self.m.boundary_layer == "adaptive":
-            return max(math.exp(-float(self.m.a) * t), self.eps_min * self.D_bar(D_hat) / self.D_max)
-        return max(math.exp(-float(self.m.a) * t), self.eps_min)
+            return max(math.exp(-self.a * t), self.eps_min * self.D_bar(D_hat) / self.D_max)
+        return max(math.exp(-self.a * t), self.eps_min)
 
     def D_bar(self, D_hat: float) -> float:
         return D_hat if self.D_max is None else min(max(D_hat, 0.0), self.D_max)
@@ -340,7 +384,6 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     theta_hat = {s for vec in m.theta_hat_v for s in vec}
     rho_hat = set(m.rho_hat)
     extended = m.chain_rule == "extended"
-    mods = _Modifications(m)
     phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i) - m.theta_hat_v[i - 1]))[0]) for i in range(1, n + 1)]
     probe_exprs = (list(ctrl.z) + list(ctrl.virtual_control) + rhs + phi_v_th_tilde
                    + list(ctrl.adaptive_law) + list(ctrl.phi_v[n]))
@@ -354,15 +397,18 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     fjvp = ca.Function("jvp", [b_sym, dirn], [ca.jtimes(alpha_sx, b_sym, dirn)])
     # est layout: theta_hat_{v,1..n}, rho_hat_1..n-1, D_hat
     offsets = np.cumsum([0, *m.q])
-    gamma_inv = [np.linalg.inv(np.array(G.tolist(), dtype=float)) for G in m.Gamma]
-    lam = [float(v) for v in m.lam]
-    c = [float(v) for v in m.c]
-    eta = float(m.eta)
     sampler = _Sampler(ctrl, seed)
     bounds = np.random.default_rng(seed + 1000)     # the true rho_bar and D of the Lyapunov function
     acc = _Worst()
     for _ in range(points):
         pt = sampler.point()
+        gains = {g.symbol: pt[g.symbol] for g in m.gains}     # runtime gains: this point's
+        mods = _Modifications(m, gains)
+        gamma_inv = [np.linalg.inv(np.array([[_value(e, gains) for e in row] for row in G.tolist()]))
+                     for G in m.Gamma]
+        lam = [_value(v, gains) for v in m.lam]
+        c = [_value(v, gains) for v in m.c]
+        eta = _value(m.eta, gains)
         v = np.array([pt[b] for b in base])
         vals = np.array(fprobe(v)).ravel()
         z = vals[:n]
@@ -487,9 +533,11 @@ def check_sampled(ctrl: Controller) -> SampledCheck:
     slope = D_hat/eps for sg (10 D_hat for atan10); sampled at h it is stable for
     (k0 + slope) h^alpha < lambda*. With a boundary layer and D_max the slope is at most
     D_max/eps_inf: FAIL unless (k0 + D_max/eps_inf) h^alpha <= lambda*/2. The paper's
-    eps(t) -> 0: WARN with the predicted onset t*."""
-    m = ctrl.model
-    name = "sampled-data stability (docs/method.md#sampled-data-check)"
+    eps(t) -> 0: WARN with the predicted onset t*. With runtime gains: at the default gains
+    (set_gains does not re-check the rule; docs/method.md#runtime-gains)."""
+    runtime = ctrl.model.runtime_gains
+    m = ctrl.model.constant()
+    name = "sampled-data stability (docs/method.md#sampled-data-check)" + (", at the default gains" if runtime else "")
     if m.h is None:
         return SampledCheck(name, 0, 0.0, 0.0, "", status="skip",
                             message="no sampling period (integrator.h or simulation.h)")
@@ -542,6 +590,39 @@ def check_sampled(ctrl: Controller) -> SampledCheck:
                           "sampled loop; use boundary_layer: auto, a smaller D_max or a shorter h", gain)
 
 
+def check_runtime(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> CheckResult:
+    """The runtime-gain C at the default gains against the constant-gain C of the same design
+    (model.constant(): every gain replaced by its default), every output of every expression
+    function at random points, the error relative to max(|f|, sum_j |v_j df/dv_j|) as in
+    check_c; the note counts the outputs that are bitwise equal."""
+    from fogen.codegen.emit import emit
+    from fogen.design.derive import derive
+
+    const = emit(derive(ctrl.model.constant()), code.precision, code.manifest.history if code.manifest else None)
+    libs = [load(compile_shared(c.files, f"{c.name}.c")) for c in (code, const)]
+    run_c, const_c = (CFunctions(lib, c.name, c.functions, c.precision, c.sizes["WORK_SIZE"])
+                      for lib, c in zip(libs, (code, const)))
+    scales = {f.name: _condition_scales(f) for f in const.functions}
+    sampler = _Sampler(ctrl, seed, random_gains=False)
+    acc, equal, total = _Worst(), 0, 0
+    for _ in range(points):
+        pt = {k: float(np.asarray(v, dtype=run_c.dtype)) for k, v in sampler.point().items()}
+        for f, fc in zip(code.functions, const.functions):
+            def args(fn):
+                return [pt[p.symbols[0]] if p.scalar else np.array([pt[s] for s in p.symbols]) for p in fn.inputs]
+            got = np.concatenate(run_c(f.name, *args(f)))
+            ref = np.concatenate(const_c(fc.name, *args(fc)))
+            scale = np.array(scales[fc.name](*[np.atleast_1d(a) for a in args(fc)])).ravel()
+            for k, (g, r) in enumerate(zip(got, ref)):
+                total += 1
+                equal += int(g == r or (np.isnan(g) and np.isnan(r)))
+                err = abs(float(g) - float(r)) / max(abs(float(r)), float(scale[k]), 1e-300)
+                acc.add(err, lambda: f"{code.name}_{f.name} output {k} (runtime {float(g):.17g}, "
+                                     f"constant {float(r):.17g})")
+    return acc.result(f"runtime-gain C at the default gains vs the constant-gain C ({code.precision})",
+                      REL_TOL_RUNTIME[code.precision], note=f"{equal} of {total} outputs bitwise equal")
+
+
 def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
     if points < 1 or seed < 0:
         raise FogenError(f"verify needs points >= 1 and seed >= 0, got points = {points}, seed = {seed}")
@@ -550,5 +631,6 @@ def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1
         check_c(ctrl, code, points, seed + 1),
         check_identity(ctrl, points, seed + 2),
         check_sampled(ctrl),
+        *((check_runtime(ctrl, code, points, seed + 3),) if ctrl.model.runtime_gains else ()),
     )
     return VerifyReport(ctrl.model.name, points, checks)

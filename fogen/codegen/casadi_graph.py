@@ -164,7 +164,10 @@ def compile_function(dag: ExprDAG, fs: FunctionSpec, precision: str) -> GraphFun
     """Build the SX function of `fs` and its instruction list after casadi.cse."""
     inputs, outputs, exprs = fs.inputs, fs.outputs, fs.exprs
     sx_in = [ca.SX.sym(p.name, p.size) for p in inputs]
-    leaves = {s: sx[k] for p, sx in zip(inputs, sx_in) for k, s in enumerate(p.symbols)}
+    leaves: dict[sp.Symbol, ca.SX] = {}
+    for p, sx in zip(inputs, sx_in):
+        for k, s in enumerate(p.symbols):
+            leaves.setdefault(s, sx[k])     # a symbol in two slots (runtime Gamma_i, symmetric): the first
     conv = SympyToCasadi(dag, leaves, precision)
     for s in dag.needed(fs.flat_exprs):
         conv(s)   # topological order keeps the recursion shallow

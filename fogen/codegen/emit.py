@@ -28,15 +28,15 @@ from fogen import __version__
 from fogen.codegen.casadi_graph import compile_function
 from fogen.codegen.functions import function_table
 from fogen.codegen.ir import GraphFunction
-from fogen.codegen.manifest import Manifest, Scheme
+from fogen.codegen.manifest import GainSlot, Manifest, Scheme
 from fogen.codegen.manifest import Slot as MSlot
 from fogen.codegen.signatures import (
-    STATUS,
     TAKEN,
     CSignature,
     controller_signatures,
     expression_signature,
     simulation_signatures,
+    status_codes,
     wrap,
     wrap_c,
     wrapper_signatures,
@@ -157,14 +157,18 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     bodies = [printer.body(f) for f in functions]
     sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
              "WORK_SIZE": max([1, *(b.work_size for b in bodies)])}
+    if m.gains:
+        sizes["NGAINS"] = len(m.gains)
     step = _step_context(m, printer, real, precision, history, sizes, substeps)
-    signatures = _signatures(functions, step is not None)
+    signatures = _signatures(functions, step is not None, m.runtime_gains)
+    status = status_codes(m.runtime_gains)
     env = _template_env()
     context = dict(
         step=step, prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, history=history,
         model=m, version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
         functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
-        literal=printer.literal, design=_design_macros(m, printer), status=list(STATUS.items()),
+        literal=printer.literal, design=_design_macros(m, printer), status=list(status.items()),
+        gains=_gain_context(m, printer) if m.gains else None,
         taken=TAKEN, make=_make_flags(),
         proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},
         sig={sig.name: sig for sig in signatures},
@@ -173,7 +177,7 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
         text = env.get_template(tpl).render(template=tpl, **context)
         files[out] = text if out == "Makefile" else _wrap_body(text)
-    manifest = _manifest(m, precision, history, bh, sizes, signatures, step)
+    manifest = _manifest(m, precision, history, bh, sizes, signatures, step, status)
     files[f"{prefix}.json"] = manifest.to_json()
     return EmittedCode(prefix, precision, bh, files, functions, sizes, manifest)
 
@@ -192,8 +196,9 @@ def _make_flags() -> dict[str, str]:
 
 def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str]]:
     """(macro suffix, value, comment) of the design constants (documentation: the
-    values are built into the expression functions)."""
+    values are built into the expression functions; with runtime gains, the defaults)."""
     lit = printer.literal
+    m = m.constant()
     out = [(f"C{i}", lit(float(c)), f"c_{i}") for i, c in enumerate(m.c, start=1)]
     out += [(f"LAMBDA{i}", lit(float(v)), f"lambda_{i}") for i, v in enumerate(m.lam, start=1)]
     for i, G in enumerate(m.Gamma, start=1):
@@ -206,16 +211,40 @@ def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str
     return out
 
 
-def _signatures(functions, with_step: bool) -> tuple[CSignature, ...]:
+def _signatures(functions, with_step: bool, gains: bool = False) -> tuple[CSignature, ...]:
     """Every public C function of the build, in header order."""
-    out = [expression_signature(f) for f in functions] + list(wrapper_signatures())
+    out = [expression_signature(f) for f in functions] + list(wrapper_signatures(gains))
     if with_step:
-        out += [*controller_signatures(), *simulation_signatures()]
+        out += [*controller_signatures(gains), *simulation_signatures(gains)]
     return tuple(out)
 
 
-def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict, signatures, step) -> Manifest:
+def _gain_context(m: PlantModel, printer: CPrinter) -> dict:
+    """What the templates need for a runtime-gain build (docs/method.md#runtime-gains): the
+    layout macros with their defaults, the ranges of gains that must be > 0 and the Gamma_i
+    blocks checked by Cholesky."""
     P = m.name.upper()
+    slots = [dict(macro=f"{P}_GAIN_{g.name.upper()}", index=k, meaning=g.meaning,
+                  default=printer.literal(float(g.default)), rule=g.rule) for k, g in enumerate(m.gains)]
+    positive, start = [], None
+    for k, g in enumerate([*m.gains, None]):
+        if g is not None and g.rule == "positive":
+            start = k if start is None else start
+        elif start is not None:
+            positive.append((start, k))
+            start = None
+    blocks = [dict(i=i, q=G.rows, first=f"{P}_GAIN_GAMMA{i}_1_1") for i, G in enumerate(m.Gamma, start=1)]
+    index = {g.name: f"{P}_GAIN_{g.name.upper()}" for g in m.gains}
+    return dict(slots=slots, positive=positive, blocks=blocks, q_max=max(G.rows for G in m.Gamma),
+                d_max=index.get("D_max"), sqrt=printer.libm("sqrt"))
+
+
+def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict, signatures, step,
+              status: dict) -> Manifest:
+    P = m.name.upper()
+    gains = tuple(GainSlot(g.name, k, f"{P}_GAIN_{g.name.upper()}", g.meaning, float(g.default), g.rule, g.block)
+                  for k, g in enumerate(m.gains))
+    m = m.constant()                     # the design values (with runtime gains: the defaults)
 
     def floats(v):
         return [float(x) for x in v]
@@ -237,7 +266,7 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
                "manifest": f"{m.name}.json"},
         sizes=dict(sizes), alpha=float(m.alpha), h=m.h, substeps=step["substeps"] if step else None,
         g_min=step["g_min"] if step else None,
-        status={k: v for k, (v, _) in STATUS.items()} if step else {},
+        status={k: v for k, (v, _) in status.items()} if step else {},
         states=tuple(x.name for x in m.x),
         estimates=tuple(MSlot(s.name, k, f"{P}_EST_{s.name.upper()}", s.meaning) for k, s in enumerate(m.estimates)),
         theta=tuple(MSlot(s.name, k, f"{P}_THETA_{s.name.upper()}", s.meaning) for k, s in enumerate(m.theta_slots)),
@@ -247,6 +276,7 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
         functions=signatures, schemes=schemes,
         generator=f"Generated by fogen {__version__} (fogen.codegen.manifest) -- do not edit; "
                   "regenerate with `fogen build <spec.yaml>`",
+        gains=gains,
     )
 
 
@@ -282,11 +312,15 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
     sizes.update(CTRL_FI_HIST_PER_STATE=scheme.memory_per_state, SUBSTEPS=substeps,
                  PLANT_FI_HIST_PER_STATE=plant.memory_per_state, SIM_LOG=1 + m.n + m.n_est,
                  SMP_LOG=3 + m.n + m.n_est)
+    # D_MAX of the history clamp: the macro, or with runtime gains the controller's current value
+    d_max_gain = f"{P}_GAIN_D_MAX" if m.gains and m.D_max is not None else None
     return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
                 g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), substeps=substeps,
                 h_plant=hist_literal(plant.h), sub_max=sub_max, classical=scheme.classical,
                 finite=_finite_test(precision),
-                d_max=None if m.D_max is None else printer.literal(float(m.D_max)))
+                d_max=None if m.D_max is None else printer.literal(float(m.numeric(m.D_max))),
+                d_max_ctrl=f"c->gains.v[{d_max_gain}]" if d_max_gain else f"{P}_D_MAX",
+                d_max_sim=f"s->gains.v[{d_max_gain}]" if d_max_gain else f"{P}_D_MAX")
 
 
 def _finite_test(precision: str) -> dict[str, str]:

@@ -8,6 +8,7 @@ construction. A parameter's `kind` is one of
     real     the build's scalar type <name>_real
     i32      int32_t        u32    uint32_t
     ctrl     <name>_ctrl    sim    <name>_sim    smp    <name>_smp   (structs: passed by pointer)
+    gains    <name>_gains   (runtime-gain builds: the gain vector, layout <NAME>_GAIN_*)
 
 and a return type one of void, i32, u32, real, status (<name>_status, the
 enum of STATUS). An array parameter has `size` (a size macro such as "NX",
@@ -46,8 +47,8 @@ def size_value(size: str | int, sizes: dict[str, int]) -> int:
     return total
 
 
-KINDS = ("real", "i32", "u32", "ctrl", "sim", "smp")
-STRUCTS = ("ctrl", "sim", "smp")
+KINDS = ("real", "i32", "u32", "ctrl", "sim", "smp", "gains")
+STRUCTS = ("ctrl", "sim", "smp", "gains")
 RETURNS = ("void", "i32", "u32", "real", "status")
 _CTYPES = {"i32": "int32_t", "u32": "uint32_t"}
 
@@ -122,10 +123,12 @@ def expression_signature(f: GraphFunction) -> CSignature:
     return CSignature(f.name, "void", tuple(params), f.doc, "expression")
 
 
-def wrapper_signatures() -> tuple[CSignature, ...]:
-    """<name>_control and <name>_adaptive_law: control_law with one output dropped."""
+def wrapper_signatures(gains: bool = False) -> tuple[CSignature, ...]:
+    """<name>_control and <name>_adaptive_law: control_law with one output dropped
+    (gains: the runtime-gain build's gain vector follows est)."""
     ins = (CParam("t", "real"), CParam("x", "real", size="NX"), CParam("r", "real"), CParam("dr", "real"),
-           CParam("est", "real", size="NEST"))
+           CParam("est", "real", size="NEST"),
+           *((CParam("gains", "real", size="NGAINS", doc="the gains, layout GAIN_*"),) if gains else ()))
     work = CParam("work", "real", "inout", "WORK_SIZE", "scratch owned by the caller")
     return (
         CSignature("control", "void", (*ins, CParam("u", "real", "out", doc="control input u"), work),
@@ -135,10 +138,33 @@ def wrapper_signatures() -> tuple[CSignature, ...]:
     )
 
 
-def controller_signatures() -> tuple[CSignature, ...]:
-    """The firmware API: the controller object, its step and its accessors."""
+def gain_signatures() -> tuple[CSignature, ...]:
+    """Runtime-gain builds (docs/method.md#runtime-gains): the gains of a controller, set at run time."""
     c = CParam("c", "ctrl", "inout", doc="the controller (caller-owned)")
     c_in = CParam("c", "ctrl", "in", doc="the controller")
+    return (
+        CSignature("gains_default", "void", (CParam("g", "gains", "out", doc="receives the default gains"),),
+                   "The gains of the spec the build was generated from (what init loads).", "controller"),
+        CSignature("check_gains", "status", (CParam("g", "gains", "in", doc="gains to check"),),
+                   "OK when every gain is finite, c, lambda, eta, a (eps_inf, D_max, sigma) are > 0 and every "
+                   "Gamma_i is symmetric positive definite (Cholesky); else ERR_GAINS.", "controller"),
+        CSignature("set_gains", "status", (c, CParam("g", "gains", "in", doc="the new gains")),
+                   "Use g from the next sample on, if check_gains accepts it: OK; else ERR_GAINS and the "
+                   "old gains are kept. The sampled-data rule is not re-checked.", "controller"),
+        CSignature("get_gains", "void", (c_in, CParam("g", "gains", "out", doc="receives the gains in use")),
+                   "The gains in use.", "controller"),
+    )
+
+
+def controller_signatures(gains: bool = False) -> tuple[CSignature, ...]:
+    """The firmware API: the controller object, its step and its accessors (gains: and the
+    runtime-gain functions)."""
+    c = CParam("c", "ctrl", "inout", doc="the controller (caller-owned)")
+    c_in = CParam("c", "ctrl", "in", doc="the controller")
+    return (*_controller_core(c, c_in), *(gain_signatures() if gains else ()))
+
+
+def _controller_core(c: CParam, c_in: CParam) -> tuple[CSignature, ...]:
     return (
         CSignature("init", "status", (c, CParam("h", "real", doc="sampling period; must equal <NAME>_H"),
                                       CParam("est0", "real", size="NEST", doc="initial estimates (layout EST_*)")),
@@ -160,9 +186,9 @@ def controller_signatures() -> tuple[CSignature, ...]:
     )
 
 
-def simulation_signatures() -> tuple[CSignature, ...]:
+def simulation_signatures(gains: bool = False) -> tuple[CSignature, ...]:
     """The closed-loop simulation drivers (left out of firmware with <NAME>_NO_SIM):
-    joint (<name>_sim_*) and sampled (<name>_smp_*)."""
+    joint (<name>_sim_*) and sampled (<name>_smp_*); gains: their init takes the gains."""
     s = CParam("s", "sim", "inout", doc="the simulation (caller-owned)")
     s_in = CParam("s", "sim", "in", doc="the simulation")
     p = CParam("s", "smp", "inout", doc="the sampled simulation (caller-owned)")
@@ -170,7 +196,9 @@ def simulation_signatures() -> tuple[CSignature, ...]:
     n = CParam("n", "i32", doc="how many")
     start = (CParam("x0", "real", size="NX"), CParam("est0", "real", size="NEST"),
              CParam("theta", "real", size="NTHETA"), CParam("r0", "real"), CParam("dr0", "real"),
-             CParam("d0", "real"), CParam("controlled", "i32", doc="0: u = 0, the estimates stay put"))
+             CParam("d0", "real"), CParam("controlled", "i32", doc="0: u = 0, the estimates stay put"),
+             *((CParam("gains", "gains", "in", doc="the controller's gains (checked as set_gains checks them)"),)
+               if gains else ()))
     return (
         CSignature("sim_size", "u32", (), "sizeof(<name>_sim).", "simulation"),
         CSignature("sim_init", "status", (s, *start),
@@ -210,6 +238,18 @@ STATUS = {
     "BEYOND_HORIZON": (5, "sample taken, but past the validated horizon (the adaptive laws' memory "
                           "is approximated beyond tol)"),
 }
+
+#: The status code runtime-gain builds add (docs/method.md#runtime-gains).
+GAIN_STATUS = {
+    "ERR_GAINS": (6, "set_gains: a gain is not finite or not positive, or a Gamma_i is not symmetric positive "
+                     "definite: the old gains are kept"),
+}
+
+
+def status_codes(gains: bool = False) -> dict[str, tuple[int, str]]:
+    """The status codes of a build: STATUS, and GAIN_STATUS with runtime gains."""
+    return {**STATUS, **GAIN_STATUS} if gains else dict(STATUS)
+
 
 #: Status codes with which the sample was taken (u is new, the estimates advanced).
 TAKEN = ("OK", "BEYOND_HORIZON")

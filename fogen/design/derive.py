@@ -75,7 +75,8 @@ def derive(model: PlantModel) -> Controller:
     m = model
     n = m.n
     est_syms = [s.symbol for s in m.estimates]
-    base = frozenset([m.t, *m.x, m.r, m.dr, *est_syms, *(s.symbol for s in m.theta_slots), m.d, m.u])
+    base = frozenset([m.t, *m.x, m.r, m.dr, *est_syms, *(s.symbol for s in m.theta_slots), m.d, m.u,
+                      *(g.symbol for g in m.gains)])      # runtime gains: symbols (model.py)
     dag = ExprDAG(base, labels=dict(m.base_labels))
 
     D_used: sp.Expr = m.D_hat

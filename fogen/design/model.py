@@ -12,10 +12,18 @@ Estimate vector layout (docs/method.md#controller-state):
 theta_hat_{v,i} estimates theta_{v,i} = [theta_i; theta_{i-1}; ...; theta_1]
 (eq:eqzder_vars), so its first p_i entries estimate theta_i and its last p_1
 entries estimate theta_1. Size: q_1 + ... + q_n + n.
+
+Runtime gains (design.runtime_gains, docs/method.md#runtime-gains): the model then
+carries a positive SYMBOL for each of c_i, the entries of Gamma_i (symmetric: entry
+(k, j) is the symbol of (j, k)), lambda_i, eta, a and, when the modification is on,
+eps_inf, D_max and the leakage rates; `gains` lists them in the layout of the
+emitted `<name>_gains` vector with the spec's values as defaults. Nothing else
+changes: the derivation builds the same expressions over these symbols.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import sympy as sp
@@ -33,6 +41,19 @@ class Slot:
     symbol: sp.Symbol
     meaning: str      # e.g. "theta_hat_{v,2}[1]: estimate of theta_2[1]"
     latex: str = ""   # e.g. r"\hat{\theta}_{v,2,1}"
+
+
+@dataclass(frozen=True)
+class Gain:
+    """One entry of the runtime gain vector <name>_gains (layout <NAME>_GAIN_*)."""
+
+    name: str         # e.g. "c1", "Gamma2_1_2", "lambda1", "eta", "a", "eps_inf", "D_max", "sigma_theta"
+    symbol: sp.Symbol  # the symbol the design uses (Gamma_i below the diagonal: the symbol of its mirror)
+    default: sp.Rational
+    meaning: str
+    rule: str          # positive | gamma (an entry of Gamma_i: Gamma_i symmetric positive definite)
+    latex: str = ""
+    block: tuple[int, ...] = ()   # gamma: (i, j, k), 1-based: entry (j, k) of Gamma_i
 
 
 @dataclass(frozen=True)
@@ -97,12 +118,39 @@ class PlantModel:
     sigma_D: sp.Rational = sp.Integer(0)
     leakage_kind: str = "sigma"                # sigma: w = 1; e: w = |z_i| (the law's own error)
     dead_zone: bool = False                    # z_n-driven laws use z_Delta = z_n - sat_eps(z_n)
+    # runtime gains (docs/method.md#runtime-gains): () for a constant-gain build
+    gains: tuple[Gain, ...] = ()
 
     @property
     def modified(self) -> bool:
         """True when any deployable modification is on (the design is not the paper's)."""
         return (self.eps_min > 0 or self.D_max is not None or self.dead_zone
                 or any(s > 0 for s in (self.sigma_theta, self.sigma_rho, self.sigma_D)))
+
+    @property
+    def runtime_gains(self) -> bool:
+        return bool(self.gains)
+
+    @property
+    def gain_defaults(self) -> dict[sp.Symbol, sp.Rational]:
+        """symbol -> default value of every runtime gain (empty for a constant-gain build)."""
+        return {g.symbol: g.default for g in self.gains}
+
+    def numeric(self, value):
+        """A design value (a number, or an expression of runtime gains) at the default gains."""
+        return sp.sympify(value).xreplace(self.gain_defaults) if self.gains else value
+
+    def constant(self) -> PlantModel:
+        """The same model with every runtime gain replaced by its default: the constant-gain
+        design the runtime one equals at the defaults."""
+        if not self.gains:
+            return self
+        num = self.numeric
+        return dataclasses.replace(
+            self, c=tuple(num(v) for v in self.c), Gamma=tuple(sp.ImmutableMatrix(num(G)) for G in self.Gamma),
+            lam=tuple(num(v) for v in self.lam), eta=num(self.eta), a=num(self.a), eps_min=num(self.eps_min),
+            D_max=None if self.D_max is None else num(self.D_max), sigma_theta=num(self.sigma_theta),
+            sigma_rho=num(self.sigma_rho), sigma_D=num(self.sigma_D), gains=())
 
     @property
     def n_est(self) -> int:
@@ -119,6 +167,7 @@ class PlantModel:
                self.d: Label("d", "d"), self.u: Label("u", "u")}
         out.update({x: Label(x.name, f"x_{{{i}}}", index=(i,)) for i, x in enumerate(self.x, start=1)})
         out.update({s.symbol: Label(s.name, s.latex) for s in (*self.estimates, *self.theta_slots)})
+        out.update({g.symbol: Label(g.name, g.latex, "gain") for g in self.gains if not g.block or g.block[1] <= g.block[2]})
         return out
 
     def theta_v(self, i: int) -> sp.ImmutableMatrix:
@@ -155,7 +204,7 @@ def build_model(spec: PlantSpec) -> PlantModel:
         for i in range(1, n + 1) for k, s in enumerate(theta[i - 1], start=1)
     )
     design = spec.design
-    return PlantModel(
+    model = PlantModel(
         name=spec.name, n=n, p=p, q=q, alpha=spec.alpha,
         x=symbols.states(n),
         phi=tuple(sp.ImmutableMatrix(list(f)) for f in spec.phi),
@@ -173,6 +222,57 @@ def build_model(spec: PlantSpec) -> PlantModel:
         sigma_theta=design.leakage.sigma_theta, sigma_rho=design.leakage.sigma_rho,
         sigma_D=design.leakage.sigma_D, leakage_kind=design.leakage.kind, dead_zone=design.dead_zone,
     )
+    return with_runtime_gains(model) if design.runtime_gains else model
+
+
+def with_runtime_gains(m: PlantModel) -> PlantModel:
+    """The model with its gains as symbols (the spec's values as defaults), in the layout of
+    <name>_gains: c_1..c_n, Gamma_1..Gamma_n (each q_i x q_i, row-major), lambda_1..lambda_{n-1},
+    eta, a, then eps_inf (a boundary layer or eps floor), D_max, sigma_theta, sigma_rho, sigma_D
+    (those in force)."""
+    if m.gains:
+        return m
+    gains: list[Gain] = []
+
+    def gain(name, default, meaning, rule="positive", latex="", block=()):
+        # positive: c, lambda, eta, a, eps_inf, D_max, the leakage rates and the diagonal of Gamma_i
+        # (set_gains rejects anything else); an off-diagonal entry of Gamma_i is only real
+        positive = rule == "positive" or (rule == "gamma" and block[1] == block[2])
+        sym = sp.Symbol(name, positive=True) if positive else sp.Symbol(name, real=True)
+        gains.append(Gain(name, sym, sp.Rational(default), meaning, rule, latex or name, block))
+        return sym
+
+    c = tuple(gain(f"c{i}", v, f"c_{i} > 0", latex=f"c_{{{i}}}") for i, v in enumerate(m.c, start=1))
+    Gamma = []
+    for i, G in enumerate(m.Gamma, start=1):
+        q = G.rows
+        upper = {}
+        for j in range(q):
+            for k in range(q):
+                if j <= k:
+                    upper[(j, k)] = gain(f"Gamma{i}_{j + 1}_{k + 1}", G[j, k],
+                                         f"Gamma_{i}[{j + 1}][{k + 1}] (Gamma_{i} symmetric positive definite)",
+                                         "gamma", rf"\Gamma_{{{i},{j + 1}{k + 1}}}", (i, j + 1, k + 1))
+                else:
+                    gains.append(Gain(f"Gamma{i}_{j + 1}_{k + 1}", upper[(k, j)], sp.Rational(G[j, k]),
+                                      f"Gamma_{i}[{j + 1}][{k + 1}] = Gamma_{i}[{k + 1}][{j + 1}] (symmetric)",
+                                      "gamma", "", (i, j + 1, k + 1)))
+        Gamma.append(sp.ImmutableMatrix(q, q, lambda j, k: upper[(min(j, k), max(j, k))]))
+    lam = tuple(gain(f"lambda{i}", v, f"lambda_{i} > 0", latex=rf"\lambda_{{{i}}}") for i, v in enumerate(m.lam, start=1))
+    eta = gain("eta", m.eta, "eta > 0", latex=r"\eta")
+    a = gain("a", m.a, "a > 0: eps(t) = exp(-a t)")
+    eps_min = gain("eps_inf", m.eps_min, "eps_inf > 0: the floor of eps (boundary layer)", latex=r"\epsilon_{\infty}") \
+        if m.eps_min > 0 else m.eps_min
+    D_max = gain("D_max", m.D_max, "D_max > 0: D_hat is kept in [0, D_max]", latex=r"D_{\max}") \
+        if m.D_max is not None else None
+    sigma = {}
+    for key, value, used in (("theta", m.sigma_theta, True), ("rho", m.sigma_rho, m.n > 1), ("D", m.sigma_D, True)):
+        sigma[key] = (gain(f"sigma_{key}", value, f"sigma_{key} > 0: leakage rate",
+                           latex=rf"\sigma_{{\{key}}}" if key != "D" else r"\sigma_{D}")
+                      if value > 0 and used else value)
+    return dataclasses.replace(m, c=c, Gamma=tuple(Gamma), lam=lam, eta=eta, a=a, eps_min=eps_min, D_max=D_max,
+                               sigma_theta=sigma["theta"], sigma_rho=sigma["rho"], sigma_D=sigma["D"],
+                               gains=tuple(gains))
 
 
 def _simulation(spec: PlantSpec) -> SimulationModel | None:

@@ -17,6 +17,7 @@ from fogen.design.vocabulary import Label
 
 
 def _heading(label: Label, m: PlantModel) -> str | None:
+    m = m.constant()          # runtime gains: the defaults
     if label.kind == "projection":
         return "## Projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)"
     if label.kind == "eps":
@@ -32,6 +33,11 @@ def _heading(label: Label, m: PlantModel) -> str | None:
 def modification_lines(m: PlantModel) -> list[str]:
     """One comment line per deployable modification in force (none for the paper's design)."""
     out = []
+    if m.runtime_gains:
+        shown = [g for g in m.gains if not g.block or g.block[1] <= g.block[2]]
+        out.append("# runtime gains (inputs of the C; docs/method.md#runtime-gains), defaults: "
+                   + ", ".join(f"{g.name} = {float(g.default):g}" for g in shown))
+        m = m.constant()
     if m.preset != "paper":
         out.append(f"# preset {m.preset} (docs/method.md#deployable-modifications)")
     if m.boundary_layer is not None:

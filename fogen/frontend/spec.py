@@ -73,6 +73,9 @@ class DesignSpec:
     D_max: sp.Rational | None = None           # projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)
     leakage: LeakageSpec = LeakageSpec()       # docs/method.md#leakage
     dead_zone: bool = False                    # z_n-driven laws use z_Delta (docs/method.md#dead-zone)
+    # the gains as run-time inputs of the emitted C (a <name>_gains struct; docs/method.md#runtime-gains);
+    # the values above are their defaults
+    runtime_gains: bool = False
 
 
 @dataclass(frozen=True)
@@ -143,7 +146,7 @@ _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
 _TOP_OPTIONAL = ("precision", "simulation", "integrator")
 _DESIGN_KEYS = ("c", "Gamma", "eta", "a")
 _DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule",
-                    "preset", "boundary_layer", "D_max", "leakage", "dead_zone")
+                    "preset", "boundary_layer", "D_max", "leakage", "dead_zone", "runtime_gains")
 _LEAKAGE_OPTIONAL = ("sigma_theta", "sigma_rho", "sigma_D", "kind")
 AUTO_LAYER_DIGITS = 3               # eps_inf of boundary_layer: auto, rounded up to this many digits
 _SIM_KEYS = ("theta", "x0", "t_end", "h")
@@ -606,6 +609,7 @@ class _Reader:
             eps_min=eps_min,
             robust=self.option(design, "robust", "design.robust", ROBUST_TERMS),
             chain_rule=self.option(design, "chain_rule", "design.chain_rule", CHAIN_RULES),
+            runtime_gains=self.flag(design, "runtime_gains", "design.runtime_gains"),
             **modifications,
         )
 

@@ -106,14 +106,17 @@ class _Progress:
 
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
-             substeps: int | None = None, plant: SimulationModel | None = None) -> SimulationResult:
+             substeps: int | None = None, plant: SimulationModel | None = None,
+             gains=None) -> SimulationResult:
     """The closed loop of the model's simulation section through the emitted C.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
     (substeps: default the code's; another value re-emits the C with it); "joint": plant
     and controller integrated together (the paper's continuous-time loop).
     plant: another simulation section (theta, x0, initial estimates, r, d) for the same
-    controller build, e.g. one case of a sweep; default the model's own."""
+    controller build, e.g. one case of a sweep; default the model's own.
+    gains: a runtime-gain build's gains (gain_vector: layout <NAME>_GAIN_* or name -> value;
+    default the build's defaults); the drivers refuse gains check_gains refuses."""
     if mode not in MODES:
         raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
     if plant is not None:
@@ -126,7 +129,34 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
     run = _run_sampled if mode == "sampled" else _run_joint
-    return run(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end), uncontrolled, progress)
+    g = gain_vector(code, gains)
+    return run(ctrl, code, float(t_end if t_end is not None else m.simulation.t_end), uncontrolled, progress, g)
+
+
+def gain_vector(code: EmittedCode, gains=None) -> np.ndarray | None:
+    """The gain vector of a runtime-gain build (None for a constant-gain one): `gains` as a
+    sequence in the layout <NAME>_GAIN_*, or a mapping name -> value over the defaults."""
+    slots = code.manifest.gains if code.manifest is not None else ()
+    if not slots:
+        if gains is not None:
+            raise FogenError(f"{code.name}: gains given, but the build has constant gains (build with "
+                             "--runtime-gains / design.runtime_gains: true)")
+        return None
+    if gains is None:
+        return np.array(code.manifest.gain_defaults())
+    if isinstance(gains, dict):
+        names = {s.name: s.index for s in slots}
+        unknown = sorted(set(gains) - set(names))
+        if unknown:
+            raise FogenError(f"{code.name}: no gain {', '.join(unknown)} (the gains: {', '.join(names)})")
+        out = np.array(code.manifest.gain_defaults())
+        for name, value in gains.items():
+            out[names[name]] = float(value)
+        return out
+    out = np.asarray(gains, dtype=float).ravel()
+    if out.size != len(slots):
+        raise FogenError(f"{code.name}: {len(slots)} gains needed (layout {code.name.upper()}_GAIN_*), got {out.size}")
+    return out
 
 
 def _inputs(ctrl: Controller):
@@ -152,7 +182,7 @@ def _stop_reason(row_vals, names, n: int, t: float) -> str:
 
 
 def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-               progress: bool) -> SimulationResult:
+               progress: bool, gains: np.ndarray | None = None) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -165,9 +195,10 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
     times = node_times(code, t_end, lib)
     inputs = np.ascontiguousarray(np.column_stack([ref.value(times), ref.caputo(times), dist(times)]), dtype=dtype)
     r0, dr0, d0 = (float(v) for v in inputs[0])
-    status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1)
+    status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1,
+                          *_gain_args(lib, gains))
     if status != 0:
-        raise FogenError(f"{m.name}_sim_init failed with status {status}")
+        raise FogenError(f"{m.name}_sim_init failed with status {_status_name(code, status)}")
 
     width = code.sizes["SIM_LOG"]
     log = np.zeros((len(times), width), dtype=dtype)        # rows: [u, x, est] as sim_read writes them
@@ -200,11 +231,11 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
         notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
                      f"not simulation.h = {float(m.simulation.h):g}")
     return _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, "joint", None,
-                   f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up")
+                   f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up", gains)
 
 
 def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-                 progress: bool) -> SimulationResult:
+                 progress: bool, gains: np.ndarray | None = None) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -223,9 +254,9 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     refs = np.ascontiguousarray(np.column_stack([r_all[::S], dr_all[::S]]), dtype=dtype)   # at the samples
     dists = np.ascontiguousarray(d_all, dtype=dtype)
     status = lib.smp_init(smp, x0, est0, theta, float(refs[0, 0]), float(refs[0, 1]), float(dists[0]),
-                          0 if uncontrolled else 1)
+                          0 if uncontrolled else 1, *_gain_args(lib, gains))
     if status != 0:
-        raise FogenError(f"{m.name}_smp_init failed with status {status}")
+        raise FogenError(f"{m.name}_smp_init failed with status {_status_name(code, status)}")
     width = code.sizes["SMP_LOG"]
     log = np.zeros((len(times), width), dtype=dtype)         # rows: [t, u, x, est, status]
     lib.smp_read(smp, log[0])
@@ -254,7 +285,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
     res = _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, [], "sampled", S,
                   f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
-                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes")
+                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes", gains)
     res.status = log[:, -1].astype(int)
     refused = {name: int(np.count_nonzero(res.status[::S] == value)) for name, value in code.manifest.status.items()
                if name.startswith("ERR_")}
@@ -264,10 +295,21 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     return res
 
 
-def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver):
+def _status_name(code: EmittedCode, status: int) -> str:
+    names = {v: k for k, v in code.manifest.status.items()}
+    return f"{names[status]} ({status})" if status in names else str(status)
+
+
+def _gain_args(lib, gains: np.ndarray | None) -> tuple:
+    """The trailing gains argument of sim_init / smp_init in a runtime-gain build."""
+    return () if gains is None else (lib.as_array(gains),)
+
+
+def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver,
+            gains: np.ndarray | None = None):
     m = ctrl.model
     n = m.n
-    zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n)
+    zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n, gains)
     est_names = [s.name for s in m.estimates]
     columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
@@ -278,11 +320,14 @@ def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mod
         notes=notes, mode=mode, h=float(m.h), substeps=substeps, solver=solver)
 
 
-def _errors(code: EmittedCode, x, r, dr, est, n: int):
+def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None = None):
     """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
-    fn = next(f for f in code.functions if f.name == "errors").function
+    f = next(f for f in code.functions if f.name == "errors")
+    fn = f.function
     rows = x.shape[0]
-    out = fn.map(rows)(x.T, r[None, :], dr[None, :], est.T)
+    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] \
+        if any(p.name == "gains" for p in f.inputs) else []
+    out = fn.map(rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
     out = out if isinstance(out, (list, tuple)) else [out]
     zs = np.array(out[0]).T
     alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
