@@ -59,9 +59,12 @@ def strip(records):
 # --- config -----------------------------------------------------------------------------
 
 def test_bundled_sweep_example_parses():
-    cfg = load_sweep(EXAMPLES / "paper_second_order_sweep.yaml", SPEC)
+    """The bundled sweep is made for the deployable design (its comment's command line)."""
+    text = (EXAMPLES / "paper_second_order_sweep.yaml").read_text()
+    assert "fogen sweep examples/paper_second_order_sampled.yaml --over" in text
+    cfg = load_sweep(EXAMPLES / "paper_second_order_sweep.yaml", load_spec(EXAMPLES / "paper_second_order_sampled.yaml"))
     assert cfg.sampling.method == "lhs" and cfg.sampling.n == 64 and cfg.sampling.seed == 1
-    assert cfg.t_end == 40.0 and cfg.metrics == METRICS
+    assert cfg.t_end == 40.0 and cfg.metrics == METRICS and cfg.mode == "sampled"
     assert cfg.chatter.threshold == 100 and cfg.chatter.window == 1.0
     names = cfg.sampling.names
     assert names == ("theta[0][0]", "theta[1][0]", "x0[0]", "x0[1]", "est0.D", "d_scale")
@@ -330,16 +333,25 @@ def evaluator():
 
 
 def test_evaluator_row_matches_a_direct_simulation(evaluator):
+    """A row is the metrics of the case's sampled closed loop (the default mode): the runtime-gain
+    build of the spec with the case's gains, bit for bit; and the constant-gain build generated
+    for the case's values, to rounding (docs/method.md#runtime-gains)."""
     from fogen.codegen.emit import emit
     from fogen.design.derive import derive
-    from fogen.design.model import build_model
+    from fogen.design.model import build_model, with_runtime_gains
     from fogen.simulation.simulate import simulate
 
-    case = Case.of({"theta[1][0]": 1.2, "x0[0]": 0.4})
+    case = Case.of({"theta[1][0]": 1.2, "x0[0]": 0.4, "c[0]": 12.0, "eta": 3.0})
     row = evaluator.run(case)
+    assert evaluator.mode == "sampled"
     spec = apply_values(SPEC, case.values, t_end=1.0)
-    ctrl = derive(build_model(spec))
-    result = simulate(ctrl, emit(ctrl), t_end=1.0, progress=False)
+    built = evaluator.build_spec(case)
+    assert built.design.runtime_gains and built.design.c == SPEC.design.c      # the build: the spec's defaults
+    ctrl = derive(build_model(built))
+    gains = [float(g.default) for g in with_runtime_gains(build_model(spec)).gains]
+    assert gains[0] == 12.0
+    result = simulate(ctrl, emit(ctrl), t_end=1.0, progress=False, mode="sampled", gains=gains,
+                      plant=build_model(spec).simulation)
     lq = M.last_quarter(result.t)
     assert row.status == "ok" and row.case_hash == case.hash and math.isnan(row.diverged_at)
     assert row.metric("z1_last_quarter") == M.max_abs(result.column("z1"), lq)
@@ -347,6 +359,45 @@ def test_evaluator_row_matches_a_direct_simulation(evaluator):
     assert row.metric("sup_u") == M.max_abs(result.column("u"))
     assert row.metric("sup_est.D") == M.max_abs(result.column("D"))
     assert [m for m, _ in row.metrics] == evaluator.metric_columns()
+    const = derive(build_model(spec))
+    direct = simulate(const, emit(const), t_end=1.0, progress=False, mode="sampled")
+    assert row.metric("z1_last_quarter") == pytest.approx(M.max_abs(direct.column("z1"), lq), rel=1e-10)
+    assert row.metric("sup_u") == pytest.approx(M.max_abs(direct.column("u")), rel=1e-10)
+
+
+def test_evaluator_modes(evaluator):
+    joint = Evaluator(SPEC_PATH, t_end=1.0, mode="joint")
+    case = Case.of({"x0[0]": 0.4})
+    assert joint.context()["mode"] == "joint" and evaluator.context()["mode"] == "sampled"
+    assert joint.run(case).metrics != evaluator.run(case).metrics
+    assert config("mode: joint\n" + SMALL).mode == "joint" and config().mode == "sampled"
+    with pytest.raises(SpecError, match="mode"):
+        config("mode: implicit\n" + SMALL)
+
+
+def test_refused_case_is_an_error_row_and_eps_inf_follows_the_gains(evaluator):
+    """A case the spec's reader refuses is a row with status error and the reader's message:
+    in the sampled example, c_1 = 80 puts k0 h^alpha beyond lambda*/2, where the auto rule of
+    the boundary layer has no eps_inf."""
+    ev = Evaluator(EXAMPLES / "paper_second_order_sampled.yaml", t_end=0.5)
+    row = ev.run(Case.of({"c[0]": 80.0}))            # k0 h^alpha beyond lambda*/2: no eps_inf exists
+    assert row.status == "error" and "boundary_layer" in row.message
+    assert all(math.isnan(v) for _, v in row.metrics)
+    # a valid case: its eps_inf is the auto rule's at the case's D_max and k0 (not the spec's 0.467),
+    # so the row is the constant build generated for the case's values
+    from fogen.codegen.emit import emit
+    from fogen.design.derive import derive
+    from fogen.design.model import build_model
+    from fogen.simulation.simulate import simulate
+
+    case = Case.of({"c[0]": 20.0, "D_max": 10.0})
+    ok = ev.run(case)
+    spec = ev.case_spec(case)
+    assert ok.status == "ok" and float(spec.design.eps_min) not in (0.0, 0.467)
+    const = derive(build_model(spec))
+    direct = simulate(const, emit(const), t_end=0.5, progress=False, mode="sampled")
+    assert ok.metric("sup_u") == pytest.approx(M.max_abs(direct.column("u")), rel=1e-10)
+    assert ok.metric("sup_est.D") == pytest.approx(M.max_abs(direct.column("D")), rel=1e-10)
 
 
 def test_diverged_run_is_a_row_not_an_exception(evaluator):
@@ -374,11 +425,16 @@ def test_evaluator_accepts_spec_text():
 
 
 def test_chunks_group_by_design(evaluator):
-    cases = [Case.of({"c[0]": c, "x0[0]": x}) for x in (0.1, 0.2, 0.3) for c in (10.0, 20.0)]
-    parts = chunks(evaluator, cases, 2)
+    """Cases are grouped by build (h) before they are cut into tasks; the gains need no
+    grouping (one runtime-gain build serves every gain)."""
+    cases = [Case.of({"h": h, "c[0]": c, "x0[0]": x}) for x in (0.1, 0.2, 0.3) for c in (10.0, 20.0)
+             for h in (0.01, 0.005)]
+    assert len({evaluator.design_key(c) for c in cases}) == 2
+    parts = chunks(evaluator, cases, 4)
     assert sorted(c.hash for part in parts for c in part) == sorted(c.hash for c in cases)
     for part in parts:
-        assert len({c.values["c[0]"] for c in part}) == 1 and len(part) <= 2
+        assert len({c.values["h"] for c in part}) == 1 and len(part) <= 4
+    assert len(parts) == 4                     # 6 cases per h in chunks of 4: 4 + 2, twice
 
 
 # --- sweeps: inline, pool, Dask -------------------------------------------------------------
@@ -408,6 +464,39 @@ def test_pool_gives_the_same_rows(reference, tmp_path):
     with PoolExecutor(2) as pool:
         got = run_sweep(SPEC_PATH, config(), tmp_path / "pool", pool, plots=False, progress=False)
     assert strip(got.records) == strip(reference.records)
+
+
+def test_gain_sweep_builds_once_per_worker(tmp_path):
+    """A sweep over gains (c, eta, Gamma, lambda) on a 2-process pool: every row reports one
+    controller build in its worker (a runtime-gain build; the gains are set per case), and the
+    rows are those of a run in this process."""
+    from support.counting_evaluator import CountingEvaluator
+
+    cfg = config("""\
+        sampling: lhs
+        N: 8
+        seed: 2
+        t_end: 0.5
+        metrics: [z1_last_quarter, sup_u]
+        parameters:
+          c[0]: {distribution: loguniform, low: 5, high: 40}
+          eta: {distribution: loguniform, low: 1, high: 8}
+          Gamma[1]: [1, 2, 4]
+          lambda[0]: {distribution: uniform, low: 1, high: 3}
+        """)
+    ref = run_sweep(SPEC_PATH, cfg, tmp_path / "ref", InlineExecutor(), plots=False, progress=False)
+    counting = CountingEvaluator(SPEC_PATH, t_end=cfg.t_end, metrics=cfg.metrics, chatter=cfg.chatter)
+    with PoolExecutor(2) as pool:
+        got = run_sweep(SPEC_PATH, cfg, tmp_path / "pool", pool, plots=False, progress=False, evaluator=counting)
+    reports = [r["message"].split() for r in got.records]
+    assert all(rep[0] == "pid" and rep[2] == "builds" for rep in reports)
+    by_worker = {}
+    for rep in reports:
+        by_worker.setdefault(rep[1], set()).add(int(rep[3]))
+    assert 1 <= len(by_worker) <= 2 and all(counts == {1} for counts in by_worker.values()), by_worker
+    assert len({r["sup_u"] for r in got.records}) == 8                 # the gains did change the runs
+    without = [{k: v for k, v in r.items() if k not in ("seconds", "message")} for r in got.records]
+    assert strip(without) == strip([{k: v for k, v in r.items() if k != "message"} for r in ref.records])
 
 
 def test_existing_folder_needs_resume(reference, tmp_path):

@@ -44,12 +44,26 @@ def space(text: str = SPACE):
     return parse_space(textwrap.dedent(text), SPEC, "space.yaml")
 
 
+SAMPLED = EXAMPLES / "paper_second_order_sampled.yaml"
+
+
 def test_bundled_space_example_parses():
-    sp = load_space(EXAMPLES / "paper_second_order_space.yaml", SPEC)
-    assert [p.name for p in sp.search] == ["c[0]", "c[1]", "eta", "lambda[0]", "a"]
+    """The bundled space tunes the deployable design's gains (D_max included; eps_inf follows)."""
+    text = (EXAMPLES / "paper_second_order_space.yaml").read_text()
+    assert "fogen tune examples/paper_second_order_sampled.yaml --space" in text
+    sp = load_space(EXAMPLES / "paper_second_order_space.yaml", load_spec(SAMPLED))
+    assert [p.name for p in sp.search] == ["c[0]", "c[1]", "Gamma[0]", "Gamma[1]", "lambda[0]", "eta", "D_max"]
     assert all(p.log and p.low < p.high for p in sp.search)
     assert sp.robustness.method == "lhs" and sp.robustness.n == 8 and len(sp.robustness.cases()) == 8
-    assert sp.objective.tv_u == 1e-5 and sp.objective.aggregate == "mean"
+    assert sp.objective.tv_u == 0.01 and sp.objective.sup_u == 0.001 and sp.objective.aggregate == "mean"
+    assert sp.mode == "sampled"
+    # the largest k0 the ranges allow leaves room for the auto boundary layer
+    from fogen.fractional.stability import auto_boundary_layer
+
+    k0 = sum(p.high for p in sp.search if p.name.startswith("c["))
+    assert auto_boundary_layer(0.95, 0.01, 20.0, k0) > 0
+    with pytest.raises(SpecError, match="D_max"):          # a spec without D_max cannot tune it
+        load_space(EXAMPLES / "paper_second_order_space.yaml", SPEC)
 
 
 BAD = {
@@ -94,8 +108,9 @@ def test_cli_bad_space_exit_2_nothing_written(tmp_path):
     assert not (tmp_path / "t").exists()
 
 
-def _row(status, z1, tv):
-    return Row("0" * 64, (), (("z1_last_quarter", z1), ("tv_u_rate", tv), ("diverged_at", math.nan)), status)
+def _row(status, z1, tv, su=1.0):
+    return Row("0" * 64, (), (("z1_last_quarter", z1), ("tv_u_rate", tv), ("sup_u", su), ("diverged_at", math.nan)),
+               status)
 
 
 def test_objective_weights_and_divergence_penalty():
@@ -108,6 +123,9 @@ def test_objective_weights_and_divergence_penalty():
     assert trial_score([ok, bad], sp) == (0.6 + 50) / 2
     worst = space(SPACE.replace("divergence: 50", "divergence: 50\n  aggregate: max"))
     assert trial_score([ok, bad], worst) == 50
+    with_u = space(SPACE.replace("divergence: 50", "divergence: 50\n  sup_u: 0.25"))
+    assert sample_score(_row("ok", 0.5, 100.0, 8.0), with_u) == 0.5 + 0.001 * 100.0 + 0.25 * 8.0
+    assert sample_score(_row("error", math.nan, math.nan), with_u) == 50
 
 
 def _params(out_dir):

@@ -13,6 +13,8 @@ SWEEP.yaml (`fogen sweep SPEC --over SWEEP.yaml`):
     t_end: 20                # horizon [s] of every run, default the spec's simulation.t_end
     metrics: [z1_last_quarter, tv_u_rate, sup_u, sup_est, diverged_at, chatter_onset]
                              # default all; diverged_at is always recorded
+    mode: sampled            # sampled (default: the shipped <name>_step, u held between samples) | joint
+                             # (plant and controller integrated together); fogen.simulation.simulate
     chatter:                 # chatter_onset: first t >= after at which the TV(u)/s over the
       threshold: 100         #   last `window` seconds exceeds `threshold` (defaults shown)
       window: 1.0
@@ -29,8 +31,10 @@ SWEEP.yaml (`fogen sweep SPEC --over SWEEP.yaml`):
     mapping `{...}` quote them: {"theta[0][0]": [1, 2]}.
     A list or a grid is a finite set: the grid's axis under `sampling: grid`, a uniform
     choice among the values under random, a stratified choice under lhs. Distributions
-    are for random and lhs only. Gains and h (c, Gamma, lambda, eta, a, h) must be > 0:
+    are for random and lhs only. Gains and h (c, Gamma, lambda, eta, a, D_max, h) must be > 0:
     a normal distribution is refused for them (use loguniform, or uniform with low > 0).
+    Gains are set at run time on one runtime-gain build per h (docs/method.md#runtime-gains):
+    a sweep over gains needs no rebuild.
 
 Metrics (fogen/simulation/metrics.py; "last quarter" = t >= 3/4 t_end):
     z1_last_quarter  max |z1| over the last quarter            (NaN if the run diverged)
@@ -44,7 +48,8 @@ SPACE.yaml (`fogen tune SPEC --space SPACE.yaml --trials N`):
 
     seed: 1                  # optuna TPE seed, default 0
     t_end: 20                # horizon of every run, default the spec's
-    search:                  # design quantities (c, Gamma, lambda, eta, a, h) to tune
+    mode: sampled            # as in SWEEP.yaml
+    search:                  # design quantities (c, Gamma, lambda, eta, a, D_max, h) to tune
       c[0]: {low: 5, high: 60, log: true}     # a float range (log: sample log-uniformly)
       eta: {low: 0.5, high: 16, log: true}
       h: {choices: [0.01, 0.005]}             # a categorical choice
@@ -54,9 +59,10 @@ SPACE.yaml (`fogen tune SPEC --space SPACE.yaml --trials N`):
       seed: 3
       parameters:
         theta[1][0]: {distribution: uniform, low: 0.5, high: 1.5}
-    objective:               # per sample: tracking * z1_last_quarter + tv_u * tv_u_rate,
-      tracking: 1.0          #   or `divergence` if the run diverged; then the mean (or max)
-      tv_u: 1.0e-5           #   over the samples (defaults: 1, 0, 1000, mean)
+    objective:               # per sample: tracking * z1_last_quarter + tv_u * tv_u_rate + sup_u * sup_u,
+      tracking: 1.0          #   or `divergence` if the run diverged (or the trial's gains were refused);
+      tv_u: 1.0e-5           #   then the mean (or max) over the samples (defaults: 1, 0, 0, 1000, mean)
+      sup_u: 0
       divergence: 1000
       aggregate: mean        # mean | max
 """
@@ -75,6 +81,7 @@ from fogen.sweep.quantities import Quantity, QuantityError, parse_quantity
 from fogen.sweep.sampling import MAX_CASES, SAMPLINGS, Domain, grid_size
 
 METRICS = ("z1_last_quarter", "tv_u_rate", "sup_u", "sup_est", "diverged_at", "chatter_onset")
+MODES = ("sampled", "joint")          # fogen.simulation.simulate's modes; sampled is the default
 AGGREGATES = ("mean", "max")
 SPACINGS = ("linear", "log")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
@@ -82,12 +89,12 @@ _MAX_CHARS = 1_000_000
 _MAX_GRID_NUM = 100_000
 
 _SWEEP_KEYS = ("sampling", "parameters")
-_SWEEP_OPTIONAL = ("N", "seed", "t_end", "metrics", "chatter")
+_SWEEP_OPTIONAL = ("N", "seed", "t_end", "metrics", "chatter", "mode")
 _ROBUST_KEYS = ("sampling", "parameters")
 _ROBUST_OPTIONAL = ("N", "seed")
 _SPACE_KEYS = ("search",)
-_SPACE_OPTIONAL = ("seed", "t_end", "robustness", "objective")
-_OBJECTIVE_OPTIONAL = ("tracking", "tv_u", "divergence", "aggregate")
+_SPACE_OPTIONAL = ("seed", "t_end", "robustness", "objective", "mode")
+_OBJECTIVE_OPTIONAL = ("tracking", "tv_u", "sup_u", "divergence", "aggregate")
 _CHATTER_OPTIONAL = ("threshold", "window", "after")
 
 
@@ -152,6 +159,7 @@ class SweepConfig:
     t_end: float | None
     metrics: tuple[str, ...]
     chatter: Chatter
+    mode: str = "sampled"
 
 
 @dataclass(frozen=True)
@@ -173,6 +181,7 @@ class SearchParameter:
 class Objective:
     tracking: float = 1.0
     tv_u: float = 0.0
+    sup_u: float = 0.0
     divergence: float = 1000.0
     aggregate: str = "mean"
 
@@ -185,6 +194,7 @@ class SpaceConfig:
     objective: Objective
     seed: int
     t_end: float | None
+    mode: str = "sampled"
 
 
 def load_sweep(path: str | os.PathLike[str], spec: PlantSpec) -> SweepConfig:
@@ -268,7 +278,7 @@ class _ConfigReader(_Reader):
         sampling = self.sampling(top, "", spec, t_end)
         metrics = self.metrics(top["metrics"]) if "metrics" in top else METRICS
         chatter = self.chatter(top["chatter"]) if "chatter" in top else Chatter()
-        return SweepConfig(self.source, sampling, t_end, metrics, chatter)
+        return SweepConfig(self.source, sampling, t_end, metrics, chatter, self.option(top, "mode", "mode", MODES))
 
     def t_end(self, top: dict, spec: PlantSpec) -> float | None:
         if "t_end" not in top:
@@ -414,13 +424,14 @@ class _ConfigReader(_Reader):
                                                                  "it cannot also be swept for robustness")
         objective = self.objective(top["objective"]) if "objective" in top else Objective()
         seed = self.integer(top["seed"], "seed", 0, "seed") if "seed" in top else 0
-        return SpaceConfig(self.source, search, robustness, objective, seed, t_end)
+        return SpaceConfig(self.source, search, robustness, objective, seed, t_end,
+                           self.option(top, "mode", "mode", MODES))
 
     def search(self, name: str, value: Any, path: str, spec: PlantSpec, t_end: float | None) -> SearchParameter:
         quantity = self.quantity(name, path, spec)
         if not quantity.design:
             self.fail(path, f"{name} is not a design quantity: search may tune c[i], Gamma[i], lambda[i], "
-                            "eta, a and h (sweep plant quantities under `robustness`)")
+                            "eta, a, D_max and h (sweep plant quantities under `robustness`)")
         horizon = t_end if t_end is not None else float(spec.simulation.t_end) if spec.simulation else math.inf
         if isinstance(value, dict) and "choices" in value:
             sec = self.mapping(value, path, ("choices",), ())
@@ -458,6 +469,7 @@ class _ConfigReader(_Reader):
 
         return Objective(
             tracking=weight("tracking", default.tracking), tv_u=weight("tv_u", default.tv_u),
+            sup_u=weight("sup_u", default.sup_u),
             divergence=weight("divergence", default.divergence),
             aggregate=self.option(sec, "aggregate", "objective.aggregate", AGGREGATES))
 

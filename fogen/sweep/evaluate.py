@@ -1,26 +1,31 @@
 """The evaluator: one case -> one closed-loop run -> one Row of metrics.
 
-Interface (what executors, results and tuning rely on; a replacement, e.g. one that
-sets runtime gains or simulates a sampled ZOH loop, keeps it):
+Interface (what executors, results and tuning rely on):
 
-    ev = Evaluator(spec_path_or_text, t_end=None, metrics=METRICS, chatter=Chatter())
-    ev.run(case) -> Row          never raises for a diverged run (Row.diverged_at is set)
-    ev.design_key(case) -> str   runs with equal keys share one controller build
+    ev = Evaluator(spec_path_or_text, t_end=None, metrics=METRICS, chatter=Chatter(), mode="sampled")
+    ev.run(case) -> Row          never raises for a diverged run (Row.diverged_at is set), nor for a
+                                 case the spec's reader refuses (status error, its message)
+    ev.design_key(case) -> str   runs with equal keys share one controller build (here: equal h)
     ev.context() -> dict         what a Row depends on besides the case (resume checks it)
     ev.metric_columns() -> list  the metric columns every Row has, in order
     pickle.dumps(ev)             small: the spec text and settings, never compiled code
 
-This implementation uses today's pipeline: the case's values are set on the spec
-(fogen.sweep.quantities.apply_values), then build_model -> derive -> emit -> the
-emitted C simulation driver (fogen.simulation.simulate). The derived and emitted
-controller is cached per process by its build hash (design gains, h, horizon,
-precision, templates): a worker derives and emits once per distinct design and
-compiles once per distinct C text (fogen.toolchain.cbuild caches by content on
-disk), so a worker on another machine builds its own C from the spec on first use.
+One runtime-gain build (docs/method.md#runtime-gains) per h: the case's values are set
+on the spec (fogen.sweep.quantities.apply_values, validated by the spec's reader, which
+also derives eps_inf of boundary_layer: auto | adaptive from the case's D_max, h and
+k0 = c_1 + ... + c_n), the case's gains are read off that spec's model in the layout
+<NAME>_GAIN_*, and the emitted C simulation driver (fogen.simulation.simulate, mode
+sampled by default: the shipped <name>_step with u held; or joint) runs the controller
+built once for the spec at the case's h with those gains. The build is cached per
+process by its build hash (h, horizon, precision, templates; not the gains): a worker
+derives, emits and compiles once per h (fogen.toolchain.cbuild also caches the library
+on disk by content), so a sweep or a tuning run over gains needs no rebuild, and a
+worker on another machine builds its own C from the spec text on first use.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import os
@@ -36,8 +41,8 @@ from fogen.core.errors import FogenError
 from fogen.frontend.spec import PlantSpec, parse_spec
 from fogen.simulation import metrics as M
 from fogen.sweep.cases import Case
-from fogen.sweep.config import METRICS, Chatter
-from fogen.sweep.quantities import apply_values, parse_quantity
+from fogen.sweep.config import METRICS, MODES, Chatter
+from fogen.sweep.quantities import QuantityError, apply_values
 
 STATUSES = ("ok", "diverged", "error")
 _CACHE_SIZE = 16                   # controller builds kept per process
@@ -72,10 +77,14 @@ class Row:
 class Evaluator:
     """Runs cases of one spec through the current pipeline (see the module docstring)."""
 
-    kind = "fogen.simulate/emitted-C"
+    kind = "fogen.simulate/emitted-C/runtime-gains"
 
     def __init__(self, spec: str | os.PathLike[str], *, t_end: float | None = None,
-                 metrics: Sequence[str] = METRICS, chatter: Chatter = Chatter(), source: str | None = None):
+                 metrics: Sequence[str] = METRICS, chatter: Chatter = Chatter(), source: str | None = None,
+                 mode: str = "sampled"):
+        if mode not in MODES:
+            raise ValueError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
+        self.mode = mode
         text, src = _spec_text(spec)
         self.spec_text = text
         self.source = source or src
@@ -108,7 +117,7 @@ class Evaluator:
 
     def context(self) -> dict:
         return {"evaluator": self.kind, "fogen": __version__, "spec_hash": self.spec_hash,
-                "t_end": self.horizon, "metrics": list(self.metrics),
+                "t_end": self.horizon, "mode": self.mode, "metrics": list(self.metrics),
                 "chatter": [self.chatter.threshold, self.chatter.window, self.chatter.after]}
 
     def metric_columns(self) -> list[str]:
@@ -121,27 +130,43 @@ class Evaluator:
         return apply_values(self.spec(), case.values, self.t_end)
 
     def design_key(self, case: Case) -> str:
-        """Runs with equal keys use the same controller build: the design quantities and h."""
-        spec = self.spec()
-        design = {k: v for k, v in case.items if parse_quantity(k, spec).design}
-        return hashlib.sha256(repr(sorted(design.items())).encode()).hexdigest()[:16]
+        """Runs with equal keys use the same controller build: the same h (the gains are set at
+        run time)."""
+        h = case.values.get("h")
+        return hashlib.sha256(repr(h).encode()).hexdigest()[:16]
+
+    def build_spec(self, case: Case) -> PlantSpec:
+        """The spec of the case's controller build: the sweep's spec at the case's h (and t_end),
+        with runtime gains; its defaults are the spec's gains, whatever the case sets."""
+        values = {"h": case.values["h"]} if "h" in case.values else {}
+        spec = apply_values(self.spec(), values, self.t_end)
+        return dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
 
     def run(self, case: Case) -> Row:
+        from fogen.design.model import build_model, with_runtime_gains
         from fogen.simulation.simulate import simulate
 
-        from fogen.design.model import build_model
-
         t0 = time.perf_counter()
-        spec = self.case_spec(case)
-        # one controller build per design (the design quantities and h); the plant-side values
-        # of the case (theta, x0, initial estimates, d) are run-time inputs of the same build
-        design_values = {k: v for k, v in case.items if parse_quantity(k, spec).design}
-        ctrl, code = _controller(apply_values(self.spec(), design_values, self.t_end))
-        try:
-            result = simulate(ctrl, code, t_end=self.horizon, progress=False, plant=build_model(spec).simulation)
-        except FogenError as exc:
+
+        def error(message: str) -> Row:
             nan = tuple((m, math.nan) for m in self.metric_columns())
-            return Row(case.hash, case.items, nan, "error", str(exc), time.perf_counter() - t0)
+            return Row(case.hash, case.items, nan, "error", message, time.perf_counter() - t0)
+
+        try:
+            # the case on the spec, through the spec's reader (eps_inf of the auto rule at its gains)
+            model = build_model(self.case_spec(case))
+        except (FogenError, QuantityError) as exc:
+            return error(str(exc))
+        ctrl, code = _controller(self.build_spec(case))
+        gains = with_runtime_gains(model).gains
+        if [g.name for g in gains] != [g.name for g in ctrl.model.gains]:
+            return error("internal: the case's gains do not fit the build's layout "
+                         f"({[g.name for g in gains]} vs {[g.name for g in ctrl.model.gains]})")
+        try:
+            result = simulate(ctrl, code, t_end=self.horizon, progress=False, plant=model.simulation,
+                              mode=self.mode, gains=[float(g.default) for g in gains])
+        except FogenError as exc:
+            return error(str(exc))
         values = run_metrics(result, self.horizon, self.metrics, self.chatter)
         metrics = tuple((m, values[m]) for m in self.metric_columns())
         status = "diverged" if result.stopped else "ok"
@@ -196,7 +221,8 @@ def _parsed(text: str, source: str) -> PlantSpec:
 
 
 def _controller(spec: PlantSpec):
-    """(Controller, EmittedCode) of the spec's design, derived and emitted once per process."""
+    """(Controller, EmittedCode) of the spec's design, derived and emitted once per process
+    (with runtime gains: once per h)."""
     from fogen.codegen.emit import build_hash, emit
     from fogen.design.derive import derive
     from fogen.design.model import build_model

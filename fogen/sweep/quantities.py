@@ -12,12 +12,14 @@ Names (0-based indices, as in the spec's YAML lists):
     Gamma[i]             design.Gamma[i]                      Gamma_{i+1} = value * I (q_{i+1} x q_{i+1}) > 0
     lambda[i]            design.lambda[i]                     lambda_{i+1} > 0
     eta, a               design.eta, design.a                 > 0
+    D_max                design.D_max                         > 0 (specs with D_max only); the auto
+                                                              boundary layer's eps_inf follows it
     h                    simulation.h and integrator.h        the step / sampling period > 0
 
-The first six are run-time inputs of the emitted simulation driver (no new C);
-the design quantities and h are compile-time constants of the emitted C today, so
-every distinct combination of them is a distinct controller build (cached per
-worker; see fogen/sweep/evaluate.py).
+The first six are run-time inputs of the emitted simulation driver, the gains (c,
+Gamma, lambda, eta, a, D_max) run-time inputs of a runtime-gain build
+(docs/method.md#runtime-gains): only h is compiled in, so each distinct h is one
+controller build per worker (see fogen/sweep/evaluate.py).
 """
 
 from __future__ import annotations
@@ -31,11 +33,11 @@ import sympy as sp
 from fogen.frontend.spec import PlantSpec, simulation_overrides
 
 _INDEXED = re.compile(r"(theta|est0\.theta_v)\[(\d+)\]\[(\d+)\]|(x0|est0\.rho|c|Gamma|lambda)\[(\d+)\]"
-                      r"|(est0\.D|d_scale|eta|a|h)")
-DESIGN_KINDS = frozenset({"c", "Gamma", "lambda", "eta", "a", "h"})
+                      r"|(est0\.D|d_scale|eta|a|D_max|h)")
+DESIGN_KINDS = frozenset({"c", "Gamma", "lambda", "eta", "a", "D_max", "h"})
 POSITIVE_KINDS = DESIGN_KINDS
 NAMES_HELP = ("theta[i][k], x0[i], est0.theta_v[i][k], est0.rho[i], est0.D, d_scale, "
-              "c[i], Gamma[i], lambda[i], eta, a, h")
+              "c[i], Gamma[i], lambda[i], eta, a, D_max, h")
 
 
 @dataclass(frozen=True)
@@ -48,7 +50,7 @@ class Quantity:
 
     @property
     def design(self) -> bool:
-        """True when the value is compiled into the controller (a new build per value)."""
+        """True for the design quantities (the gains and h; only h needs a new build)."""
         return self.kind in DESIGN_KINDS
 
     @property
@@ -71,6 +73,9 @@ def parse_quantity(name: str, spec: PlantSpec) -> Quantity:
         kind, index = match.group(4), (int(match.group(5)),)
     else:
         kind, index = match.group(6), ()
+    if kind == "D_max" and spec.design.D_max is None:
+        raise QuantityError(f"'{name}': the spec has no design.D_max (a sweep sets gains; it cannot switch the "
+                            "projection on)")
     n = spec.n
     sizes = {                                   # length of each indexed level
         "theta": (n, spec.p), "est0.theta_v": (n, spec.q),
@@ -126,7 +131,7 @@ def apply_values(spec: PlantSpec, values: Mapping[str, float], t_end: float | No
             overrides["simulation.d"] = f"({exact})*({d_text})"
         elif kind in ("c", "lambda", "Gamma"):
             overrides[f"design.{kind}[{index[0]}]"] = exact
-        elif kind in ("eta", "a"):
+        elif kind in ("eta", "a", "D_max"):
             overrides[f"design.{kind}"] = exact
         elif kind == "h":
             h = exact

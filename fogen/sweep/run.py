@@ -48,7 +48,8 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
               on_row=None) -> SweepOutcome:
     """Run the sweep; `on_row(row, done)` is called after each new row (tests use it)."""
     out_dir = Path(out_dir)
-    ev = evaluator or Evaluator(spec, t_end=config.t_end, metrics=config.metrics, chatter=config.chatter)
+    ev = evaluator or Evaluator(spec, t_end=config.t_end, metrics=config.metrics, chatter=config.chatter,
+                                mode=config.mode)
     cases = [Case.of(values) for values in config.sampling.cases()]
     describe = {"spec": ev.source, "sweep": config.source, "sampling": config.sampling.method,
                 "N": config.sampling.n, "seed": config.sampling.seed,

@@ -4,12 +4,18 @@ For a trial with design values g, and the robustness samples s_1..s_M (drawn onc
 SPACE.yaml's `robustness`, the same for every trial: common random numbers), run the
 cases g + s_j on the executor in parallel and score
 
-    J_j = tracking * z1_last_quarter_j + tv_u * tv_u_rate_j      (sample j reached t_end)
+    J_j = tracking * z1_last_quarter_j + tv_u * tv_u_rate_j + sup_u * sup_u_j   (sample j reached t_end)
     J_j = divergence                                              (sample j diverged or failed)
     J   = mean_j J_j   (or max_j J_j with aggregate: max)
 
 z1_last_quarter: max |z1| over the last quarter; tv_u_rate: total variation of u per
-second over the last quarter (fogen/simulation/metrics.py).
+second over the last quarter; sup_u: max |u| over the run (fogen/simulation/metrics.py).
+
+Every trial runs on the evaluator's runtime-gain build (one per h and worker,
+docs/method.md#runtime-gains). A quantity derived from the gains is derived again per
+trial by the spec's reader: with boundary_layer: auto, eps_inf from the trial's D_max, h
+and k0 = c_1 + ... + c_n, which keeps the sampled loop's fast mode at lambda*/2; a trial
+where no such eps_inf exists is an error row and scores `divergence`.
 
 Reproducible and resumable: the study lives in DIR/study.db (SQLite); trial k's
 suggestion uses a TPE sampler seeded with sha256(seed, k) and the k complete trials
@@ -43,7 +49,7 @@ from fogen.sweep.executors import Executor
 from fogen.sweep.progress import Progress
 from fogen.sweep.results import _atomic
 
-TUNE_METRICS = ("z1_last_quarter", "tv_u_rate", "diverged_at")
+TUNE_METRICS = ("z1_last_quarter", "tv_u_rate", "sup_u", "diverged_at")
 _DIGITS = 6
 
 
@@ -64,10 +70,10 @@ def sample_score(row: Row, space: SpaceConfig) -> float:
     obj = space.objective
     if row.status != "ok":
         return obj.divergence
-    z1, tv = row.metric("z1_last_quarter"), row.metric("tv_u_rate")
-    if not (math.isfinite(z1) and math.isfinite(tv)):
+    z1, tv, su = row.metric("z1_last_quarter"), row.metric("tv_u_rate"), row.metric("sup_u")
+    if not (math.isfinite(z1) and math.isfinite(tv) and math.isfinite(su)):
         return obj.divergence
-    return obj.tracking * z1 + obj.tv_u * tv
+    return obj.tracking * z1 + obj.tv_u * tv + obj.sup_u * su
 
 
 def trial_score(rows: list[Row], space: SpaceConfig) -> float:
@@ -104,7 +110,7 @@ def run_tune(spec: str | os.PathLike[str], space: SpaceConfig, trials: int, out_
         raise FogenError(f"--trials must be >= 1, got {trials}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    ev = Evaluator(spec, t_end=space.t_end, metrics=TUNE_METRICS)
+    ev = Evaluator(spec, t_end=space.t_end, metrics=TUNE_METRICS, mode=space.mode)
     samples = space.robustness.cases() if space.robustness is not None else [{}]
     fingerprint = _space_fingerprint(space, ev, samples)
     storage = f"sqlite:///{(out_dir / 'study.db').resolve()}"
@@ -165,7 +171,7 @@ def best_spec_data(spec_text: str, values: dict[str, float]) -> dict:
             design[kind][index] = value
         elif kind == "Gamma":
             design["Gamma"][index] = value                 # Gamma_i = value * I
-        elif kind in ("eta", "a"):
+        elif kind in ("eta", "a", "D_max"):
             design[kind] = value
         elif kind == "h":
             data["simulation"]["h"] = value
