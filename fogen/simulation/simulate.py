@@ -172,6 +172,32 @@ def _start(ctrl: Controller, dtype):
             np.array([float(v) for v in sim.theta], dtype=dtype))
 
 
+_REFERENCE_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_REFERENCE_CACHE_SIZE = 8
+
+
+def reference_values(ref, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """r and D^alpha r at `times`, remembered per process for the last few (signal, times):
+    the Caputo derivative of sin(0.5 t) at the 40001 nodes of a 40 s sampled run costs
+    0.6 s (Mittag-Leffler evaluations), several times the closed loop, and a sweep repeats it
+    for every case. Read-only arrays; the same values as computing them again."""
+    import hashlib
+
+    import sympy as sp
+
+    key = (ref.method, repr(ref.tolerance), sp.srepr(ref.expr), sp.srepr(ref.alpha),
+           hashlib.sha256(np.ascontiguousarray(times, dtype=np.float64).tobytes()).hexdigest())
+    hit = _REFERENCE_CACHE.get(key)
+    if hit is None:
+        hit = tuple(np.asarray(v, dtype=np.float64) for v in (ref.value(times), ref.caputo(times)))
+        for v in hit:
+            v.setflags(write=False)
+        if len(_REFERENCE_CACHE) >= _REFERENCE_CACHE_SIZE:
+            _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
+        _REFERENCE_CACHE[key] = hit
+    return hit
+
+
 def _stop_reason(row_vals, names, n: int, t: float) -> str:
     bad = [c for c, v in zip(names, row_vals) if not np.isfinite(v)]
     if bad:
@@ -193,7 +219,8 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
     x0, est0, theta = _start(ctrl, dtype)
 
     times = node_times(code, t_end, lib)
-    inputs = np.ascontiguousarray(np.column_stack([ref.value(times), ref.caputo(times), dist(times)]), dtype=dtype)
+    r_v, dr_v = reference_values(ref, times)
+    inputs = np.ascontiguousarray(np.column_stack([r_v, dr_v, dist(times)]), dtype=dtype)
     r0, dr0, d0 = (float(v) for v in inputs[0])
     status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1,
                           *_gain_args(lib, gains))
@@ -250,7 +277,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     times = np.zeros(n_samples * S + 1, dtype=dtype)
     lib.smp_times(len(times), times)
     times = times.astype(np.float64)
-    r_all, dr_all, d_all = ref.value(times), ref.caputo(times), dist(times)
+    (r_all, dr_all), d_all = reference_values(ref, times), dist(times)
     refs = np.ascontiguousarray(np.column_stack([r_all[::S], dr_all[::S]]), dtype=dtype)   # at the samples
     dists = np.ascontiguousarray(d_all, dtype=dtype)
     status = lib.smp_init(smp, x0, est0, theta, float(refs[0, 0]), float(refs[0, 1]), float(dists[0]),
@@ -327,11 +354,26 @@ def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None =
     rows = x.shape[0]
     extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] \
         if any(p.name == "gains" for p in f.inputs) else []
-    out = fn.map(rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
+    out = _mapped(fn, rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
     out = out if isinstance(out, (list, tuple)) else [out]
     zs = np.array(out[0]).T
     alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
     return zs, alphas
+
+
+_MAPPED: dict[tuple[int, int], tuple] = {}
+
+
+def _mapped(fn, rows: int):
+    """fn.map(rows), remembered for the last few (function, rows): building the map of a
+    40001-node run costs about as much as evaluating it, and a sweep repeats it per case."""
+    key = (id(fn), rows)
+    hit = _MAPPED.get(key)
+    if hit is None or hit[0] is not fn:
+        if len(_MAPPED) >= 8:
+            _MAPPED.pop(next(iter(_MAPPED)))
+        hit = _MAPPED[key] = (fn, fn.map(rows))
+    return hit[1]
 
 
 def node_times(code: EmittedCode, t_end: float, lib=None) -> np.ndarray:
