@@ -214,7 +214,8 @@ class Controller:
 
     def reset(self, est0=None) -> None:
         """`<name>_init` again: estimates est0 (NEST values in the manifest's layout;
-        default default_est0()), the history emptied, the next sample is sample 0."""
+        default default_est0()), the history emptied, the next sample is sample 0. In a
+        runtime-gain build init loads the default gains: set_gains again after a reset."""
         values = self.default_est0() if est0 is None else np.asarray(est0, dtype=float).ravel()
         if values.size != self.n_est:
             raise ValueError(f"{self.name}: est0 needs {self.n_est} values, got {values.size}")
