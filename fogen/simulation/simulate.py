@@ -40,7 +40,7 @@ from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode, emit
 from fogen.design.model import SimulationModel
 from fogen.core.errors import FogenError
-from fogen.fractional.caputo import reference_signal, signal_function
+from fogen.fractional.caputo import ReferenceSignal, reference_signal, signal_function
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
@@ -118,7 +118,8 @@ class _Progress:
 def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
              substeps: int | None = None, plant: SimulationModel | None = None,
-             dr: str = "exact", solver: str = "pece", samples_only: bool = False) -> SimulationResult:
+             dr: str = "exact", solver: str = "pece", samples_only: bool = False,
+             gains=None) -> SimulationResult:
     """The closed loop of the model's simulation section through the emitted C.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
@@ -132,7 +133,9 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     the Newton-solved implicit product rules of fogen.simulation.implicit (the continuous-time
     reference, in Python on the build's CasADi graphs).
     samples_only (mode "sampled"): log only the sample nodes t = k h (u is held between them,
-    so TV(u) is the same), not every plant node: long runs in a tenth of the memory."""
+    so TV(u) is the same), not every plant node: long runs in a tenth of the memory.
+    gains: a runtime-gain build's gains (gain_vector: layout <NAME>_GAIN_* or name -> value;
+    default the build's defaults); the drivers refuse gains check_gains refuses."""
     if mode not in MODES:
         raise FogenError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
     if dr not in DR_METHODS:
@@ -153,12 +156,42 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
     horizon = float(t_end if t_end is not None else m.simulation.t_end)
+    g = gain_vector(code, gains)
     if solver != "pece":
+        if g is not None:
+            raise FogenError(f"{m.name}: solver {solver!r} runs on constant-gain builds only (this build has "
+                             "runtime gains)")
         return _run_joint_implicit(ctrl, code, horizon, uncontrolled, solver)
     if mode == "sampled":
-        return _run_sampled(ctrl, code, horizon, uncontrolled, progress, samples_only,
+        return _run_sampled(ctrl, code, horizon, uncontrolled, progress, g, samples_only,
                             on_target=dr == "on-target")
-    return _run_joint(ctrl, code, horizon, uncontrolled, progress)
+    return _run_joint(ctrl, code, horizon, uncontrolled, progress, g)
+
+
+def gain_vector(code: EmittedCode, gains=None) -> np.ndarray | None:
+    """The gain vector of a runtime-gain build (None for a constant-gain one): `gains` as a
+    sequence in the layout <NAME>_GAIN_*, or a mapping name -> value over the defaults."""
+    slots = code.manifest.gains if code.manifest is not None else ()
+    if not slots:
+        if gains is not None:
+            raise FogenError(f"{code.name}: gains given, but the build has constant gains (build with "
+                             "--runtime-gains / design.runtime_gains: true)")
+        return None
+    if gains is None:
+        return np.array(code.manifest.gain_defaults())
+    if isinstance(gains, dict):
+        names = {s.name: s.index for s in slots}
+        unknown = sorted(set(gains) - set(names))
+        if unknown:
+            raise FogenError(f"{code.name}: no gain {', '.join(unknown)} (the gains: {', '.join(names)})")
+        out = np.array(code.manifest.gain_defaults())
+        for name, value in gains.items():
+            out[names[name]] = float(value)
+        return out
+    out = np.asarray(gains, dtype=float).ravel()
+    if out.size != len(slots):
+        raise FogenError(f"{code.name}: {len(slots)} gains needed (layout {code.name.upper()}_GAIN_*), got {out.size}")
+    return out
 
 
 def _inputs(ctrl: Controller):
@@ -174,6 +207,34 @@ def _start(ctrl: Controller, dtype):
             np.array([float(v) for v in sim.theta], dtype=dtype))
 
 
+_REFERENCE_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_REFERENCE_CACHE_SIZE = 8
+
+
+def reference_values(ref, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """r and D^alpha r at `times`, remembered per process for the last few (signal, times):
+    the Caputo derivative of sin(0.5 t) at the 40001 nodes of a 40 s sampled run costs
+    0.6 s (Mittag-Leffler evaluations), several times the closed loop, and a sweep repeats it
+    for every case. Read-only arrays; the same values as computing them again."""
+    import hashlib
+
+    import sympy as sp
+
+    if not isinstance(ref, ReferenceSignal):      # another signal object: no key to remember it by
+        return np.asarray(ref.value(times), dtype=np.float64), np.asarray(ref.caputo(times), dtype=np.float64)
+    key = (ref.method, repr(ref.tolerance), sp.srepr(ref.expr), sp.srepr(ref.alpha),
+           hashlib.sha256(np.ascontiguousarray(times, dtype=np.float64).tobytes()).hexdigest())
+    hit = _REFERENCE_CACHE.get(key)
+    if hit is None:
+        hit = tuple(np.asarray(v, dtype=np.float64) for v in (ref.value(times), ref.caputo(times)))
+        for v in hit:
+            v.setflags(write=False)
+        if len(_REFERENCE_CACHE) >= _REFERENCE_CACHE_SIZE:
+            _REFERENCE_CACHE.pop(next(iter(_REFERENCE_CACHE)))
+        _REFERENCE_CACHE[key] = hit
+    return hit
+
+
 def _stop_reason(row_vals, names, n: int, t: float) -> str:
     bad = [c for c, v in zip(names, row_vals) if not np.isfinite(v)]
     if bad:
@@ -184,7 +245,7 @@ def _stop_reason(row_vals, names, n: int, t: float) -> str:
 
 
 def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-               progress: bool) -> SimulationResult:
+               progress: bool, gains: np.ndarray | None = None) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -195,11 +256,13 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
     x0, est0, theta = _start(ctrl, dtype)
 
     times = node_times(code, t_end, lib)
-    inputs = np.ascontiguousarray(np.column_stack([ref.value(times), ref.caputo(times), dist(times)]), dtype=dtype)
+    r_v, dr_v = reference_values(ref, times)
+    inputs = np.ascontiguousarray(np.column_stack([r_v, dr_v, dist(times)]), dtype=dtype)
     r0, dr0, d0 = (float(v) for v in inputs[0])
-    status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1)
+    status = lib.sim_init(sim_struct, x0, est0, theta, r0, dr0, d0, 0 if uncontrolled else 1,
+                          *_gain_args(lib, gains))
     if status != 0:
-        raise FogenError(f"{m.name}_sim_init failed with status {status}")
+        raise FogenError(f"{m.name}_sim_init failed with status {_status_name(code, status)}")
 
     width = code.sizes["SIM_LOG"]
     log = np.zeros((len(times), width), dtype=dtype)        # rows: [u, x, est] as sim_read writes them
@@ -232,7 +295,7 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
         notes.append(f"integrated at the controller's sampling period h = {m.h:g} (the integrator's tables), "
                      f"not simulation.h = {float(m.simulation.h):g}")
     return _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, "joint", None,
-                   f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up")
+                   f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up", gains)
 
 
 def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
@@ -251,7 +314,8 @@ def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncon
 
 
 def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
-                 progress: bool, samples_only: bool = False, on_target: bool = False) -> SimulationResult:
+                 progress: bool, gains: np.ndarray | None = None, samples_only: bool = False,
+                 on_target: bool = False) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
@@ -266,7 +330,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     times = np.zeros(n_samples * S + 1, dtype=dtype)
     lib.smp_times(len(times), times)
     times = times.astype(np.float64)
-    r_all, dr_all, d_all = ref.value(times), ref.caputo(times), dist(times)
+    (r_all, dr_all), d_all = reference_values(ref, times), dist(times)
     refs = np.ascontiguousarray(np.column_stack([r_all[::S], dr_all[::S]]), dtype=dtype)   # at the samples
     dists = np.ascontiguousarray(d_all, dtype=dtype)
     if on_target:               # D^alpha r from the samples: <name>_ref_step fills refs[:, 1]
@@ -274,9 +338,9 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
         lib.ref_init(ref_state, float(refs[0, 0]))
         refs[:, 1] = 0.0        # D^alpha r(0) = 0 on the target; the rest is written by smp_run_ref
     status = lib.smp_init(smp, x0, est0, theta, float(refs[0, 0]), float(refs[0, 1]), float(dists[0]),
-                          0 if uncontrolled else 1)
+                          0 if uncontrolled else 1, *_gain_args(lib, gains))
     if status != 0:
-        raise FogenError(f"{m.name}_smp_init failed with status {status}")
+        raise FogenError(f"{m.name}_smp_init failed with status {_status_name(code, status)}")
     width = code.sizes["SMP_LOG"]
     # rows: [t, u, x, est, status]; samples_only: the sample nodes (and a last node where the run stopped)
     log = np.zeros((n_samples + 2 if samples_only else len(times), width), dtype=dtype)
@@ -328,7 +392,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
     res = _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, [], "sampled", S,
                   f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
-                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes")
+                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes", gains)
     res.status = log[:, -1].astype(int)
     if on_target:
         res.dr_method = (f"D^alpha r: on-target, {m.name}_ref_step from the samples of r (fixed-memory L1, "
@@ -343,10 +407,21 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     return res
 
 
-def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver):
+def _status_name(code: EmittedCode, status: int) -> str:
+    names = {v: k for k, v in code.manifest.status.items()}
+    return f"{names[status]} ({status})" if status in names else str(status)
+
+
+def _gain_args(lib, gains: np.ndarray | None) -> tuple:
+    """The trailing gains argument of sim_init / smp_init in a runtime-gain build."""
+    return () if gains is None else (lib.as_array(gains),)
+
+
+def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver,
+            gains: np.ndarray | None = None):
     m = ctrl.model
     n = m.n
-    zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n)
+    zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n, gains)
     est_names = [s.name for s in m.estimates]
     columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
@@ -357,15 +432,33 @@ def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mod
         notes=notes, mode=mode, h=float(m.h), substeps=substeps, solver=solver)
 
 
-def _errors(code: EmittedCode, x, r, dr, est, n: int):
+def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None = None):
     """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
-    fn = next(f for f in code.functions if f.name == "errors").function
+    f = next(f for f in code.functions if f.name == "errors")
+    fn = f.function
     rows = x.shape[0]
-    out = fn.map(rows)(x.T, r[None, :], dr[None, :], est.T)
+    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] \
+        if any(p.name == "gains" for p in f.inputs) else []
+    out = _mapped(fn, rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
     out = out if isinstance(out, (list, tuple)) else [out]
     zs = np.array(out[0]).T
     alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
     return zs, alphas
+
+
+_MAPPED: dict[tuple[int, int], tuple] = {}
+
+
+def _mapped(fn, rows: int):
+    """fn.map(rows), remembered for the last few (function, rows): building the map of a
+    40001-node run costs about as much as evaluating it, and a sweep repeats it per case."""
+    key = (id(fn), rows)
+    hit = _MAPPED.get(key)
+    if hit is None or hit[0] is not fn:
+        if len(_MAPPED) >= 8:
+            _MAPPED.pop(next(iter(_MAPPED)))
+        hit = _MAPPED[key] = (fn, fn.map(rows))
+    return hit[1]
 
 
 def node_times(code: EmittedCode, t_end: float, lib=None) -> np.ndarray:
