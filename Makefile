@@ -35,9 +35,9 @@ paper: $(STAMP)
 paper-deployable: $(STAMP)
 	$(BIN)/fogen paper --deployable
 
-## bench: benchmarks (timing lives here, never in tests)
+## bench: run the benchmarks into docs/benchmarks.md (timing lives there, never in tests)
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_codegen.py
+	$(BIN)/python benchmarks/report.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -251,6 +251,21 @@ def test_header_opens_with_the_firmware_capsule(ctrl2):
     assert max(len(line) for line in body) <= WIDTH
 
 
+def test_wrap_c_keeps_a_closing_comment_within_the_width():
+    """A comment line whose last word plus the closing */ passes the width is broken before
+    that word (the long spec names of a real build put such lines in the templates)."""
+    from fogen.codegen.signatures import wrap_c
+
+    for width in (40, 60, 100):
+        for line in (" * order of a_very_long_prefix_fi_modesum (pointer form: gcc and clang vectorize it "
+                     "alike). */", "    /* " + "word " * 30 + "end */"):
+            out = wrap_c(line, width).split("\n")
+            assert all(len(piece) <= width for piece in out), out
+            assert out[-1].endswith("*/") and " ".join(line.replace("*/", "").replace("/*", "").replace(
+                " * ", " ").split()) == " ".join(" ".join(out).replace("*/", "").replace("/*", "").replace(
+                " * ", " ").replace(" *", " ").split())
+
+
 def test_intermediates_are_locals_with_derivation_names(ctrl2):
     """control_law: every intermediate a const local, named quantities commented, literals
     in shortest round-trip form; work[] unused (nothing crosses a part)."""

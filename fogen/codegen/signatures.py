@@ -338,8 +338,9 @@ def _wrap_comment(line: str, width: int) -> list[str]:
     lead = text[:len(text) - len(text.lstrip())] or " "           # keep the indentation of the text
     first, cont = first + lead[:-1], cont + lead[:-1]
     lines, cur = [], first
-    for w in words:
-        if len(cur) + 1 + len(w) > width and cur not in (first, cont):
+    for k, w in enumerate(words):
+        tail = len(close) if k == len(words) - 1 else 0            # the last word carries the " */"
+        if len(cur) + 1 + len(w) + tail > width and cur not in (first, cont):
             lines.append(cur)
             cur = cont + "  " if cont.endswith("*" + lead[:-1]) and len(lead) > 1 else cont
         cur += " " + w

@@ -89,12 +89,13 @@ def require_private(path: Path, what: str) -> None:
     _check(path, what)
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to `path` all at once: a temporary file beside it, then os.replace."""
+def replace_atomically(path: Path, write) -> None:
+    """write(tmp) to a temporary file beside `path`, then os.replace onto it: the file is
+    whole or absent (the temporary file is removed when write fails)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -102,3 +103,8 @@ def write_atomic(path: Path, data: bytes) -> None:
         except OSError:
             pass
         raise
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write `data` to `path` all at once (replace_atomically)."""
+    replace_atomically(path, lambda tmp: Path(tmp).write_bytes(data))

@@ -17,11 +17,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from fogen.core.cache import replace_atomically
 from fogen.core.errors import FogenError
 from fogen.sweep.cases import Case
 from fogen.sweep.evaluate import Row
@@ -38,28 +38,13 @@ def _pa():
     return pa, pq
 
 
-def _atomic(path: Path, write) -> None:
-    """write(tmp_path) then rename onto path: the file is whole or absent."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def write_json(path: Path, data: dict) -> None:
     def write(tmp):
         with open(tmp, "w") as fh:
             json.dump(data, fh, indent=2, sort_keys=True)
             fh.write("\n")
 
-    _atomic(path, write)
+    replace_atomically(path, write)
 
 
 def table_of(records: Sequence[dict], columns: Sequence[str]):
@@ -80,7 +65,7 @@ def table_of(records: Sequence[dict], columns: Sequence[str]):
 def write_parquet(path: Path, records: Sequence[dict], columns: Sequence[str]) -> None:
     _, pq = _pa()
     table = table_of(records, columns)
-    _atomic(path, lambda tmp: pq.write_table(table, tmp))
+    replace_atomically(path, lambda tmp: pq.write_table(table, tmp))
 
 
 def write_csv(path: Path, records: Sequence[dict], columns: Sequence[str]) -> None:
@@ -95,7 +80,7 @@ def write_csv(path: Path, records: Sequence[dict], columns: Sequence[str]) -> No
                 w.writerow([r.get(c) if c in TEXT_COLUMNS or c == "index" else _number(r.get(c))
                             for c in columns])
 
-    _atomic(path, write)
+    replace_atomically(path, write)
 
 
 def _number(value) -> str:

@@ -1,0 +1,137 @@
+"""`make bench`: run the benchmarks and write their output into docs/benchmarks.md.
+
+Numbers in the documentation are generated, never typed: this script runs each benchmark
+below as its own process (so one's caches and imports do not time the next), keeps what it
+prints (markdown tables and the notes under them) and writes docs/benchmarks.md with the
+date, the commit, the machine (cores, load average before and after each benchmark) and the
+command of every section, so a reader can rerun any one of them. Timing is relative within a
+section (each benchmark measures its own baseline in the same run); the machines are shared,
+so absolute times move with the load shown next to them.
+
+    python benchmarks/report.py [--quick] [--only NAME ...] [-o docs/benchmarks.md]
+
+--quick: shorter settings for a smoke run (the file says so). Progress on stderr.
+Exit status: 0 when every benchmark ran, 1 when one failed (its stderr tail is written
+into its section; the others still run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Bench:
+    name: str
+    script: str
+    args: tuple[str, ...]
+    quick_args: tuple[str, ...]
+    what: str
+
+
+BENCHES = (
+    Bench("codegen", "bench_codegen.py", (), ("--max-n", "5"),
+          "derive + emit + gcc of strict-feedback chains of order n; operation counts against CasADi's cse"),
+    Bench("integrator", "bench_integrator.py", ("--nmax", "1000000"), ("--nmax", "100000"),
+          "the fixed-memory integrator on D^a y = -y against Mittag-Leffler, the full-memory reference "
+          "and the ABM (memory, error, ns per step)"),
+    Bench("closed_loop", "bench_closed_loop.py", (), ("--steps", "20000"),
+          "the Chua-Hartley closed loop through the emitted C against the same loop in Python"),
+    Bench("dr_on_target", "bench_dr_on_target.py", (), ("--t-end", "10"),
+          "D^alpha r computed on the target from the samples of r, against the exact form, in the closed loop"),
+    Bench("startup", "bench_startup.py", ("--runs", "5"), ("--runs", "3"),
+          "whole-process start-up of fogen simulate and the cold integrator design"),
+    Bench("sweep", "bench_sweep.py", ("--cases", "48", "--mc", "200"), ("--cases", "12", "--mc", "24",
+                                                                         "--noop-tasks", "200"),
+          "fogen sweep executors (process pool, Dask LocalCluster) on the sampled design: runs/s and overhead"),
+)
+
+
+def _load() -> str:
+    try:
+        return " / ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=30)
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "fogen", "templates"],
+                               capture_output=True, text=True, timeout=30)
+        return out.stdout.strip() + (" (with local changes)" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _gcc() -> str:
+    try:
+        return subprocess.run(["gcc", "--version"], capture_output=True, text=True, timeout=30).stdout.splitlines()[0]
+    except (OSError, subprocess.SubprocessError, IndexError):
+        return "gcc not found"
+
+
+def run(bench: Bench, quick: bool) -> tuple[list[str], bool]:
+    args = bench.quick_args if quick else bench.args
+    cmd = [sys.executable, str(ROOT / "benchmarks" / bench.script), *args]
+    shown = " ".join(["python", f"benchmarks/{bench.script}", *args])
+    print(f"[bench] {bench.name}: {shown}", file=sys.stderr, flush=True)
+    before, t0 = _load(), time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    wall, after = time.perf_counter() - t0, _load()
+    ok = proc.returncode == 0
+    lines = [f"## {bench.name}", "", bench.what + ".", "",
+             f"`{shown}` — {wall:.0f} s wall, load average (1/5/15 min) {before} before, {after} after"
+             + ("" if ok else f", **failed with exit status {proc.returncode}**") + ".", ""]
+    body = proc.stdout.strip("\n")
+    lines += [body, ""] if body else ["(no output)", ""]
+    if not ok:
+        lines += ["```", *proc.stderr.strip().splitlines()[-15:], "```", ""]
+    print(f"[bench] {bench.name}: {'done' if ok else 'FAILED'} in {wall:.0f} s", file=sys.stderr, flush=True)
+    return lines, ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter settings (a smoke run)")
+    ap.add_argument("--only", nargs="+", choices=[b.name for b in BENCHES], help="run only these")
+    ap.add_argument("-o", "--output", type=Path, default=ROOT / "docs" / "benchmarks.md")
+    args = ap.parse_args(argv)
+    chosen = [b for b in BENCHES if not args.only or b.name in args.only]
+    head = ["# Benchmarks", "",
+            "Generated by `python benchmarks/report.py` (`make bench`); do not edit by hand. Timing lives "
+            "here, never in the tests: each benchmark compares against a baseline measured in the same run, "
+            "and the load average next to it says how busy the (shared) machine was.", "",
+            f"- date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}",
+            f"- commit: {_commit()}",
+            f"- machine: {platform.machine()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
+            f"- python {platform.python_version()}, {_gcc()}"]
+    if args.quick:
+        head += ["", "**Quick settings** (`--quick`): shorter runs than the defaults; a smoke run, not the "
+                 "numbers to quote."]
+    body, failed = [], []
+    for bench in chosen:
+        lines, ok = run(bench, args.quick)
+        body += lines
+        if not ok:
+            failed.append(bench.name)
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.output.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(head + [""] + body).rstrip("\n") + "\n", encoding="utf-8")
+    tmp.replace(args.output)
+    print(f"[bench] wrote {args.output}" + (f"; failed: {', '.join(failed)}" if failed else ""), file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
