@@ -44,6 +44,9 @@ BENCHES = (
     Bench("integrator", "bench_integrator.py", ("--nmax", "1000000"), ("--nmax", "100000"),
           "the fixed-memory integrator on D^a y = -y against Mittag-Leffler, the full-memory reference "
           "and the ABM (memory, error, ns per step)"),
+    Bench("differentiator", "bench_differentiator.py", ("--repeat", "3"), ("--repeat", "1"),
+          "the on-target Caputo differentiator of a sampled reference (<name>_ref_step) against the exact "
+          "derivative: error vs h, memory, time per sample"),
     Bench("closed_loop", "bench_closed_loop.py", (), ("--steps", "20000"),
           "the Chua-Hartley closed loop through the emitted C against the same loop in Python"),
     Bench("dr_on_target", "bench_dr_on_target.py", (), ("--t-end", "10"),

@@ -481,8 +481,10 @@ def write_csv(result: SimulationResult, path: Path) -> Path:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(result.columns)
-        for row in result.data:
-            w.writerow([repr(float(v)) for v in row])
+        # the rows as csv.writer writes them (repr: the shortest round-trip text), a block at a time
+        rows = result.data.tolist()
+        for k in range(0, len(rows), 4096):
+            fh.write("".join(",".join(map(repr, row)) + w.dialect.lineterminator for row in rows[k:k + 4096]))
     sidecar_path(path).write_text(json.dumps(result.sidecar(), indent=2, sort_keys=True) + "\n")
     return path
 

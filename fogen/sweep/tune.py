@@ -40,6 +40,7 @@ from pathlib import Path
 
 import yaml
 
+from fogen.core.cache import replace_atomically
 from fogen.core.errors import FogenError
 from fogen.frontend.spec import parse_spec
 from fogen.sweep.cases import Case
@@ -47,7 +48,6 @@ from fogen.sweep.config import SearchParameter, SpaceConfig
 from fogen.sweep.evaluate import Evaluator, Row
 from fogen.sweep.executors import Executor
 from fogen.sweep.progress import Progress
-from fogen.sweep.results import _atomic
 
 TUNE_METRICS = ("z1_last_quarter", "tv_u_rate", "sup_u", "diverged_at")
 _DIGITS = 6
@@ -189,7 +189,7 @@ def write_best_spec(ev: Evaluator, values: dict[str, float], path: Path, note: s
               f"# Tuned values: {', '.join(f'{k} = {v!r}' for k, v in sorted(values.items()))}.\n")
     text = header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
     parse_spec(text, source=str(path))                  # fails loudly rather than write a bad spec
-    _atomic(path, lambda tmp: Path(tmp).write_text(text))
+    replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
     return path
 
 
@@ -207,7 +207,7 @@ def write_trials_csv(study, space: SpaceConfig, path: Path) -> Path:
                 w.writerow([t.number, t.state.name, "" if t.value is None else repr(t.value),
                             t.user_attrs.get("diverged", ""), *(repr(values[n]) if n in values else "" for n in names)])
 
-    _atomic(path, write)
+    replace_atomically(path, write)
     return path
 
 
