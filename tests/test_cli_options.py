@@ -138,7 +138,7 @@ def test_verify_rejects_empty_or_negative_counts(capsys, no_derivation, argv, fr
 
 
 def test_a_check_without_comparisons_does_not_pass():
-    from fogen.checks.verify import CheckResult, VerifyReport
+    from fogen.checks.results import CheckResult, VerifyReport
 
     empty = CheckResult("c", 0, 0.0, 1e-9, "")
     assert not empty.passed and "FAIL" in empty.line()

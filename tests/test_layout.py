@@ -83,3 +83,15 @@ def test_fractional_and_toolchain_do_not_import_each_other():
         if own in ("fractional", "toolchain"):
             other = "toolchain" if own == "fractional" else "fractional"
             assert not [t for t, _ in _imports(path) if _stage(t) == other], path
+
+
+def test_readme_tree_lists_the_stages_in_layer_order():
+    """The README's package tree names every stage folder, in layer order (documentation
+    that matches the code)."""
+    text = (ROOT / "README.md").read_text()
+    tree = text[text.index("    fogen/\n"):]
+    tree = tree[:tree.index("\n\n")]
+    listed = [line.split()[0].rstrip("/").removesuffix(".py") for line in tree.splitlines()[1:]]
+    stages = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    assert stages <= set(listed), f"stage folders missing from the README tree: {stages - set(listed)}"
+    assert [LAYERS[name] for name in listed] == sorted(LAYERS[name] for name in listed)

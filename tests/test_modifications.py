@@ -18,8 +18,8 @@ import pytest
 import sympy as sp
 
 from support.helpers import ALL_MODIFICATIONS, EXAMPLES, ROOT, chain_spec, make_spec, with_modifications
-from fogen.checks.verify import (check_c, check_identity, check_partials, check_sampled, onset_time,
-                                 sampled_limits, verify)
+from fogen.checks.sampled_check import check_sampled, onset_time, sampled_limits
+from fogen.checks.verify import check_c, check_identity, check_partials, verify
 from fogen.codegen.emit import emit
 from fogen.core.errors import SpecError
 from fogen.core.symbols import states

@@ -16,7 +16,7 @@ import sympy as sp
 
 from fogen.core.errors import SpecError, echo, one_line
 from fogen.core.precision import Precision
-from fogen.frontend import spec as spec_module
+from fogen.fractional import fixed_memory as scheme_defaults  # the window and margin the spec check assumes
 from fogen.frontend.expr import ExprError, parse_expression
 from fogen.frontend.spec import (
     MAX_HORIZON_STEPS,
@@ -165,7 +165,7 @@ def test_the_mode_budget_limits_the_horizon_at_tight_tolerances():
     assert key == "integrator.horizon" and "80 exponential modes" in message and f"{limit:.3g}" in message
     # the boundary is the mode estimate's
     steps = limit * 0.99
-    assert braess_estimate(spec_module.DEFAULT_MARGIN * steps / spec_module.DEFAULT_WINDOW, 1e-13) \
+    assert braess_estimate(scheme_defaults.DEFAULT_MARGIN * steps / scheme_defaults.DEFAULT_WINDOW, 1e-13) \
         <= SOE_MODE_ESTIMATE_MAX
 
 
@@ -214,7 +214,7 @@ def test_the_corner_of_the_region_is_designable():
     from fogen.fractional.kernel import design_soe
 
     steps = max_horizon_steps(TOL_MIN)
-    soe = design_soe(0.01, 4.0, spec_module.DEFAULT_MARGIN * steps, TOL_MIN, min_modes=16)
+    soe = design_soe(0.01, 4.0, scheme_defaults.DEFAULT_MARGIN * steps, TOL_MIN, min_modes=16)
     assert soe.modes <= 80 and soe.max_rel_err <= TOL_MIN
 
 

@@ -1,0 +1,61 @@
+"""What a check of `fogen verify` returns: one CheckResult per check (comparisons, worst
+relative error, tolerance), SampledCheck for a verdict without an error (ok, WARN, FAIL,
+skip), and the VerifyReport of a run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    name: str
+    count: int          # scalar comparisons made
+    worst: float        # worst relative error seen
+    tol: float
+    where: str          # what the worst case was
+    note: str = ""      # extra figure worth printing
+    applicable: bool = True   # False: the design has nothing of this kind (n = 1: no partials)
+
+    @property
+    def passed(self) -> bool:
+        """At least one comparison, all within tolerance (0 comparisons never pass)."""
+        return self.applicable and self.count > 0 and bool(np.isfinite(self.worst)) and self.worst <= self.tol
+
+    def line(self) -> str:
+        if not self.applicable:
+            return f"n/a  {self.name}: nothing to compare" + (f" ({self.note})" if self.note else "")
+        mark = "ok  " if self.passed else "FAIL"
+        return (f"{mark} {self.name}: {self.count} comparisons, worst relative error "
+                f"{self.worst:.2e} (tolerance {self.tol:.0e})" + (f"; {self.note}" if self.note else "")
+                + ("" if self.passed else " at " + self.where))
+
+
+@dataclass(frozen=True)
+class SampledCheck(CheckResult):
+    """A check with a verdict rather than an error: ok, WARN (passes), FAIL or skip (passes)."""
+
+    status: str = "ok"
+    message: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return self.status != "FAIL"
+
+    def line(self) -> str:
+        mark = {"ok": "ok  ", "skip": "--  "}.get(self.status, self.status)
+        return f"{mark} {self.name}: {self.message}"
+
+
+@dataclass(frozen=True)
+class VerifyReport:
+    name: str
+    points: int
+    checks: tuple[CheckResult, ...]
+
+    @property
+    def passed(self) -> bool:
+        ran = [c for c in self.checks if c.applicable]
+        return bool(ran) and all(c.passed for c in ran)

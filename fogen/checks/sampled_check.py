@@ -1,0 +1,126 @@
+"""The sampled-data check of `fogen verify` (docs/method.md#sampled-data-check).
+
+lambda*, the stability limit of the sampled loop on D^a y = -lambda y at the spec's alpha and
+h, by bisection on runs through the zero-order hold and through the emitted integrator
+(fogen.fractional.stability); against it the gain (k0 + slope of the robust term at z_n = 0)
+h^alpha of the loop's fast mode: FAIL above SAMPLED_MARGIN lambda* with a boundary layer and
+D_max, WARN with the predicted onset t* for the paper's eps(t) -> 0.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from fogen.checks.results import SampledCheck
+from fogen.design.derive import Controller
+from fogen.fractional import stability
+from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
+
+SAMPLED_MARGIN = 0.5            # the sampled loop must keep its fast mode below SAMPLED_MARGIN lambda*
+SAMPLED_STEPS = 2048            # length of the stability runs (periods)
+SAMPLED_RTOL = 1e-4             # resolution of the bisection on lambda*
+
+
+@lru_cache(maxsize=32)
+def sampled_limits(alpha, h: float, horizon: float, tol: float,
+                   steps: int = SAMPLED_STEPS) -> tuple[float, float]:
+    """(lambda*_ZOH, lambda*_PECE) by bisection on runs of D^a y = -lambda y (fogen.fractional.stability):
+    the sampled loop with the exact plant and u held over each period, and the emitted controller
+    integrator (the scheme emit designs for alpha, h, horizon, tol, with the same arguments, so
+    design_scheme's cache serves it; plain start-up, as the target starts it), stepped as
+    `<name>_step` steps it. Both depend on lambda h^alpha only."""
+    scheme = design_scheme(alpha, h, horizon, tol, graded_startup=True)
+    steps = int(min(steps, scheme.horizon_steps))
+    alpha, h = float(alpha), float(h)
+
+    def pece_grows(z: np.ndarray) -> np.ndarray:
+        lam = z / h ** alpha
+        y = np.ones(z.size)
+        it = FixedMemoryIntegrator(scheme, y, -lam * y, graded_startup=False)
+        out = np.empty((steps + 1, z.size))
+        out[0] = y
+        with np.errstate(invalid="ignore", over="ignore"):
+            for k in range(1, steps + 1):
+                y = it.correct(-lam * it.predict())
+                it.commit(y, -lam * y)
+                out[k] = y
+        return stability.grows(out)
+
+    zoh = stability.zoh_stability_limit(alpha, steps=steps, rtol=SAMPLED_RTOL)
+    pece = stability.limit_by_runs(pece_grows, SAMPLED_RTOL)
+    return zoh, pece
+
+
+def onset_time(lam_star: float, k0: float, h_alpha: float, D_hat: float, decay: float) -> float:
+    """t* with (k0 + D_hat e^{decay t}) h^alpha = lambda*: where eps(t) = exp(-a t) takes the
+    fast mode out of the stability region (0: already at t = 0)."""
+    room = lam_star - k0 * h_alpha
+    if room <= 0.0:
+        return 0.0
+    return max(0.0, math.log(room / (D_hat * h_alpha)) / decay)
+
+
+def check_sampled(ctrl: Controller) -> SampledCheck:
+    """The sampled-data check (docs/method.md#sampled-data-check). The fast mode of the loop at
+    z_n = 0 is D^a z_n = -(k0 + slope) z_n, k0 = c_1 + ... + c_n (-du/dx_n at zero estimates),
+    slope = D_hat/eps for sg (10 D_hat for atan10); sampled at h it is stable for
+    (k0 + slope) h^alpha < lambda*. With a boundary layer and D_max the slope is at most
+    D_max/eps_inf: FAIL unless (k0 + D_max/eps_inf) h^alpha <= lambda*/2. The paper's
+    eps(t) -> 0: WARN with the predicted onset t*. With runtime gains: at the default gains
+    (set_gains does not re-check the rule; docs/method.md#runtime-gains)."""
+    runtime = ctrl.model.runtime_gains
+    m = ctrl.model.constant()
+    name = "sampled-data stability (docs/method.md#sampled-data-check)" + (", at the default gains" if runtime else "")
+    if m.h is None:
+        return SampledCheck(name, 0, 0.0, 0.0, "", status="skip",
+                            message="no sampling period (integrator.h or simulation.h)")
+    alpha, h = float(m.alpha), float(m.h)
+    zoh, pece = sampled_limits(m.alpha, m.h, m.horizon, m.tol)
+    lam = min(zoh, pece)
+    ha = h ** alpha
+    k0 = float(sum(m.c))
+    limits = (f"lambda* = {lam:.4f} (zero-order hold {zoh:.4f}, emitted PECE {pece:.4f}; "
+              f"alpha = {alpha:g}, h = {h:g}), k0 = c_1+...+c_n = {k0:g}")
+    per_D = {"sg": None, "atan10": 10.0, "sign": math.inf}[m.robust]   # slope per unit D_hat, None: 1/eps
+    eps_inf = float(m.eps_min)
+    D_max = None if m.D_max is None else float(m.D_max)
+
+    def result(status: str, text: str, gain: float = math.nan) -> SampledCheck:
+        return SampledCheck(name, 0, gain, SAMPLED_MARGIN * lam, "", status=status, message=f"{limits}; {text}")
+
+    if per_D == math.inf:
+        return result("WARN", "robust term sign: its slope at z_n = 0 is infinite, the sampled loop "
+                              "chatters at every h (docs/method.md#robust-term-variants)")
+    slope_per_D = per_D if per_D is not None else (1.0 / eps_inf if eps_inf > 0 else None)
+    if slope_per_D is None:
+        # the paper's eps(t) = exp(-a t) -> 0: the slope D_hat e^{a t} grows without bound
+        a = float(m.a)
+        D0 = float(m.simulation.est0[-1]) if m.simulation is not None else 0.0
+        cases = [(D0 if D0 > 0 else 1.0, f"D_hat = D_hat(0) = {D0:g}" if D0 > 0 else "D_hat = 1 (D_hat(0) = 0)")]
+        if D_max is not None:
+            cases.append((D_max, f"D_hat = D_max = {D_max:g}"))
+        onsets = ", ".join(f"{onset_time(lam, k0, ha, D, a):.3g} s for {label}" for D, label in cases)
+        return result("WARN", "eps(t) = exp(-a t) -> 0: the fast-mode gain (k0 + D_hat/eps(t)) h^alpha passes "
+                              "lambda* at t* = ln((lambda* - k0 h^alpha)/(D_hat h^alpha))/a: "
+                              f"{onsets}; the paper's law never lets D_hat fall below D_hat(0), and each doubling "
+                              f"of D_hat brings t* forward by ln(2)/a = {math.log(2) / a:.3g} s; from then on the "
+                              "sampled loop chatters and can diverge (docs/method.md#chattering); "
+                              "design.boundary_layer with D_max bounds the gain")
+    kind = "boundary layer" if per_D is None else f"robust term {m.robust}"
+    slope_text = "D_max/eps_inf" if per_D is None else f"{per_D:g} D_max"
+    if D_max is None:
+        D_half = (SAMPLED_MARGIN * lam - k0 * ha) / (ha * slope_per_D)
+        D_full = (lam - k0 * ha) / (ha * slope_per_D)
+        return result("WARN", f"{kind} without D_max: D_hat is not bounded, and the fast mode passes lambda*/2 "
+                              f"once D_hat > {D_half:.4g} and lambda* once D_hat > {D_full:.4g}; give design.D_max")
+    gain = (k0 + slope_per_D * D_max) * ha
+    bound = SAMPLED_MARGIN * lam
+    text = (f"{kind}: (k0 + {slope_text}) h^alpha = ({k0:g} + {slope_per_D * D_max:.4g}) x {ha:.4g} = {gain:.4f}")
+    # within the resolution of the bisection, lambda* from runs is the closed form the auto rule uses
+    if gain <= bound * (1.0 + SAMPLED_RTOL):
+        return result("ok", f"{text} <= lambda*/2 = {bound:.4f}", gain)
+    return result("FAIL", f"{text} > lambda*/2 = {bound:.4f}: too close to (or beyond) the stability limit of the "
+                          "sampled loop; use boundary_layer: auto, a smaller D_max or a shorter h", gain)
