@@ -21,7 +21,8 @@ import sympy as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fogen.design.derive import SmoothSign, derive  # noqa: E402
+from fogen.design.derive import derive  # noqa: E402
+from fogen.design.vocabulary import SmoothSign  # noqa: E402
 from fogen.design.model import build_model  # noqa: E402
 from fogen.fractional.caputo import reference_signal, signal_function  # noqa: E402
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme  # noqa: E402

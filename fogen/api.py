@@ -421,18 +421,21 @@ class Result:
 
 def simulate(spec: SpecLike, t_end: float | None = None, *, h: float | None = None, robust: str | None = None,
              uncontrolled: bool = False, precision: str | None = None, progress: bool = False,
-             mode: str = "sampled", substeps: int | None = None, **options: Any) -> Result:
+             mode: str = "sampled", substeps: int | None = None, log: str = "samples", **options: Any) -> Result:
     """The spec's closed loop (its `simulation` section) through the emitted C, as
     `fogen simulate` runs it: t_end, h and robust override the spec (validated as YAML
     values are), the controller is built for that simulation. mode "sampled" (default,
     as the CLI): the shipped step with u held and the plant on h/substeps; "joint": plant
-    and controller integrated together. Extra keyword options go to
-    fogen.simulation.simulate.simulate."""
+    and controller integrated together. log (sampled mode, as the CLI's --log): "samples"
+    (default) keeps the rows at t = k h, "nodes" every plant node. Extra keyword options go
+    to fogen.simulation.simulate.simulate."""
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import simulate as run
 
     spec = simulation_overrides(load_spec(spec), t_end=t_end, h=h, robust=robust)
     b = build(spec, precision=precision)
+    if log not in ("samples", "nodes"):
+        raise FogenError(f"unknown log {log!r} (samples or nodes)")
     raw = run(b.derivation, b.code, uncontrolled=uncontrolled, progress=progress, mode=mode, substeps=substeps,
-              **options)
+              samples_only=mode == "sampled" and log == "samples", **options)
     return Result(raw=raw, build=b)

@@ -5,7 +5,8 @@
     fogen verify SPEC [--points N] [--seed S] [--precision double|float] [--runtime-gains]
     fogen show SPEC [--latex]
     fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--solver pece|implicit|implicit-trapezoid]
-                   [--substeps M] [--dr exact|on-target] [--uncontrolled] [--t-end T] [--step H]
+                   [--substeps M] [--log samples|nodes] [--dr exact|on-target] [--uncontrolled]
+                   [--t-end T] [--step H]
                    [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
     fogen paper [-o DIR] [--quick] [--deployable]
@@ -272,7 +273,7 @@ def cmd_simulate(args, ui: _Ui) -> int:
     with ui.stage(f"emitting C ({spec.precision})"):
         code = emit(ctrl, spec.precision, substeps=args.substeps)
     result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode,
-                      dr=args.dr, solver=args.solver)
+                      dr=args.dr, solver=args.solver, samples_only=args.mode == "sampled" and args.log == "samples")
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
         csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
@@ -293,7 +294,7 @@ def cmd_simulate(args, ui: _Ui) -> int:
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
         dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,
-        solver=result.solver, solver_id=result.solver_id)
+        solver=result.solver, solver_id=result.solver_id, logged=result.logged)
     return EXIT_DIVERGED if result.stopped else EXIT_OK
 
 
@@ -432,6 +433,9 @@ def make_parser() -> argparse.ArgumentParser:
                         "(fractional backward Euler solved by Newton); implicit-trapezoid = the product "
                         "trapezoid solved by Newton")
     m.add_argument("--substeps", type=_count(1, "the number of substeps"), help="plant nodes per sample in sampled mode (default 10)")
+    m.add_argument("--log", choices=("samples", "nodes"), default="samples",
+                   help="sampled mode: the CSV rows at the samples t = k h (default; u is held between them) "
+                        "or at every plant node (h / substeps; ten times the rows)")
     m.add_argument("--dr", choices=("exact", "on-target"), default="exact",
                    help="D^alpha r: exact (closed form or quadrature, default) or on-target (sampled mode: "
                         "<name>_ref_step from the samples of r, as firmware computes it)")

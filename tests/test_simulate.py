@@ -225,9 +225,18 @@ def test_sampled_mode_through_the_cli(tmp_path):
 
     out = tmp_path / "out"
     assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.2",
-                 "--no-plots", "--substeps", "4"]) == 0
+                 "--no-plots", "--substeps", "4", "--log", "nodes"]) == 0
     side = json.loads((out / "paper_second_order.csv.json").read_text())
     assert side["mode"] == "sampled" and side["substeps"] == 4 and side["rows"] == 20 * 4 + 1
+    assert side["logged"] == "nodes"
+    nodes = read_csv(out / "paper_second_order.csv")[1]
+    # the default: one row per sample, the same rows as the node log at t = k h
+    assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.2",
+                 "--no-plots", "--substeps", "4"]) == 0
+    side = json.loads((out / "paper_second_order.csv.json").read_text())
+    assert side["rows"] == 20 + 1 and side["logged"] == "samples"
+    samples = read_csv(out / "paper_second_order.csv")[1]
+    np.testing.assert_array_equal(samples, nodes[::4])
     assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.2",
                  "--no-plots", "--mode", "joint"]) == 0
     side = json.loads((out / "paper_second_order.csv.json").read_text())

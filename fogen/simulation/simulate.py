@@ -67,6 +67,7 @@ class SimulationResult:
     substeps: int | None = None    # plant nodes per sample (sampled mode)
     solver: str = ""               # what integrated the plant
     solver_id: str = "pece"        # one of SOLVERS
+    logged: str = "nodes"          # rows: "nodes" (every integration node) | "samples" (sampled mode: t = k h)
     status: np.ndarray | None = None   # sampled: status of the last sample, per row
 
     def column(self, name: str) -> np.ndarray:
@@ -87,7 +88,7 @@ class SimulationResult:
         """What the CSV's companion <csv>.json records about the run."""
         return {"name": self.name, "mode": self.mode, "h": self.h, "substeps": self.substeps,
                 "plant_step": self.h / self.substeps if self.substeps else self.h, "solver": self.solver,
-                "solver_id": self.solver_id,
+                "solver_id": self.solver_id, "logged": self.logged,
                 "rows": int(len(self.data)), "t_end": float(self.t[-1]) if len(self.data) else 0.0,
                 "stopped": self.stopped, "dr_method": self.dr_method, "columns": self.columns}
 
@@ -394,6 +395,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
                   f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
                   f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes", gains)
     res.status = log[:, -1].astype(int)
+    res.logged = "samples" if samples_only else "nodes"
     if on_target:
         res.dr_method = (f"D^alpha r: on-target, {m.name}_ref_step from the samples of r (fixed-memory L1, "
                          f"window {code.manifest.sizes['REF_WINDOW']}, {code.manifest.sizes['REF_MODES']} modes), "
