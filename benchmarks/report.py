@@ -96,7 +96,8 @@ def run(bench: Bench, quick: bool) -> tuple[list[str], bool]:
     lines = [f"## {bench.name}", "", bench.what + ".", "",
              f"`{shown}` — {wall:.0f} s wall, load average (1/5/15 min) {before} before, {after} after"
              + ("" if ok else f", **failed with exit status {proc.returncode}**") + ".", ""]
-    body = proc.stdout.strip("\n")
+    # a benchmark's own headings sit below this file's section heading
+    body = "\n".join("##" + line if line.startswith("#") else line for line in proc.stdout.strip("\n").splitlines())
     lines += [body, ""] if body else ["(no output)", ""]
     if not ok:
         lines += ["```", *proc.stderr.strip().splitlines()[-15:], "```", ""]
