@@ -480,8 +480,9 @@ def test_sampled_preset_stays_bounded_for_1e4_seconds(controller_of):
 
     spec = simulation_overrides(load_spec(str(SAMPLED)), t_end=10_000)
     ctrl = controller_of(spec)
-    res = simulate(ctrl, emit(ctrl), mode="sampled", substeps=10, t_end=1e4, progress=False)
-    assert res.stopped is None and res.t[-1] == pytest.approx(1e4)
+    # the rows at the samples (the estimates change only there): 10^6 rows instead of 10^7
+    res = simulate(ctrl, emit(ctrl), mode="sampled", substeps=10, t_end=1e4, progress=False, samples_only=True)
+    assert res.stopped is None and res.t[-1] == pytest.approx(1e4) and len(res.t) == 10**6 + 1
     m = ctrl.model
     D_max = float(m.D_max)
     D = res.column("D")

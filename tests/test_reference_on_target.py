@@ -133,10 +133,16 @@ def _twin_fed(code, monkeypatch, run_kwargs):
             return self.ref.value(times)
 
         def caputo(self, times):
-            S = code.manifest.substeps
-            samples = self.ref.value(times[::S]).astype(lib.dtype).astype(np.float64)
+            """The twin's D^alpha r of the sample at or before each t (held between samples),
+            on the sample times of the C driver (smp_times)."""
+            S, h = code.manifest.substeps, code.manifest.h
+            n = int(np.floor(float(np.max(times)) / h * (1 + 1e-12)))
+            nodes = np.zeros(n * S + 1, dtype=lib.dtype)
+            lib.smp_times(len(nodes), nodes)
+            sample_times = nodes[::S].astype(np.float64)
+            samples = self.ref.value(sample_times).astype(lib.dtype).astype(np.float64)
             dr = np.concatenate([[0.0], twin_run(twin_of(code), samples, np.float64)])
-            return np.repeat(dr, S)[:len(times)]
+            return dr[np.searchsorted(sample_times, times, side="right") - 1]
 
     def inputs(ctrl):
         ref, dist = real_inputs(ctrl)

@@ -331,8 +331,9 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     times = np.zeros(n_samples * S + 1, dtype=dtype)
     lib.smp_times(len(times), times)
     times = times.astype(np.float64)
-    (r_all, dr_all), d_all = reference_values(ref, times), dist(times)
-    refs = np.ascontiguousarray(np.column_stack([r_all[::S], dr_all[::S]]), dtype=dtype)   # at the samples
+    # r and D^alpha r at the samples t = k h (what each step gets); d at every plant node
+    refs = np.ascontiguousarray(np.column_stack(reference_values(ref, times[::S])), dtype=dtype)
+    d_all = dist(times)
     dists = np.ascontiguousarray(d_all, dtype=dtype)
     if on_target:               # D^alpha r from the samples: <name>_ref_step fills refs[:, 1]
         ref_state = lib.struct("ref")
@@ -384,11 +385,11 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     times = times[keep]
     if not np.array_equal(log[:, 0], times):
         raise FogenError("internal: the sampled driver's node times differ from smp_times()")
-    if on_target:               # the dr each sample's step got, held until the next sample
-        dr_all = np.repeat(refs[:, 1].astype(np.float64), S)[:len(r_all)]
-    r_all, dr_all, d_all = r_all[keep], dr_all[keep], d_all[keep]
-    done = len(keep)
-    inputs = np.column_stack([r_all[:done], dr_all[:done], d_all[:done]])
+    if on_target:               # r at the logged nodes; dr: what each sample's step got, held until the next
+        r_log, dr_log = np.asarray(ref.value(times), dtype=np.float64), refs[:, 1].astype(np.float64)[keep // S]
+    else:                       # exact at the logged nodes (the samples' values again when only they are logged)
+        r_log, dr_log = reference_values(ref, times)
+    inputs = np.column_stack([r_log, dr_log, d_all[keep]])
     u, x, est = log[:, 1], log[:, 2:2 + n], log[:, 2 + n:2 + n + m.n_est]
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
     res = _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, [], "sampled", S,
