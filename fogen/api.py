@@ -432,10 +432,10 @@ def simulate(spec: SpecLike, t_end: float | None = None, *, h: float | None = No
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import simulate as run
 
-    spec = simulation_overrides(load_spec(spec), t_end=t_end, h=h, robust=robust)
-    b = build(spec, precision=precision)
     if log not in ("samples", "nodes"):
         raise FogenError(f"unknown log {log!r} (samples or nodes)")
+    spec = simulation_overrides(load_spec(spec), t_end=t_end, h=h, robust=robust)
+    b = build(spec, precision=precision)
     raw = run(b.derivation, b.code, uncontrolled=uncontrolled, progress=progress, mode=mode, substeps=substeps,
               samples_only=mode == "sampled" and log == "samples", **options)
     return Result(raw=raw, build=b)
