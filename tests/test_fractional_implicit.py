@@ -12,6 +12,7 @@ from fogen.fractional.fixed_memory import design_scheme
 from fogen.fractional.implicit import ImplicitFixedMemoryIntegrator, NewtonFailure, solve_implicit
 from fogen.fractional.product_integration import solve_full_memory
 from fogen.fractional.stability import grows, pece_limit_closed_form
+from support.helpers import nonlinear_jacobian, nonlinear_rhs
 
 
 def linear(lam):
@@ -34,16 +35,6 @@ def test_order_on_mittag_leffler(alpha, graded):
     assert np.all(np.abs(order - (1.0 + alpha)) <= 0.1), order
 
 
-def nonlinear(t, y):
-    x1, x2 = y
-    return np.array([x2 - 0.4 * x1 ** 2, -x1 - x2 + 0.5 * np.sin(t) - x2 ** 3])
-
-
-def nonlinear_jac(t, y):
-    x1, x2 = y
-    return np.array([[-0.8 * x1, 1.0], [-1.0, -1.0 - 3.0 * x2 ** 2]])
-
-
 @pytest.mark.parametrize("alpha", [0.6, 0.95])
 def test_agrees_with_explicit_full_memory(alpha):
     """Both schemes converge to the same solution; they differ by the predictor defect."""
@@ -52,8 +43,8 @@ def test_agrees_with_explicit_full_memory(alpha):
         h = 1.0 / n
         s = design_scheme(alpha, h, 4.0)
         tau = np.array(s.startup(True).tau)
-        t, y, _ = solve_implicit(s, nonlinear, nonlinear_jac, [0.5, -0.5], 4 * n)
-        tr, yr = solve_full_memory(alpha, nonlinear, [0.5, -0.5], h, 4 * n, tau)
+        t, y, _ = solve_implicit(s, nonlinear_rhs, nonlinear_jacobian, [0.5, -0.5], 4 * n)
+        tr, yr = solve_full_memory(alpha, nonlinear_rhs, [0.5, -0.5], h, 4 * n, tau)
         assert np.allclose(t, tr, rtol=1e-14, atol=0.0)
         diffs.append(np.max(np.abs(y - yr)))
     order = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
@@ -89,14 +80,14 @@ def test_alpha_1_is_the_trapezoidal_rule():
 def test_corrector_equation_is_solved():
     s = design_scheme(0.8, 0.05, 2.0)
     y0 = np.array([0.5, -0.5])
-    it = ImplicitFixedMemoryIntegrator(s, y0, nonlinear(0.0, y0))
+    it = ImplicitFixedMemoryIntegrator(s, y0, nonlinear_rhs(0.0, y0))
     for _ in range(30):
         t = it.next_time()
         C, w = it.known_part(), it.implicit_weight()
-        y, iters = it.solve_corrector(t, nonlinear, nonlinear_jac)
-        assert np.max(np.abs(y - C - w * nonlinear(t, y))) <= 1e-13
+        y, iters = it.solve_corrector(t, nonlinear_rhs, nonlinear_jacobian)
+        assert np.max(np.abs(y - C - w * nonlinear_rhs(t, y))) <= 1e-13
         assert iters <= 5                                  # Newton with the exact Jacobian
-        it.commit(y, nonlinear(t, y))
+        it.commit(y, nonlinear_rhs(t, y))
 
 
 def test_linear_problem_needs_one_newton_step():

@@ -17,7 +17,7 @@ from fogen.fractional.caputo import mittag_leffler
 from fogen.fractional.product_integration import solve_full_memory
 from fogen.fractional.stability import grows, pece_limit_closed_form
 from fogen.simulation.implicit import NewtonStall, rectangle_weights, solve_implicit
-from support.helpers import ROOT, run
+from support.helpers import ROOT, nonlinear_jacobian, nonlinear_rhs, run
 
 FOGEN = [sys.executable, "-m", "fogen"]
 
@@ -58,16 +58,6 @@ def test_order_on_mittag_leffler(rule, order, alpha):
     assert np.all(np.abs(p - order(alpha)) <= 0.12), p
 
 
-def nonlinear(t, y):
-    x1, x2 = y
-    return np.array([x2 - 0.4 * x1 ** 2, -x1 - x2 + 0.5 * np.sin(t) - x2 ** 3])
-
-
-def nonlinear_jac(t, y):
-    x1, x2 = y
-    return np.array([[-0.8 * x1, 1.0], [-1.0, -1.0 - 3.0 * x2 ** 2]])
-
-
 @pytest.mark.parametrize("alpha", [0.7, 0.95])
 def test_agrees_with_the_explicit_full_memory_solver(alpha):
     """Where the explicit PECE is stable, both rules converge to its solution: the
@@ -76,9 +66,9 @@ def test_agrees_with_the_explicit_full_memory_solver(alpha):
     diffs = {"trapezoid": [], "euler": []}
     for n in (25, 50, 100, 200):
         h = 1.0 / n
-        tr, yr = solve_full_memory(alpha, nonlinear, [0.5, -0.5], h, 4 * n)
+        tr, yr = solve_full_memory(alpha, nonlinear_rhs, [0.5, -0.5], h, 4 * n)
         for rule in diffs:
-            res = solve_implicit(alpha, ode(nonlinear, nonlinear_jac), [0.5, -0.5], h, 4 * n, rule)
+            res = solve_implicit(alpha, ode(nonlinear_rhs, nonlinear_jacobian), [0.5, -0.5], h, 4 * n, rule)
             assert np.allclose(res.t, tr, rtol=1e-14, atol=0.0)
             diffs[rule].append(np.max(np.abs(res.Y - yr)))
     for rule, want in (("trapezoid", 1.0 + alpha), ("euler", 1.0)):

@@ -103,6 +103,17 @@ def graded_time_grid(T: float, h: float, graded: bool = True) -> np.ndarray:
     return np.concatenate([4 * h * (np.arange(16) / 16) ** 3, tail])
 
 
+def nonlinear_rhs(t, y):
+    """A smooth 2-state test system for the implicit solvers (its Jacobian: nonlinear_jacobian)."""
+    x1, x2 = y
+    return np.array([x2 - 0.4 * x1 ** 2, -x1 - x2 + 0.5 * np.sin(t) - x2 ** 3])
+
+
+def nonlinear_jacobian(t, y):
+    x1, x2 = y
+    return np.array([[-0.8 * x1, 1.0], [-1.0, -1.0 - 3.0 * x2 ** 2]])
+
+
 def run(cmd, **kw) -> subprocess.CompletedProcess:
     """Run a command (arguments str()-ed), capturing text output, no stdin."""
     return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, stdin=subprocess.DEVNULL, **kw)
