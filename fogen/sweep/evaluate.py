@@ -157,7 +157,7 @@ class Evaluator:
             model = build_model(self.case_spec(case))
         except (FogenError, QuantityError) as exc:
             return error(str(exc))
-        ctrl, code = _controller(self.build_spec(case))
+        ctrl, code = _controller((self.spec_hash, self.t_end, self.design_key(case)), lambda: self.build_spec(case))
         gains = with_runtime_gains(model).gains
         if [g.name for g in gains] != [g.name for g in ctrl.model.gains]:
             return error("internal: the case's gains do not fit the build's layout "
@@ -208,7 +208,7 @@ def run_cases(evaluator: Evaluator, cases: Sequence[Case]) -> list[Row]:
 
 _LOCK = threading.Lock()
 _SPECS: dict[str, PlantSpec] = {}
-_BUILDS: OrderedDict[str, tuple] = OrderedDict()
+_BUILDS: OrderedDict[tuple, tuple] = OrderedDict()
 
 
 def _parsed(text: str, source: str) -> PlantSpec:
@@ -220,21 +220,26 @@ def _parsed(text: str, source: str) -> PlantSpec:
     return spec
 
 
-def _controller(spec: PlantSpec):
-    """(Controller, EmittedCode) of the spec's design, derived and emitted once per process
-    (with runtime gains: once per h)."""
-    from fogen.codegen.emit import build_hash, emit
+def _controller(key: tuple, build_spec):
+    """(Controller, EmittedCode) of a build, derived and emitted once per process (with runtime
+    gains: once per h). key: what the build depends on, (spec hash, t_end, design_key) (the
+    build spec follows from them); build_spec() gives the spec, called only on a miss, so a
+    hit costs no spec validation, model or build hash (a few ms per case)."""
+    from fogen.codegen.emit import emit
     from fogen.design.derive import derive
     from fogen.design.model import build_model
 
-    model = build_model(spec)
-    key = build_hash(model, spec.precision, spec.precision)
     with _LOCK:
         hit = _BUILDS.get(key)
         if hit is not None:
             _BUILDS.move_to_end(key)
             return hit
-        ctrl = derive(model)
+    spec = build_spec()                  # outside the lock: it parses the spec under it (_parsed)
+    with _LOCK:
+        hit = _BUILDS.get(key)
+        if hit is not None:
+            return hit
+        ctrl = derive(build_model(spec))
         code = emit(ctrl, spec.precision)
         _BUILDS[key] = (ctrl, code)
         while len(_BUILDS) > _CACHE_SIZE:

@@ -55,8 +55,9 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
                 "N": config.sampling.n, "seed": config.sampling.seed,
                 "parameters": {p.name: p.domain.describe() for p in config.sampling.parameters}}
     store = ResultStore(out_dir, ev.context(), describe, resume=resume)
-    todo = [case for case in distinct(cases) if not store.done(case)]
-    resumed = len(distinct(cases)) - len(todo)
+    unique = distinct(cases)
+    todo = [case for case in unique if not store.done(case)]
+    resumed = len(unique) - len(todo)
     bar = Progress(len(todo), "fogen sweep", stream=stream, enabled=progress)
     counts = {"ok": 0, "diverged": 0, "error": 0}
     done = 0

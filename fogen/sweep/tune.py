@@ -48,6 +48,7 @@ from fogen.sweep.config import SearchParameter, SpaceConfig
 from fogen.sweep.evaluate import Evaluator, Row
 from fogen.sweep.executors import Executor
 from fogen.sweep.progress import Progress
+from fogen.sweep.run import distinct
 
 TUNE_METRICS = ("z1_last_quarter", "tv_u_rate", "sup_u", "diverged_at")
 _DIGITS = 6
@@ -132,12 +133,11 @@ def run_tune(spec: str | os.PathLike[str], space: SpaceConfig, trials: int, out_
     chunk = max(1, math.ceil(len(samples) / max(1, executor.workers)))
     bar = Progress(todo, "fogen tune", stream=stream, enabled=progress)
     for done in range(todo):
-        sampler = optuna.samplers.TPESampler(seed=_seed(space.seed, complete + done))
-        study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
+        study.sampler = optuna.samplers.TPESampler(seed=_seed(space.seed, complete + done))   # trial k's seed
         trial = study.ask()
         design = {p.name: _suggest(trial, p) for p in space.search}
         cases = [Case.of({**sample, **design}) for sample in samples]
-        by_hash = {row.case_hash: row for row in executor.imap(ev, list({c.hash: c for c in cases}.values()), chunk)}
+        by_hash = {row.case_hash: row for row in executor.imap(ev, distinct(cases), chunk)}
         rows = [by_hash[c.hash] for c in cases]
         value = trial_score(rows, space)
         trial.set_user_attr("values", design)
