@@ -17,10 +17,10 @@ from fogen.design.vocabulary import Label
 
 
 def _heading(label: Label, m: PlantModel) -> str | None:
-    m = m.constant()          # runtime gains: the defaults
     if label.kind == "projection":
         return "## Projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)"
     if label.kind == "eps":
+        m = m.constant()      # runtime gains: the defaults (once: only the eps heading shows a gain)
         if m.boundary_layer is not None:
             return (f"## Smoothing function eps(t) (Lemma 6) with the boundary layer eps_inf = {float(m.eps_min):g} "
                     f"({m.boundary_layer}; docs/method.md#boundary-layer)")
