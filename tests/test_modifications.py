@@ -18,7 +18,7 @@ import pytest
 import sympy as sp
 
 from support.helpers import ALL_MODIFICATIONS, EXAMPLES, ROOT, chain_spec, make_spec, with_modifications
-from fogen.checks.sampled_check import check_sampled, onset_time, sampled_limits
+from fogen.checks.sampled_check import check_sampled, sampled_limits
 from fogen.checks.verify import check_c, check_identity, check_partials, verify
 from fogen.codegen.emit import emit
 from fogen.core.errors import SpecError
@@ -405,16 +405,16 @@ def test_stability_limits_of_the_emitted_scheme_are_the_closed_forms():
 def test_onset_time_is_where_the_gain_meets_the_limit():
     lam, k0, ha, a = 1.8611, 31.0, 0.01 ** 0.95, 1.0
     for D in (0.5, 1.0, 20.0):
-        t = onset_time(lam, k0, ha, D, a)
+        t = stability.onset_time(0.95, 0.01, D, a, k0, limit=lam)
         assert (k0 + D * math.exp(a * t)) * ha == pytest.approx(lam, rel=1e-12)
-    assert onset_time(lam, 200.0, ha, 1.0, a) == 0.0
+    assert stability.onset_time(0.95, 0.01, 1.0, a, 200.0, limit=lam) == 0.0
 
 
 def test_sampled_check_warns_on_the_paper_design(controller_of):
     result = check_sampled(controller_of(load_spec(str(TRACKING))))
     assert result.status == "WARN" and result.passed
     lam = float(result.message.split("lambda* = ")[1].split()[0])
-    t_star = onset_time(lam, 31.0, 0.01 ** 0.95, 1.0, 1.0)
+    t_star = stability.onset_time(0.95, 0.01, 1.0, 1.0, 31.0, limit=lam)
     assert f"{t_star:.3g} s for D_hat = 1" in result.message and result.line().startswith("WARN")
 
 

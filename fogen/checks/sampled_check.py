@@ -12,12 +12,10 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
-import numpy as np
-
 from fogen.checks.results import SampledCheck
 from fogen.design.derive import Controller
 from fogen.fractional import stability
-from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
+from fogen.fractional.fixed_memory import design_scheme
 
 SAMPLED_MARGIN = 0.5            # the sampled loop must keep its fast mode below SAMPLED_MARGIN lambda*
 SAMPLED_STEPS = 2048            # length of the stability runs (periods)
@@ -36,31 +34,10 @@ def sampled_limits(alpha, h: float, horizon: float, tol: float,
     steps = int(min(steps, scheme.horizon_steps))
     alpha, h = float(alpha), float(h)
 
-    def pece_grows(z: np.ndarray) -> np.ndarray:
-        lam = z / h ** alpha
-        y = np.ones(z.size)
-        it = FixedMemoryIntegrator(scheme, y, -lam * y, graded_startup=False)
-        out = np.empty((steps + 1, z.size))
-        out[0] = y
-        with np.errstate(invalid="ignore", over="ignore"):
-            for k in range(1, steps + 1):
-                y = it.correct(-lam * it.predict())
-                it.commit(y, -lam * y)
-                out[k] = y
-        return stability.grows(out)
-
     zoh = stability.zoh_stability_limit(alpha, steps=steps, rtol=SAMPLED_RTOL)
-    pece = stability.limit_by_runs(pece_grows, SAMPLED_RTOL)
+    pece = stability.limit_by_runs(lambda z: stability.grows(stability.fixed_memory_run(scheme, alpha, h, z, steps)),
+                                   SAMPLED_RTOL)
     return zoh, pece
-
-
-def onset_time(lam_star: float, k0: float, h_alpha: float, D_hat: float, decay: float) -> float:
-    """t* with (k0 + D_hat e^{decay t}) h^alpha = lambda*: where eps(t) = exp(-a t) takes the
-    fast mode out of the stability region (0: already at t = 0)."""
-    room = lam_star - k0 * h_alpha
-    if room <= 0.0:
-        return 0.0
-    return max(0.0, math.log(room / (D_hat * h_alpha)) / decay)
 
 
 def check_sampled(ctrl: Controller) -> SampledCheck:
@@ -102,7 +79,8 @@ def check_sampled(ctrl: Controller) -> SampledCheck:
         cases = [(D0 if D0 > 0 else 1.0, f"D_hat = D_hat(0) = {D0:g}" if D0 > 0 else "D_hat = 1 (D_hat(0) = 0)")]
         if D_max is not None:
             cases.append((D_max, f"D_hat = D_max = {D_max:g}"))
-        onsets = ", ".join(f"{onset_time(lam, k0, ha, D, a):.3g} s for {label}" for D, label in cases)
+        onsets = ", ".join(f"{stability.onset_time(alpha, h, D, a, k0, limit=lam):.3g} s for {label}"
+                           for D, label in cases)
         return result("WARN", "eps(t) = exp(-a t) -> 0: the fast-mode gain (k0 + D_hat/eps(t)) h^alpha passes "
                               "lambda* at t* = ln((lambda* - k0 h^alpha)/(D_hat h^alpha))/a: "
                               f"{onsets}; the paper's law never lets D_hat fall below D_hat(0), and each doubling "

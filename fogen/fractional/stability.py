@@ -140,14 +140,23 @@ def _run_pece(alpha: float, z: np.ndarray, memory: str, steps: int, h: float,
         if memory != "fixed":
             raise ValueError("memory must be 'fixed' or 'full'")
         scheme = design_scheme(alpha, h, horizon or steps * h, tol, graded_startup=False, window=window)
-        it = FixedMemoryIntegrator(scheme, y0, -lam * y0, graded_startup=False)
-        out = np.empty((steps + 1, z.size))
-        out[0] = y0
+    return fixed_memory_run(scheme, alpha, h, z, steps)
+
+
+def fixed_memory_run(scheme, alpha: float, h: float, z: np.ndarray, steps: int) -> np.ndarray:
+    """y_0..y_steps of D^a y = -(z/h^a) y, y(0) = 1, through a fixed-memory scheme stepped as
+    the emitted PECE steps (plain start-up), one column per z."""
+    lam = z / h ** alpha
+    y = np.ones(z.size)
+    it = FixedMemoryIntegrator(scheme, y, -lam * y, graded_startup=False)
+    out = np.empty((steps + 1, z.size))
+    out[0] = y
+    with np.errstate(invalid="ignore", over="ignore"):
         for k in range(1, steps + 1):
             y = it.correct(-lam * it.predict())
             it.commit(y, -lam * y)
             out[k] = y
-        return out
+    return out
 
 
 def pece_stability_limit(alpha: float, *, memory: str = "fixed", steps: int = DEFAULT_STEPS,
