@@ -521,5 +521,5 @@ def _below_g_min(code: EmittedCode, x) -> np.ndarray:
     if g_min is None or x.shape[0] == 0:
         return np.zeros(0, dtype=int)
     fn = next(f for f in code.functions if f.name == "input_gain").function
-    g = np.array(fn.map(x.shape[0])(x.T)).ravel()
+    g = np.array(_mapped(fn, x.shape[0])(x.T)).ravel()
     return np.flatnonzero(~(np.abs(g) >= g_min))
