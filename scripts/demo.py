@@ -80,7 +80,7 @@ def main(argv=None) -> int:
         print(f"demo: {path.name}: C in {out / spec.name}, verify {'passed' if report.passed else 'FAILED'}",
               flush=True)
         for check in report.checks:
-            print(f"demo:     {check.name}: {getattr(check, 'status', 'ok' if check.passed else 'FAIL')}")
+            print(f"demo:     {check.line()}")
         failed |= not report.passed
         res = simulate(b.derivation, b.code, mode="sampled", progress=False, samples_only=True)
         write_csv(res, out / f"{spec.name}.csv")
