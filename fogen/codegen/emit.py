@@ -31,7 +31,6 @@ from fogen.codegen.ir import GraphFunction
 from fogen.codegen.manifest import GainSlot, Manifest, Scheme
 from fogen.codegen.manifest import Slot as MSlot
 from fogen.codegen.signatures import (
-    TAKEN,
     CSignature,
     controller_signatures,
     expression_signature,
@@ -48,7 +47,7 @@ from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
 from fogen.core.errors import FogenError
 from fogen.core.precision import Precision
-from fogen.fractional.c_render import TableSet, integrator_doc, render_core
+from fogen.fractional.c_render import TableSet, c_table, integrator_doc, render_core
 from fogen.fractional.differentiator import MODE_FLUSH, design_differentiator
 from fogen.fractional.fixed_memory import design_scheme
 from fogen.core.resources import templates_dir
@@ -181,7 +180,7 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
         functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
         literal=printer.literal, design=_design_macros(m, printer), status=list(status.items()),
         gains=_gain_context(m, printer) if m.gains else None,
-        taken=TAKEN, make=_make_flags(), ref=ref, cmake=_cmake_flags(), toolchain_file=TOOLCHAIN_FILE,
+        make=_make_flags(), ref=ref, cmake=_cmake_flags(), toolchain_file=TOOLCHAIN_FILE,
         proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},
         sig={sig.name: sig for sig in signatures},
     )
@@ -238,8 +237,7 @@ def _ref_context(m: PlantModel, history: str) -> dict:
     hist = CPrinter(history, f"{m.name}_hist_real").literal
 
     def table(values) -> str:
-        vals = [hist(float(v)) for v in values]
-        return "\n".join("    " + ", ".join(vals[k:k + 3]) + "," for k in range(0, len(vals), 3))
+        return c_table(values, hist)
 
     out = dict(scheme=s, classical=s.classical, K=s.K, M=s.M, memory=s.memory_per_state,
                horizon_steps=int(min(s.horizon_steps, 2 ** 32 - 1)), tol_text="%.1e" % s.tol,
@@ -293,9 +291,8 @@ def _gain_context(m: PlantModel, printer: CPrinter) -> dict:
             positive.append((start, k))
             start = None
     blocks = [dict(i=i, q=G.rows, first=f"{P}_GAIN_GAMMA{i}_1_1") for i, G in enumerate(m.Gamma, start=1)]
-    index = {g.name: f"{P}_GAIN_{g.name.upper()}" for g in m.gains}
     return dict(slots=slots, positive=positive, blocks=blocks, q_max=max(G.rows for G in m.Gamma),
-                d_max=index.get("D_max"), sqrt=printer.libm("sqrt"))
+                sqrt=printer.libm("sqrt"))
 
 
 def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict, signatures, step,
@@ -376,7 +373,7 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
     d_max_gain = f"{P}_GAIN_D_MAX" if m.gains and m.D_max is not None else None
     return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
                 g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), substeps=substeps,
-                h_plant=hist_literal(plant.h), sub_max=sub_max, classical=scheme.classical,
+                sub_max=sub_max, classical=scheme.classical,
                 finite=_finite_test(precision),
                 d_max=None if m.D_max is None else printer.literal(float(m.numeric(m.D_max))),
                 d_max_ctrl=f"c->gains.v[{d_max_gain}]" if d_max_gain else f"{P}_D_MAX",

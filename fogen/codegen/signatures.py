@@ -284,10 +284,6 @@ def status_codes(gains: bool = False) -> dict[str, tuple[int, str]]:
     return {**STATUS, **GAIN_STATUS} if gains else dict(STATUS)
 
 
-#: Status codes with which the sample was taken (u is new, the estimates advanced).
-TAKEN = ("OK", "BEYOND_HORIZON")
-
-
 def wrap_c(text: str, width: int = WIDTH) -> str:
     """Break the lines of generated C longer than `width`: a trailing comment moves
     onto its own line above the code, a comment is re-wrapped at word boundaries, a

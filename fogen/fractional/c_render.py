@@ -50,7 +50,7 @@ from fogen.core.resources import templates_dir
 
 __all__ = ["design_scheme", "render_integrator", "render_core", "integrator_doc", "TableSet",
            "FixedMemoryScheme", "double_literal", "design_differentiator", "render_differentiator",
-           "DifferentiatorScheme"]
+           "DifferentiatorScheme", "c_table"]
 
 _TEMPLATES = templates_dir()
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -84,7 +84,8 @@ def _env() -> jinja2.Environment:
     )
 
 
-def _table(values, fmt, per_line: int = 3) -> str:
+def c_table(values, fmt, per_line: int = 3) -> str:
+    """The values as C initialiser lines, per_line to a line, each formatted by fmt."""
     vals = [fmt(float(v)) for v in values]
     lines = []
     for i in range(0, len(vals), per_line):
@@ -125,7 +126,7 @@ def render_core(core: str, real: str, hist_real: str, sets: list[TableSet] | tup
         if key in placed:
             return placed[key]
         placed[key] = offset
-        blocks.append(dict(offset=offset, comment=comment, text=_table(values, hist_literal),
+        blocks.append(dict(offset=offset, comment=comment, text=c_table(values, hist_literal),
                            guard=guard_of(users)))
         offset += len(values)
         return placed[key]
@@ -257,7 +258,7 @@ def render_differentiator(scheme: DifferentiatorScheme, prefix: str, real: str, 
     if s.classical:
         ctx.update(inv_h=hl(s.b[0]))
     else:
-        ctx.update(bw=_table(s.b, hl), Fm=_table(s.F, hl), Bm=_table(s.B, hl), tiny=hl(MODE_FLUSH))
+        ctx.update(bw=c_table(s.b, hl), Fm=c_table(s.F, hl), Bm=c_table(s.B, hl), tiny=hl(MODE_FLUSH))
     env = _env()
     header = env.get_template("fracdiff.h.j2").render(**ctx)
     source = env.get_template("fracdiff.c.j2").render(**ctx)
