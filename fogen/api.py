@@ -251,16 +251,8 @@ class Controller:
         gains in use are then unchanged. A Gamma_i entry given by name sets its mirror too."""
         self._need_gains()
         if isinstance(gains, Mapping):
-            values = self.gains
-            unknown = sorted(set(gains) - set(values))
-            if unknown:
-                raise FogenError(f"{self.name}: no gain {', '.join(unknown)} (gains: {', '.join(values)})")
-            for name, value in gains.items():
-                values[name] = float(value)
-                m = re.fullmatch(r"(Gamma\d+)_(\d+)_(\d+)", name)
-                if m and f"{m.group(1)}_{m.group(3)}_{m.group(2)}" not in gains:
-                    values[f"{m.group(1)}_{m.group(3)}_{m.group(2)}"] = float(value)
-            vector = [values[n] for n in self.gain_names]
+            in_use = self.gains
+            vector = self.manifest.gain_vector(dict(gains), base=[in_use[n] for n in self.gain_names])
         else:
             vector = np.asarray(gains, dtype=float).ravel()
             if vector.size != len(self.gain_names):

@@ -222,6 +222,24 @@ def test_drivers_refuse_bad_gains(sampled):
         simulate(const, emit(const), t_end=0.1, progress=False, gains={"eta": 1.0})
 
 
+def test_gain_mapping_is_one_rule_for_the_drivers_and_the_api(sampled):
+    """A mapping name -> value becomes the same vector for simulate(gains=...) and for
+    Controller.set_gains: the others at their defaults (set_gains: in use), an off-diagonal
+    Gamma_i entry with its mirror, unless the mirror is given too."""
+    _spec, _ctrl, code = sampled
+    m = code.manifest
+    names = [g.name for g in sorted(m.gains, key=lambda g: g.index)]
+    v = m.gain_vector({"eta": 8.0, "Gamma2_1_2": 0.5})
+    expected = list(m.gain_defaults())
+    expected[names.index("eta")] = 8.0
+    expected[names.index("Gamma2_1_2")] = expected[names.index("Gamma2_2_1")] = 0.5
+    assert v == expected
+    both = m.gain_vector({"Gamma2_1_2": 0.5, "Gamma2_2_1": 0.25})
+    assert both[names.index("Gamma2_1_2")] == 0.5 and both[names.index("Gamma2_2_1")] == 0.25
+    res = simulate(_ctrl, code, t_end=0.2, progress=False, gains={"Gamma2_1_2": 0.5})   # symmetric: accepted
+    assert res.stopped is None
+
+
 def test_api_controller_gains(sampled):
     b = fogen.build(SAMPLED, runtime_gains=True)
     c = b.controller()

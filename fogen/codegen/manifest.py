@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from fogen.codegen.signatures import CParam, CSignature
+from fogen.core.errors import FogenError
 
 MANIFEST_VERSION = 2
 
@@ -107,6 +108,25 @@ class Manifest:
     def gain_defaults(self) -> list[float]:
         """The default gain vector (layout <NAME>_GAIN_*)."""
         return [g.default for g in sorted(self.gains, key=lambda g: g.index)]
+
+    def gain_vector(self, values: dict[str, float], base: list[float] | None = None) -> list[float]:
+        """The gain vector with `values` (name -> value) set over `base` (default the defaults).
+        An off-diagonal Gamma_i entry sets its mirror too, unless `values` gives the mirror."""
+        by_name = {g.name: g for g in self.gains}
+        unknown = sorted(set(values) - set(by_name))
+        if unknown:
+            raise FogenError(f"{self.name}: no gain {', '.join(unknown)} (the gains: {', '.join(by_name)})")
+        by_block = {g.block: g for g in self.gains if g.block}
+        out = list(self.gain_defaults() if base is None else base)
+        for name, value in values.items():
+            slot = by_name[name]
+            out[slot.index] = float(value)
+            if slot.block:
+                i, j, k = slot.block
+                mirror = by_block.get((i, k, j))
+                if mirror is not None and mirror.name not in values:
+                    out[mirror.index] = float(value)
+        return out
 
     def to_json(self) -> str:
         data = asdict(self)

@@ -171,7 +171,8 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
 
 def gain_vector(code: EmittedCode, gains=None) -> np.ndarray | None:
     """The gain vector of a runtime-gain build (None for a constant-gain one): `gains` as a
-    sequence in the layout <NAME>_GAIN_*, or a mapping name -> value over the defaults."""
+    sequence in the layout <NAME>_GAIN_*, or a mapping name -> value over the defaults
+    (Manifest.gain_vector: an off-diagonal Gamma_i entry sets its mirror too)."""
     slots = code.manifest.gains if code.manifest is not None else ()
     if not slots:
         if gains is not None:
@@ -181,14 +182,7 @@ def gain_vector(code: EmittedCode, gains=None) -> np.ndarray | None:
     if gains is None:
         return np.array(code.manifest.gain_defaults())
     if isinstance(gains, dict):
-        names = {s.name: s.index for s in slots}
-        unknown = sorted(set(gains) - set(names))
-        if unknown:
-            raise FogenError(f"{code.name}: no gain {', '.join(unknown)} (the gains: {', '.join(names)})")
-        out = np.array(code.manifest.gain_defaults())
-        for name, value in gains.items():
-            out[names[name]] = float(value)
-        return out
+        return np.array(code.manifest.gain_vector(gains))
     out = np.asarray(gains, dtype=float).ravel()
     if out.size != len(slots):
         raise FogenError(f"{code.name}: {len(slots)} gains needed (layout {code.name.upper()}_GAIN_*), got {out.size}")
