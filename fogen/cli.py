@@ -215,7 +215,7 @@ def cmd_build(args, ui: _Ui) -> int:
 
         with ui.stage("compiling for the size report (host and Cortex-M4F, double and float)"):
             with tempfile.TemporaryDirectory(prefix="fogen-report-") as tmp:
-                report = build_report(ctrl, Path(tmp), precisions=(precision, _other(precision)))
+                report = build_report(ctrl, Path(tmp), precisions=(precision, _other(precision)), emitted=code)
         ui.result(format_report(report))
         if dataclasses.is_dataclass(report):
             ui.summary["report"] = dataclasses.asdict(report)

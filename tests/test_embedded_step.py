@@ -990,3 +990,15 @@ def test_size_report_with_step(controllers, emitted, tmp_path):
         lines.append(f"{p}: ops/step {rep.step_ops.total}")
         lines += ["  " + row(b) for b in rep.builds.values()]
     print("\n" + "\n".join(lines))
+
+
+def test_size_report_measures_the_code_it_is_given(controllers, tmp_path):
+    """build_report(emitted=...) compiles that code for its precision (what `fogen build
+    --report` wrote, with its --history), and emits the other precision itself."""
+    ctrl = controllers["paper_second_order"]
+    written = emit(ctrl, "float", "double")           # float build, double history
+    rep = build_report(ctrl, tmp_path, precisions=("float", "double"), targets=("host",), emitted=written)
+    name = written.name
+    assert (tmp_path / "host-float" / f"{name}.c").read_text() == written.files[f"{name}.c"]
+    assert (tmp_path / "host-double" / f"{name}.c").read_text() == emit(ctrl, "double").files[f"{name}.c"]
+    assert set(rep.builds) == {("host", "float"), ("host", "double")}

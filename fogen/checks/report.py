@@ -201,13 +201,16 @@ def find_cycle(graph: dict[str, set[str]] | dict[str, tuple[str, ...]]) -> list[
 
 def build_report(source: Controller | EmittedCode, work_dir: Path,
                  precisions: Sequence[str] | None = None,
-                 targets: Sequence[str] = TARGETS, firmware: bool = False) -> SizeReport:
+                 targets: Sequence[str] = TARGETS, firmware: bool = False,
+                 emitted: EmittedCode | None = None) -> SizeReport:
     """Compile the emitted C of `source` per (target, precision) and measure it.
 
     `source` is a Controller (every precision can be emitted; default: the
     spec's precision, then the other one) or an EmittedCode (its own
     precision only). Files go to `work_dir/<target>-<precision>/`.
     firmware: build with -D<NAME>_NO_SIM (no simulation drivers).
+    emitted: with a Controller, the code already emitted for one precision (e.g. what
+    `fogen build` wrote, with its --history): measured as it is, not emitted again.
     """
     work_dir = Path(work_dir)
     if isinstance(source, EmittedCode):
@@ -223,7 +226,8 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
         for p in precisions:
             if p not in PRECISIONS:
                 raise ValueError(f"unknown precision {p!r}")
-        codes = {p: emit(source, p) for p in precisions}
+        codes = {p: emitted if emitted is not None and emitted.precision == p else emit(source, p)
+                 for p in precisions}
     for t in targets:
         if t not in TARGETS:
             raise ValueError(f"unknown target {t!r} (one of {', '.join(TARGETS)})")
