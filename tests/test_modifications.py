@@ -353,6 +353,17 @@ def test_bad_modification_is_one_located_line(case):
     _error(_with_design_lines(lines), key, fragment)
 
 
+def test_preset_sampled_without_D_max_names_the_override():
+    """The missing D_max is reported at the preset that asks for it: its YAML line, or, when
+    the preset came from an override, that override's origin (as every reader error does)."""
+    from fogen.frontend.spec import with_overrides
+
+    with pytest.raises(SpecError) as err:
+        with_overrides(load_spec(str(TRACKING)), {"design.preset": "sampled"}, "option --preset")
+    assert str(err.value).endswith("design.D_max (option --preset): preset sampled needs D_max, the bound the "
+                                   "projection keeps D_hat in (at least the disturbance bound you design for)")
+
+
 def test_auto_layer_needs_a_sampling_period():
     text = _with_design_lines("  boundary_layer: auto  " + MARK + "\n  D_max: 5")
     text = text[:text.index("simulation:")]

@@ -115,13 +115,16 @@ class _Reader:
             path = parent
         return self.lines[path]
 
-    def fail(self, path: str, message: str) -> NoReturn:
-        origin = self.origin(path)
+    def fail(self, path: str, message: str, at: str | None = None) -> NoReturn:
+        """SpecError for the key `path`, located at `at` (default the key itself; e.g. a missing
+        key at the key that asks for it): its YAML line, or its origin when overridden."""
+        where = path if at is None else at
+        origin = self.origin(where)
         if origin is not None:      # an overridden value has no YAML line: say where it came from
             raise SpecError(self.source, f"{path} ({origin})", message)
         if self.overridden:
             message += f" (with {', '.join(sorted(set(self.overridden.values())))})"
-        raise SpecError(self.source, path, message, self.line(path))
+        raise SpecError(self.source, path, message, self.line(where))
 
     def origin(self, path: str) -> str | None:
         """Where the value at `path` (or at an overridden parent of it) came from, if overridden."""
@@ -332,10 +335,8 @@ class _Reader:
         layer = design.get("boundary_layer", _AUTO_TEXT if preset == "sampled" else None)
         out: dict[str, Any] = dict(preset=preset, D_max=D_max, boundary_layer=None)
         if preset == "sampled" and D_max is None:
-            # a missing key: located at the preset that asks for it
-            raise SpecError(self.source, "design.D_max", "preset sampled needs D_max, the bound the projection "
-                            "keeps D_hat in (at least the disturbance bound you design for)",
-                            self.line("design.preset"))
+            self.fail("design.D_max", "preset sampled needs D_max, the bound the projection keeps D_hat in "
+                      "(at least the disturbance bound you design for)", at="design.preset")
         if layer is not None:
             if "eps_min" in design:
                 self.fail("design.boundary_layer", "give either boundary_layer or eps_min (the same floor of "
