@@ -300,11 +300,10 @@ def describe(rule: str, h: float) -> str:
             f"solved by Newton (CasADi Jacobian, tol {NEWTON_TOL:g}), double precision")
 
 
-def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, divergence_bound: float):
+def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, divergence_bound: float,
+                       signals):
     """(times, x, u, inputs, est, stopped, notes) of the joint loop by the implicit rule:
-    the pieces simulate._result assembles."""
-    from fogen.fractional.caputo import reference_signal, signal_function
-
+    the pieces simulate._result assembles. signals(times) -> the columns r, D^alpha r, d."""
     m = ctrl.model
     sim = m.simulation
     h = float(m.h)
@@ -313,8 +312,7 @@ def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, 
     n = loop.n
     n_steps = int(np.floor(t_end / h * (1 + 1e-12)))
     times = h * np.arange(n_steps + 1)
-    ref, dist = reference_signal(sim.r, m.alpha), signal_function(sim.d)
-    inputs = np.column_stack([ref.value(times), ref.caputo(times), dist(times)])
+    inputs = signals(times)
     theta = np.array([float(v) for v in sim.theta])
     y0 = np.array([float(v) for v in sim.x0] + [float(v) for v in sim.est0])
     a0 = np.array(loop.SG(0.0, y0, inputs[0, 0], inputs[0, 1])).ravel()

@@ -299,9 +299,13 @@ def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncon
 
     t0 = time.perf_counter()
     rule = RULES[solver]
+    ref, dist = _inputs(ctrl)
+
+    def signals(times):
+        return np.column_stack([*reference_values(ref, times), dist(times)])
+
     times, x, u, inputs, est, stopped, notes = run_joint_implicit(ctrl, code, t_end, uncontrolled, rule,
-                                                                 DIVERGENCE_BOUND)
-    ref, _ = _inputs(ctrl)
+                                                                 DIVERGENCE_BOUND, signals)
     res = _result(ctrl, code, times, x, u, inputs, est, stopped, time.perf_counter() - t0, ref, notes, "joint",
                   None, describe(rule, float(ctrl.model.h)))
     res.solver_id = solver
