@@ -145,6 +145,13 @@ def fogen_cli(*args, cwd):
                           text=True, env=env, timeout=600)
 
 
+@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="no /dev/zero")
+def test_endless_sweep_file_is_refused_after_a_bounded_read():
+    """A sweep file is read as specs are (fogen.frontend.spec.read_text_file): with a bound."""
+    with pytest.raises(SpecError, match="sweep is too large"):
+        load_sweep("/dev/zero", SPEC)
+
+
 def test_cli_bad_sweep_file_exit_2_nothing_written(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("sampling: lhs\nN: 4\nparameters:\n  theta[5][0]: [1]\n")

@@ -51,27 +51,33 @@ __all__ = ["AUTO_LAYER_DIGITS", "CHAIN_RULES", "DEFAULT_HORIZON_STEPS", "DEFAULT
            "LEAKAGE_KINDS", "MAX_HORIZON_STEPS", "MAX_SIMULATION_STEPS", "PRECISIONS", "PRESETS", "ROBUST_TERMS",
            "SOE_MODE_ESTIMATE_MAX", "TOL_MIN", "DesignSpec", "InitialEstimates", "IntegratorSpec", "LeakageSpec",
            "PlantSpec", "SimulationSpec", "integrator_design_problem", "max_horizon_steps", "load_spec",
-           "parse_spec", "with_overrides", "simulation_overrides"]
+           "parse_spec", "read_text_file", "with_overrides", "simulation_overrides"]
 
 
 def load_spec(path: str | os.PathLike[str]) -> PlantSpec:
     """Read and validate a spec file. Raises SpecError (one line) on bad input,
     including a missing or unreadable file and text that is not UTF-8."""
     source = os.fspath(path)
+    return parse_spec(read_text_file(source, "spec"), source=source)
+
+
+def read_text_file(source: str, what: str, max_chars: int = _MAX_SPEC_CHARS) -> str:
+    """The UTF-8 text of a file the user names (a spec, a sweep or space file), read with a
+    bound (/dev/zero is a file too): SpecError (one line) when it cannot be read, is larger
+    than 4 max_chars bytes or is not UTF-8. `what` names it in the messages."""
     try:
         with open(source, "rb") as fh:
-            raw = fh.read(4 * _MAX_SPEC_CHARS + 1)      # bounded: /dev/zero is a file too
+            raw = fh.read(4 * max_chars + 1)
     except (OSError, ValueError) as exc:     # ValueError: a NUL in the path
-        raise SpecError(source, "", f"cannot read spec file: {getattr(exc, 'strerror', None) or exc}") from None
-    if len(raw) > 4 * _MAX_SPEC_CHARS:
-        raise SpecError(source, "", f"spec is too large (more than {4 * _MAX_SPEC_CHARS} bytes)")
+        raise SpecError(source, "", f"cannot read {what} file: {getattr(exc, 'strerror', None) or exc}") from None
+    if len(raw) > 4 * max_chars:
+        raise SpecError(source, "", f"{what} is too large (more than {4 * max_chars} bytes)")
     try:
-        text = raw.decode("utf-8", errors="strict")
+        return raw.decode("utf-8", errors="strict")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
         message = f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
         raise SpecError(source, "", message, line) from None
-    return parse_spec(text, source=source)
 
 
 def parse_spec(text: str, source: str = "<string>") -> PlantSpec:

@@ -75,7 +75,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fogen.core.errors import SpecError
-from fogen.frontend.spec import PlantSpec, _Reader
+from fogen.frontend.spec import PlantSpec, _Reader, read_text_file
 from fogen.frontend.yaml_tree import Scalar, Tree, compose
 from fogen.sweep.quantities import Quantity, QuantityError, parse_quantity
 from fogen.sweep.sampling import MAX_CASES, SAMPLINGS, Domain, grid_size
@@ -199,12 +199,12 @@ class SpaceConfig:
 
 def load_sweep(path: str | os.PathLike[str], spec: PlantSpec) -> SweepConfig:
     source = os.fspath(path)
-    return parse_sweep(_read(source), spec, source)
+    return parse_sweep(read_text_file(source, "sweep", _MAX_CHARS), spec, source)
 
 
 def load_space(path: str | os.PathLike[str], spec: PlantSpec) -> SpaceConfig:
     source = os.fspath(path)
-    return parse_space(_read(source), spec, source)
+    return parse_space(read_text_file(source, "space", _MAX_CHARS), spec, source)
 
 
 def parse_sweep(text: str, spec: PlantSpec, source: str = "<string>") -> SweepConfig:
@@ -215,18 +215,6 @@ def parse_sweep(text: str, spec: PlantSpec, source: str = "<string>") -> SweepCo
 def parse_space(text: str, spec: PlantSpec, source: str = "<string>") -> SpaceConfig:
     reader, data = _open(text, source, "search")
     return reader.space(data, spec)
-
-
-def _read(source: str) -> str:
-    try:
-        with open(source, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise SpecError(source, "", f"cannot read file: {exc.strerror or exc}") from None
-    try:
-        return raw.decode("utf-8", errors="strict")
-    except UnicodeDecodeError as exc:
-        raise SpecError(source, "", f"not UTF-8 text (offset {exc.start})", raw[: exc.start].count(b"\n") + 1) from None
 
 
 def _open(text: str, source: str, keys: str) -> tuple[_ConfigReader, Any]:

@@ -38,7 +38,7 @@ from typing import Sequence
 
 from fogen import __version__
 from fogen.core.errors import FogenError
-from fogen.frontend.spec import PlantSpec, parse_spec
+from fogen.frontend.spec import PlantSpec, parse_spec, read_text_file
 from fogen.simulation import metrics as M
 from fogen.sweep.cases import Case
 from fogen.sweep.config import METRICS, MODES, Chatter
@@ -264,8 +264,5 @@ def _spec_text(spec: str | os.PathLike[str]) -> tuple[str, str]:
     if isinstance(spec, os.PathLike) or ("\n" not in spec and (spec.endswith((".yaml", ".yml"))
                                                                   or Path(spec).is_file())):
         path = os.fspath(spec)
-        try:
-            return Path(path).read_text(encoding="utf-8"), path
-        except (OSError, UnicodeDecodeError) as exc:
-            raise FogenError(f"{path}: cannot read spec file: {getattr(exc, 'strerror', None) or exc}") from None
+        return read_text_file(path, "spec"), path
     return spec, "<string>"
