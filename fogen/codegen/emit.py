@@ -361,7 +361,7 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
             TableSet("sim", scheme, True, guard, "the joint closed-loop simulation: step h, graded start-up"),
             TableSet("plant", plant, False, guard, f"the sampled plant: step h / {substeps}, plain start")]
     core = f"{m.name}_fi"
-    source = render_core(core, real, hist, sets, hist_literal, next_time_guard=guard, sub_max="guarded",
+    source = render_core(core, real, hist, sets, hist_literal, next_time_guard=guard, define_sub_max=False,
                          clamp=m.D_max is not None)
     doc = integrator_doc(core, scheme, hist, "ctrl (the controller's estimates), sim (joint closed loop), "
                          "plant (sampled plant)")

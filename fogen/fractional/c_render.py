@@ -101,11 +101,11 @@ def _check_ident(*names: str) -> None:
 
 def render_core(core: str, real: str, hist_real: str, sets: list[TableSet] | tuple[TableSet, ...],
                 hist_literal: Callable[[float], str], next_time_guard: str | None = None,
-                sub_max: str | int | None = None, clamp: bool = False) -> str:
+                define_sub_max: bool = True, clamp: bool = False) -> str:
     """Tables, scheme objects and the integrator functions, for every set (all of
     one order alpha). `next_time_guard`: emit <core>_next_time inside #ifndef it
-    (a build without a caller of it); `sub_max`: text of <CORE>_SUB_MAX when the
-    caller defines it (default: the largest start-up of the sets); `clamp`: also emit
+    (a build without a caller of it); `define_sub_max`: define <CORE>_SUB_MAX as the
+    largest start-up of the sets (False: the caller defines it); `clamp`: also emit
     <core>_clamp, the projection of one component through the history."""
     _check_ident(core, real, hist_real, *(s.name for s in sets))
     if not sets:
@@ -177,7 +177,7 @@ def render_core(core: str, real: str, hist_real: str, sets: list[TableSet] | tup
     text = _env().get_template("fracint.c.j2").render(
         P=core, U=core.upper(), real=real, hist=hist_real, classical=classical, blocks=blocks,
         schemes=schemes, next_time_guard=next_time_guard, clamp=clamp)
-    if not classical and sub_max is None:
+    if not classical and define_sub_max:
         text = f"#define {core.upper()}_SUB_MAX {max_m}   /* largest start-up block (substeps) */\n" + text
     return text
 
