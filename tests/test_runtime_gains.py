@@ -103,6 +103,25 @@ def test_manifest_defaults_are_gains_default(sampled, chain3):
     assert names[-5:] == ["eps_inf", "D_max", "sigma_theta", "sigma_rho", "sigma_D"]
 
 
+def test_gains_live_in_the_gain_fields_and_constant_removes_them(chain3):
+    """with_runtime_gains puts gain symbols only into GAIN_FIELDS, and constant() (which maps
+    over GAIN_FIELDS) leaves none anywhere in the model; every modification in force."""
+    from fogen.design.model import GAIN_FIELDS
+
+    m = chain3[1].model
+    symbols = {g.symbol for g in m.gains}
+
+    def has_gain(value):
+        if isinstance(value, (tuple, list)):
+            return any(has_gain(v) for v in value)
+        return isinstance(value, sp.Basic) and bool(value.free_symbols & symbols)
+
+    carrying = {f.name for f in dataclasses.fields(m) if f.name != "gains" and has_gain(getattr(m, f.name))}
+    assert carrying == set(GAIN_FIELDS)
+    const = m.constant()
+    assert not [f.name for f in dataclasses.fields(const) if has_gain(getattr(const, f.name))]
+
+
 def test_constant_build_has_no_gains(sampled):
     code = emit(derive(build_model(load_spec(SAMPLED))))
     assert "gains" not in code.files[f"{code.name}.c"] + code.files[f"{code.name}.h"]

@@ -145,12 +145,17 @@ class PlantModel:
         design the runtime one equals at the defaults."""
         if not self.gains:
             return self
-        num = self.numeric
-        return dataclasses.replace(
-            self, c=tuple(num(v) for v in self.c), Gamma=tuple(sp.ImmutableMatrix(num(G)) for G in self.Gamma),
-            lam=tuple(num(v) for v in self.lam), eta=num(self.eta), a=num(self.a), eps_min=num(self.eps_min),
-            D_max=None if self.D_max is None else num(self.D_max), sigma_theta=num(self.sigma_theta),
-            sigma_rho=num(self.sigma_rho), sigma_D=num(self.sigma_D), gains=())
+
+        def at_defaults(value):
+            if value is None:
+                return None
+            if isinstance(value, sp.MatrixBase):
+                return sp.ImmutableMatrix(self.numeric(value))
+            if isinstance(value, tuple):
+                return tuple(at_defaults(v) for v in value)
+            return self.numeric(value)
+
+        return dataclasses.replace(self, gains=(), **{f: at_defaults(getattr(self, f)) for f in GAIN_FIELDS})
 
     @property
     def n_est(self) -> int:
@@ -225,6 +230,10 @@ def build_model(spec: PlantSpec) -> PlantModel:
     return with_runtime_gains(model) if design.runtime_gains else model
 
 
+#: The PlantModel fields with_runtime_gains turns into gain symbols (and constant() back).
+GAIN_FIELDS = ("c", "Gamma", "lam", "eta", "a", "eps_min", "D_max", "sigma_theta", "sigma_rho", "sigma_D")
+
+
 def with_runtime_gains(m: PlantModel) -> PlantModel:
     """The model with its gains as symbols (the spec's values as defaults), in the layout of
     <name>_gains: c_1..c_n, Gamma_1..Gamma_n (each q_i x q_i, row-major), lambda_1..lambda_{n-1},
@@ -270,9 +279,9 @@ def with_runtime_gains(m: PlantModel) -> PlantModel:
         sigma[key] = (gain(f"sigma_{key}", value, f"sigma_{key} > 0: leakage rate",
                            latex=rf"\sigma_{{\{key}}}" if key != "D" else r"\sigma_{D}")
                       if value > 0 and used else value)
-    return dataclasses.replace(m, c=c, Gamma=tuple(Gamma), lam=lam, eta=eta, a=a, eps_min=eps_min, D_max=D_max,
-                               sigma_theta=sigma["theta"], sigma_rho=sigma["rho"], sigma_D=sigma["D"],
-                               gains=tuple(gains))
+    fields = dict(c=c, Gamma=tuple(Gamma), lam=lam, eta=eta, a=a, eps_min=eps_min, D_max=D_max,
+                  sigma_theta=sigma["theta"], sigma_rho=sigma["rho"], sigma_D=sigma["D"])
+    return dataclasses.replace(m, gains=tuple(gains), **fields)
 
 
 def _simulation(spec: PlantSpec) -> SimulationModel | None:
