@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from fogen.simulation.metrics import RIPPLE_WINDOW
 from fogen.study.figures import parse_source
-from fogen.study.runs import CHUA_T_UNCONTROLLED, OUTSIDE_THEOREM_1, PROPOSED, QUICK_T_END, VARIANT, Run
+from fogen.study.runs import CHUA_T_UNCONTROLLED, OUTSIDE_THEOREM_1, PROPOSED, QUICK_T_END, VARIANT, Run, preset_layer
 from fogen.study.thresholds import CHAOS_DELTA, GOAL_TV, GOAL_Z1, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, ZERO_TOL
 from fogen.study.verdicts import HOLDS, fmt
 
@@ -291,7 +291,7 @@ def section_deployable(study: StudyResult) -> list[str]:
     L = ["## Deployable variants (Example 1 tracking)", "",
          "Each variant is the paper's design with spec keys (docs/method.md#deployable-modifications): "
          "`layer` = `design.boundary_layer` at the eps_inf that `preset: sampled` with D_max = 20 gives at that h "
-         "(0.467 at h = 0.01), no bound on D_hat; `layer + cap` = `preset: sampled`, D_max = 20 "
+         f"({float(preset_layer(0.01)):g} at h = 0.01), no bound on D_hat; `layer + cap` = `preset: sampled`, D_max = 20 "
          "(examples/paper_second_order_sampled.yaml); `layer + sigma-leakage` = the layer and "
          "`design.leakage` sigma_theta = sigma_rho = sigma_D = 1e-3; `layer + dead zone` = the layer and "
          "`design.dead_zone: true`. joint: the continuous-time loop on the emitted PECE; sampled: as it ships. "
