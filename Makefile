@@ -6,13 +6,29 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml examples/paper_second_order_sampled.yaml
 
-.PHONY: demo test regen bench paper paper-deployable clean
+EXTRAS := dev,bench,sweep
+LOCK := constraints.txt
 
-$(STAMP): pyproject.toml
+.PHONY: demo test regen bench paper paper-deployable lock clean
+
+# the environment of the tests: the locked versions of constraints.txt (`make lock` refreshes them)
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,bench,sweep]'
+	PIP_CONSTRAINT=$(abspath $(LOCK)) $(BIN)/pip install --quiet --upgrade pip
+	PIP_CONSTRAINT=$(abspath $(LOCK)) $(BIN)/pip install --quiet -e '.[$(EXTRAS)]'
 	touch $(STAMP)
+
+## lock: resolve the newest versions pyproject.toml allows in a fresh virtualenv and pin them in constraints.txt
+lock:
+	rm -rf .lockenv
+	$(PYTHON) -m venv .lockenv
+	.lockenv/bin/pip install --quiet --upgrade pip
+	.lockenv/bin/pip install --quiet -e '.[$(EXTRAS)]'
+	{ echo "# The exact versions \`make test\` and CI install (pip -c constraints.txt). Refresh with \`make lock\`."; \
+	  echo "# The wheel keeps the ranges of pyproject.toml; this file pins the test environment only."; \
+	  .lockenv/bin/pip freeze --all --exclude-editable | sort -f; } > $(LOCK).tmp
+	mv $(LOCK).tmp $(LOCK)
+	rm -rf .lockenv
 
 ## demo: build and verify the paper's Example 1 (tracking) and its `sampled` preset, simulate both as they
 ## ship (sampled mode), one comparison line each and an overlay plot of u (out/demo/demo_u_overlay.png)
@@ -40,4 +56,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/report.py
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) .lockenv build *.egg-info .pytest_cache

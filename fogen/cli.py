@@ -170,16 +170,23 @@ def _derive(ui: _Ui, spec, model=None):
 
 def cmd_build(args, ui: _Ui) -> int:
     from fogen.checks.self_check import self_check
-    from fogen.codegen.emit import build_hash, emit, stamp_matches, write
+    from fogen.codegen.emit import build_hash, emit, stamp_matches
+    from fogen.codegen.output import write
     from fogen.design.model import build_model
 
     spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
     history = args.history or precision
-    out_dir = check_output_dir(args.output if args.output else Path("generated") / spec.name)
+    default_dir = Path("generated") / spec.name
+    if args.check:
+        out_dir = Path(args.output) if args.output else default_dir
+    else:
+        out_dir = check_output_dir(args.output if args.output else default_dir)
     model = build_model(spec)
     stamp = build_hash(model, precision, history)
     ui.summary.update(command="build", name=spec.name, output=str(out_dir), precision=precision, history=history,
                       runtime_gains=spec.design.runtime_gains)
+    if args.check:
+        return _check_build(ui, spec, model, out_dir, stamp, precision, args.history)
     if stamp_matches(out_dir, spec.name, stamp) and not args.report and not args.force:
         ui.result(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
         ui.summary.update(status="ok", build_hash=stamp, up_to_date=True, written=[])
@@ -196,7 +203,7 @@ def cmd_build(args, ui: _Ui) -> int:
     if ctrl.model.h is None:
         ui.warn(f"{args.spec}: no sampling period (integrator.h or simulation.h): "
                 "the controller step and the simulation driver are not emitted")
-    changed = write(code, out_dir)
+    changed = write(code, out_dir, force=args.force)
     if not changed:
         ui.result(f"{out_dir}: up to date (build {code.build_hash[:12]})")
     for path in changed:
@@ -220,6 +227,31 @@ def cmd_build(args, ui: _Ui) -> int:
         if dataclasses.is_dataclass(report):
             ui.summary["report"] = dataclasses.asdict(report)
     return EXIT_OK
+
+
+def _check_build(ui: _Ui, spec, model, out_dir: Path, stamp: str, precision: str, history: str | None) -> int:
+    """build --check: exit 0 when out_dir holds exactly what build would write, 1 with the
+    files that differ or are missing; writes nothing. An intact folder of this build is
+    judged from its manifest's checksums alone; otherwise the code is emitted in memory
+    and compared file by file."""
+    from fogen.codegen.emit import emit
+    from fogen.codegen.output import compare, differences
+
+    found = differences(out_dir, spec.name, stamp)
+    if any(d.file == f"{spec.name}.json" and d.reason != "edited" for d in found):
+        ctrl = _derive(ui, spec, model)
+        with ui.stage(f"emitting C ({precision}) to compare"):
+            found = compare(emit(ctrl, precision, history), out_dir)
+    for d in found:
+        ui.result(f"{d.line()} ({out_dir / d.file})")
+    ui.summary.update(status="ok" if not found else "differs", build_hash=stamp, up_to_date=not found,
+                      differences=[dict(file=d.file, reason=d.reason) for d in found], written=[])
+    if not found:
+        ui.result(f"{out_dir}: up to date (build {stamp[:12]})")
+        return EXIT_OK
+    ui.result(f"{out_dir}: {len(found)} file{'s' * (len(found) != 1)} differ{'s' * (len(found) == 1)} from what "
+              f"`fogen build {echo(spec.source, 120)}` writes: regenerate (or restore the edited files)")
+    return EXIT_VERIFY_FAILED
 
 
 class _VerificationFailed(FogenError):
@@ -398,7 +430,11 @@ def make_parser() -> argparse.ArgumentParser:
                    help="the gains as a <name>_gains struct set at run time (<name>_set_gains), not constants "
                         "(= design.runtime_gains: true; docs/method.md#runtime-gains)")
     b.add_argument("--force", action="store_true",
-                   help="derive and write even when the output's build stamp matches")
+                   help="derive and write even when the output's build stamp matches, and replace "
+                        "files in the way that fogen did not write")
+    b.add_argument("--check", action="store_true",
+                   help="write nothing; exit 0 when the output folder holds exactly what build would "
+                        "write, 1 with the files that differ or are missing (for CI and pre-commit)")
     b.add_argument("--report", action="store_true",
                    help="also print .text/.data/.bss, stack and memory for host and Cortex-M4F, double and float")
     b.set_defaults(func=cmd_build)

@@ -136,7 +136,7 @@ def test_write_skips_unchanged_and_is_all_or_nothing(ctrl2, tmp_path, monkeypatc
     assert write(code, out) == []
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == stamp
     # a failure while writing leaves the previous files untouched
-    import fogen.codegen.emit as emit_mod
+    import fogen.codegen.output as emit_mod
     changed = emit(ctrl2, "float")
     real_replace = emit_mod.os.replace
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from support.helpers import ALL_MODIFICATIONS, EXAMPLES, ROOT, chain_spec, make_spec, with_modifications
+from support.helpers import ALL_MODIFICATIONS, EXAMPLES, ROOT, chain_spec, make_spec, with_modifications, masked
 from fogen.checks.sampled_check import check_sampled, sampled_limits
 from fogen.checks.verify import check_c, check_identity, check_partials, verify
 from fogen.codegen.emit import emit
@@ -273,8 +273,7 @@ def _hashless(code) -> dict[str, str]:
     """The emitted files with the spec and build hashes blanked (they hash the spec text and the model)."""
     out = {}
     for name, text in code.files.items():
-        text = text.replace(code.build_hash, "<build>").replace(code.manifest.spec_hash, "<spec>")
-        out[name] = text
+        out[name] = masked(name, text).replace(code.build_hash, "<build>").replace(code.manifest.spec_hash, "<spec>")
     return out
 
 

@@ -6,18 +6,15 @@ into Jinja templates (templates/*.j2). Every symbol carries the spec name as
 prefix; work memory is owned by the caller (`<NAME>_WORK_SIZE` reals), so
 several controllers link into one firmware and nothing is allocated.
 
-Output is deterministic: the same spec and options give the same bytes.
-A build whose inputs hash to the stamp already in the output folder writes
-nothing (acados-style skip).
+Output is deterministic: the same spec and options give the same bytes, on
+any machine. A build whose inputs hash to the stamp of an intact output folder
+writes nothing (acados-style skip; fogen.codegen.output).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
-import os
-import secrets
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +27,7 @@ from fogen.codegen.functions import function_table
 from fogen.codegen.ir import GraphFunction
 from fogen.codegen.manifest import GainSlot, Manifest, Scheme
 from fogen.codegen.manifest import Slot as MSlot
+from fogen.codegen.output import differences, seal, write  # noqa: F401  (write: re-exported)
 from fogen.codegen.signatures import (
     CSignature,
     controller_signatures,
@@ -133,14 +131,8 @@ def _canonical(value) -> str:
 
 
 def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
-    """True when out_dir holds a complete build with this build hash (its header banner)."""
-    try:
-        head = (Path(out_dir) / f"{name}.h").read_text().splitlines()[:4]
-    except OSError:
-        return False
-    files_present = all((Path(out_dir) / f).exists()
-                        for f in (f"{name}.c", "Makefile", f"{name}.json", "CMakeLists.txt"))
-    return files_present and any(line.strip() == f"* Build {build}" for line in head)
+    """True when out_dir holds exactly the files of the build `build` (fogen.codegen.output)."""
+    return not differences(out_dir, name, build)
 
 
 def emit(ctrl: Controller, precision: str | None = None, history: str | None = None,
@@ -194,8 +186,8 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
         files[f"main_{prefix}.c"] = _wrap_example(env.get_template(EXAMPLE_TEMPLATE).render(
             template=EXAMPLE_TEMPLATE, **context))
     manifest = _manifest(m, precision, history, bh, sizes, signatures, step, status)
-    files[f"{prefix}.json"] = manifest.to_json()
-    return EmittedCode(prefix, precision, bh, files, functions, sizes, manifest)
+    files[f"{prefix}.json"] = seal(manifest.to_json(), files)      # every file's sha256, and its own
+    return EmittedCode(prefix, precision, bh, files, functions, sizes, Manifest.from_json(files[f"{prefix}.json"]))
 
 
 def _wrap_body(text: str) -> str:
@@ -408,84 +400,3 @@ def _render_data(printer: CPrinter, f: GraphFunction, body, sig: CSignature, pre
     if len(parts) == 1 and not parts[0]["uses_work"]:
         unused.append("work")
     return dict(fn=f, head=sig.wrapped(prefix, printer.real), parts=parts, unused=unused)
-
-
-def _changed(code: EmittedCode, out_dir: Path) -> list[str]:
-    """Names of the files whose bytes differ from (or are missing in) out_dir."""
-    def differs(name: str, text: str) -> bool:
-        try:
-            return (out_dir / name).read_text() != text
-        except OSError:
-            return True
-
-    return [name for name, text in code.files.items() if differs(name, text)]
-
-
-def write(code: EmittedCode, out_dir: Path) -> list[Path]:
-    """Write the files that changed, all or none: they are written into a
-    temporary sibling folder first; a new folder is then renamed into place,
-    and in an existing one each changed file is replaced with the old one kept
-    aside, every replaced file restored if any step fails. The header (it
-    carries the build stamp) goes last, so an interrupted write never looks up
-    to date. Unchanged files and files the user put there are not touched;
-    folders follow the umask. Returns the files written (empty: up to date)."""
-    out_dir = Path(out_dir)
-    changed = _changed(code, out_dir)
-    if not changed:
-        return []
-    order = sorted(changed, key=lambda name: name == f"{code.name}.h")
-    tmp = None
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        tmp = _sibling_folder(out_dir)
-        for name in order:
-            (tmp / name).write_text(code.files[name])
-        if not out_dir.exists():
-            os.replace(tmp, out_dir)
-            tmp = None
-        else:
-            _replace_all(tmp, out_dir, order)
-        return [out_dir / name for name in changed]
-    except OSError as exc:
-        raise FogenError(f"cannot write {out_dir}: {exc.strerror or exc}") from exc
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-
-
-def _sibling_folder(out_dir: Path) -> Path:
-    """A new empty folder beside out_dir, created with the umask's permissions
-    (tempfile.mkdtemp would make it 0700, and the build folder with it)."""
-    for _ in range(100):
-        path = out_dir.parent / f".{out_dir.name}.{secrets.token_hex(6)}"
-        try:
-            os.mkdir(path, 0o777)
-            return path
-        except FileExistsError:
-            continue
-    raise FileExistsError(f"no free temporary name beside {out_dir}")
-
-
-def _replace_all(tmp: Path, out_dir: Path, names: list[str]) -> None:
-    """Move tmp/name over out_dir/name for every name, or restore them all."""
-    previous = tmp / ".previous"
-    previous.mkdir()
-    done: list[str] = []
-    try:
-        for name in names:
-            target = out_dir / name
-            if target.exists():
-                try:
-                    os.link(target, previous / name)
-                except OSError:
-                    shutil.copy2(target, previous / name)
-            os.replace(tmp / name, target)
-            done.append(name)
-    except OSError:
-        for name in reversed(done):
-            kept = previous / name
-            if kept.exists():
-                os.replace(kept, out_dir / name)
-            else:
-                (out_dir / name).unlink(missing_ok=True)
-        raise

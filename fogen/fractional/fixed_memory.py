@@ -47,14 +47,13 @@ from functools import lru_cache
 
 import mpmath
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from fogen.fractional.kernel import SOE, design_soe
 from fogen.fractional.product_integration import (
-    block_weights,
-    fine_weights,
-    graded_substeps,
-    uniform_weights,
+    table_block_weights,
+    table_fine_weights,
+    table_substeps,
+    table_uniform_weights,
 )
 
 DEFAULT_WINDOW = 4
@@ -74,8 +73,7 @@ class Startup:
     tau: tuple[float, ...]                      # m + 1 nodes
     fine: tuple[tuple[float, ...], ...]         # row k-1: target tau_k, weights of F_0..F_k
     early: tuple[tuple[float, ...], ...]        # row i: target (nb+1+i) h, weights of F_0..F_m (F_m = f at nb h incl. its right half)
-    G: tuple[tuple[float, ...], ...]            # M x (m+1): modes Z^{(nb)} from F_0..F_m
-    Gy: tuple[tuple[float, ...], ...] = ()      # M x (m+1): stored modes Y^{(nb)} = Z^{(nb)} - Q F_m
+    Gy: tuple[tuple[float, ...], ...]           # M x (m+1): stored modes Y^{(nb)} = Z^{(nb)} - Q F_m
 
     @property
     def graded(self) -> bool:
@@ -94,11 +92,8 @@ class FixedMemoryScheme:
     lam: tuple[float, ...]          # lambda_m
     soe_weight: tuple[float, ...]   # W_m
     E: tuple[float, ...]            # exp(-lambda_m h)
-    P: tuple[float, ...]            # mode coefficient of the older value
-    Q: tuple[float, ...]            # mode coefficient of the newer value
     B: tuple[float, ...]            # P + E Q: update of the stored (shifted) modes
     c: tuple[float, ...]            # c_0..c_{K-1} (c_0 = implicit weight)
-    r_edge: float                   # R_K
     r_oldest: float                 # R_K + sum Q: weight of the oldest window value with shifted modes
     plain: Startup | None
     graded: Startup | None
@@ -130,9 +125,9 @@ class FixedMemoryScheme:
 
 
 def _mode_coefficients(lam, W, h, lag, r_edge):
-    """E, P, Q, B = P + E Q for each mode and R_K + sum Q (mpmath, 40 digits),
-    S = W exp(-lam lag)."""
-    E, P, Q, B = [], [], [], []
+    """E, B = P + E Q for each mode and R_K + sum Q (mpmath, 40 digits), with
+    P, Q the mode coefficients of the older and the newer value, S = W exp(-lam lag)."""
+    E, B = [], []
     with mpmath.workdps(40):
         hh = mpmath.mpf(h)
         q_sum = mpmath.mpf(0)
@@ -144,19 +139,17 @@ def _mode_coefficients(lam, W, h, lag, r_edge):
             A1 = (1 - e * (1 + l * hh)) / (l * l * hh)
             p, q = S * A1, S * (A0 - A1)
             E.append(float(e))
-            P.append(float(p))
-            Q.append(float(q))
             B.append(float(p + e * q))
             q_sum += q
         r_oldest = float(mpmath.mpf(r_edge) + q_sum)
-    return tuple(E), tuple(P), tuple(Q), tuple(B), r_oldest
+    return tuple(E), tuple(B), r_oldest
 
 
 def _block_to_modes(lam, W, tau, lag, h):
-    """G[m][i]: W_m e^{-lam lag} int_0^{T_b} e^{-lam (T_b - s)} phi_i(s) ds, and the
-    same rows with Q_m (step h) subtracted in the last column (the stored modes)."""
+    """Gy[m][i]: G[m][i] = W_m e^{-lam lag} int_0^{T_b} e^{-lam (T_b - s)} phi_i(s) ds with
+    Q_m (step h) subtracted in the last column (the stored modes)."""
     Tb = tau[-1]
-    rows, shifted = [], []
+    shifted = []
     with mpmath.workdps(40):
         hh = mpmath.mpf(h)
         for l, w in zip(lam, W):
@@ -171,26 +164,25 @@ def _block_to_modes(lam, W, tau, lag, h):
                 A1 = (1 - e * (1 + l * d)) / (l * l * d)
                 row[i] += S * decay * A1
                 row[i + 1] += S * decay * (A0 - A1)
-            rows.append(tuple(float(v) for v in row))
             e = mpmath.exp(-l * hh)
             q = S * (-mpmath.expm1(-l * hh) / l - (1 - e * (1 + l * hh)) / (l * l * hh))
             row[-1] -= q
             shifted.append(tuple(float(v) for v in row))
-    return tuple(rows), tuple(shifted)
+    return tuple(shifted)
 
 
 def _make_startup(alpha, h, K, lam, W, m, r, nb) -> Startup:
-    tau = graded_substeps(h, m, r, nb) if m > 1 else np.array([0.0, nb * h])
-    fine = tuple(tuple(float(v) for v in row) for row in fine_weights(alpha, tau))
-    _, R = uniform_weights(alpha, h, K)
+    tau = table_substeps(h, m, r, nb) if m > 1 else np.array([0.0, nb * h])
+    fine = tuple(tuple(float(v) for v in row) for row in table_fine_weights(alpha, tau))
+    _, R = table_uniform_weights(alpha, h, K)
     early = []
     for i in range(K - 1):
         p = nb + 1 + i
-        row = block_weights(alpha, tau, np.array([p * h]))[0]
+        row = table_block_weights(alpha, tau, np.array([p * h]))[0]
         row[m] += R[p - nb]
         early.append(tuple(float(v) for v in row))
-    G, Gy = _block_to_modes(lam, W, tau, K * h, h)
-    return Startup(m, float(r), nb, tuple(float(v) for v in tau), fine, tuple(early), G, Gy)
+    Gy = _block_to_modes(lam, W, tau, K * h, h)
+    return Startup(m, float(r), nb, tuple(float(v) for v in tau), fine, tuple(early), Gy)
 
 
 @lru_cache(maxsize=64)
@@ -217,12 +209,10 @@ def design_scheme(alpha: float, h: float, horizon: float, tol: float = 1e-9,
 def design_scheme_fresh(alpha: float, h: float, horizon: float, tol: float = 1e-9,
                         graded_startup: bool = True, window: int = DEFAULT_WINDOW,
                         margin: float = DEFAULT_MARGIN) -> FixedMemoryScheme:
-    """`design_scheme` without any cache; the BLAS/LAPACK calls of the design run
-    single-threaded (a scoped threadpool limit: the matrices are small, and
-    threads contending for busy cores made it 10-50x slower), which also makes
-    the result independent of the machine's thread count."""
-    with threadpool_limits(limits=1):
-        return _design(alpha, h, horizon, tol, graded_startup, window, margin)
+    """`design_scheme` without any cache. Bit-identical on every machine: the kernel fit
+    runs on fogen.fractional.detmath and every table comes from mpmath, rounded once
+    (no BLAS, no CPU-dispatched numpy function, no C library exp/pow)."""
+    return _design(alpha, h, horizon, tol, graded_startup, window, margin)
 
 
 def _design(alpha, h, horizon, tol, graded_startup, window, margin) -> FixedMemoryScheme:
@@ -235,8 +225,8 @@ def _design(alpha, h, horizon, tol, graded_startup, window, margin) -> FixedMemo
         raise ValueError("design_scheme: need h > 0, horizon > 0, tol > 0")
     if alpha == 1.0:
         hsteps = 2 ** 62
-        return FixedMemoryScheme(alpha, h, horizon, horizon, tol, 1, 0, (), (), (), (), (), (),
-                                 (0.5 * h,), 0.0, 0.0, None, None, 0.0, math.inf, hsteps)
+        return FixedMemoryScheme(alpha, h, horizon, horizon, tol, 1, 0, (), (), (), (),
+                                 (0.5 * h,), 0.0, None, None, 0.0, math.inf, hsteps)
     K = int(window)
     if K < 2:
         raise ValueError("design_scheme: window must be >= 2")
@@ -246,14 +236,14 @@ def _design(alpha, h, horizon, tol, graded_startup, window, margin) -> FixedMemo
     m_min = GRADED_M if graded_startup else 1
     soe = design_soe(alpha, K * h, fit_T, tol, min_modes=m_min)
     lam, W = soe.lam, soe.weight
-    c, R = uniform_weights(alpha, h, K)
-    E, P, Q, B, r_oldest = _mode_coefficients(lam, W, h, K * h, R[K])
+    c, R = table_uniform_weights(alpha, h, K)
+    E, B, r_oldest = _mode_coefficients(lam, W, h, K * h, R[K])
     plain = _make_startup(alpha, h, K, lam, W, 1, 1.0, 1)
     graded = _make_startup(alpha, h, K, lam, W, GRADED_M, GRADED_R, GRADED_NB) if graded_startup else None
     valid = soe.valid_until(tol)
     hsteps = int(math.floor(valid / h * (1.0 + 1e-12)))
-    return FixedMemoryScheme(alpha, h, horizon, fit_T, float(tol), K, len(lam), lam, W, E, P, Q, B,
-                             tuple(float(v) for v in c[:K]), float(R[K]), r_oldest, plain, graded,
+    return FixedMemoryScheme(alpha, h, horizon, fit_T, float(tol), K, len(lam), lam, W, E, B,
+                             tuple(float(v) for v in c[:K]), r_oldest, plain, graded,
                              soe.max_rel_err, valid, hsteps)
 
 

@@ -22,7 +22,18 @@ whole history: it is the reference the fixed-memory scheme
 Weights are computed in double without cancellation: intervals next to the
 target in closed form, all others by 16-point Gauss-Legendre (the kernel is
 analytic there, the singularity at least one interval length away, so the
-rule is exact to rounding).
+rule is exact to rounding).  These serve the references (any length).
+
+The tables a scheme emits (fixed_memory: the window, the start-up rows, the
+graded substeps) come from the `table_*` functions instead: the closed form of
+every interval in mpmath at TABLE_DPS digits, rounded once, so that they are
+bit-identical on every machine (numpy's power and sums are not; see
+fogen/fractional/detmath.py).  With A = t - a, B = t - b, L = b - a,
+
+    w_a = [ (A^(a+1) - B^(a+1))/(a+1) - B (A^a - B^a)/a ] / (L Gamma(a))
+    w_b = [ A (A^a - B^a)/a - (A^(a+1) - B^(a+1))/(a+1) ] / (L Gamma(a))
+
+(the cancellation costs at most 2 log10(A/L) digits, below 20 here).
 """
 
 from __future__ import annotations
@@ -30,6 +41,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+import mpmath
 import numpy as np
 
 _GL_N = 16
@@ -124,6 +136,74 @@ def fine_weights(alpha: float, tau: np.ndarray) -> list[np.ndarray]:
             row[i] += float(wa)
             row[i + 1] += float(wb)
         rows.append(row)
+    return rows
+
+
+# -- exact tables (mpmath, rounded once) -------------------------------------------
+
+TABLE_DPS = 50
+
+
+def _hat_mp(alpha, a, b, t):
+    """(w_a, w_b) of interval [a, b] for target t >= b as mpf (closed form above)."""
+    A, B, L = t - a, t - b, b - a
+    I0 = (A ** alpha - B ** alpha) / alpha
+    I1 = (A ** (alpha + 1) - B ** (alpha + 1)) / (alpha + 1)
+    g = L * mpmath.gamma(alpha)
+    return (I1 - B * I0) / g, (A * I0 - I1) / g
+
+
+def table_substeps(h: float, m: int, r: float, nb: int = 1) -> np.ndarray:
+    """graded_substeps(h, m, r, nb), each node from mpmath rounded once."""
+    with mpmath.workdps(TABLE_DPS):
+        H = nb * mpmath.mpf(h)
+        tau = [float(H * (mpmath.mpf(i) / m) ** mpmath.mpf(r)) for i in range(m + 1)]
+    tau[-1] = nb * h
+    return np.array(tau)
+
+
+def table_uniform_weights(alpha: float, h: float, n: int):
+    """uniform_weights(alpha, h, n), exact and rounded once: (c, R)."""
+    with mpmath.workdps(TABLE_DPS):
+        a = mpmath.mpf(alpha)
+        scale = mpmath.mpf(h) ** a
+        wa, wb = zip(*(_hat_mp(a, mpmath.mpf(-(d + 1)), mpmath.mpf(-d), mpmath.mpf(0)) for d in range(n + 1)))
+        c = [wb[0]] + [wb[d] + wa[d - 1] for d in range(1, n + 1)]
+        R = [mpmath.mpf(0)] + [wa[d - 1] for d in range(1, n + 1)]
+        return np.array([float(v * scale) for v in c]), np.array([float(v * scale) for v in R])
+
+
+def table_block_weights(alpha: float, tau: np.ndarray, t) -> np.ndarray:
+    """block_weights(alpha, tau, t), exact and rounded once (tau and t as given, in double)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    m = len(tau) - 1
+    out = np.zeros((t.size, m + 1))
+    with mpmath.workdps(TABLE_DPS):
+        a = mpmath.mpf(alpha)
+        nodes = [mpmath.mpf(float(v)) for v in tau]
+        for row, target in enumerate(t):
+            acc = [mpmath.mpf(0)] * (m + 1)
+            for i in range(m):
+                wa, wb = _hat_mp(a, nodes[i], nodes[i + 1], mpmath.mpf(float(target)))
+                acc[i] += wa
+                acc[i + 1] += wb
+            out[row] = [float(v) for v in acc]
+    return out
+
+
+def table_fine_weights(alpha: float, tau: np.ndarray) -> list[np.ndarray]:
+    """fine_weights(alpha, tau), exact and rounded once."""
+    rows = []
+    with mpmath.workdps(TABLE_DPS):
+        a = mpmath.mpf(alpha)
+        nodes = [mpmath.mpf(float(v)) for v in tau]
+        for k in range(1, len(tau)):
+            acc = [mpmath.mpf(0)] * (k + 1)
+            for i in range(k):
+                wa, wb = _hat_mp(a, nodes[i], nodes[i + 1], nodes[k])
+                acc[i] += wa
+                acc[i + 1] += wb
+            rows.append(np.array([float(v) for v in acc]))
     return rows
 
 

@@ -1,11 +1,14 @@
 """On-disk cache of designed fixed-memory schemes (JSON, never pickle).
 
 A design (kernel fit, 40-digit mode coefficients, start-up tables) costs
-0.2-0.5 s; every `fogen build`, `verify` and `simulate` needs one. An entry
+0.3-1 s; every `fogen build`, `verify` and `simulate` needs one. An entry
 lives in `cache_dir("schemes")` (fogen.core.cache) under the SHA-256 of its
 key: every argument of `design_scheme` (floats as float.hex), fogen's
-version and a hash of the source of fogen/fractional (any change to the
-design code invalidates every entry). The entry holds the key, the scheme
+version, a hash of the source of fogen/fractional (any change to the
+design code invalidates every entry) and the versions of mpmath (it computes
+the tables) and numpy (its elementwise arithmetic runs the fit). The design
+itself does not depend on the machine (fogen/fractional/detmath.py), so
+neither does an entry. The entry holds the key, the scheme
 and the SHA-256 of the scheme's JSON; an entry that does not parse, whose key
 or checksum differs, or that is not a regular file owned by the user is
 ignored, recomputed and overwritten. JSON floats round-trip exactly (repr is
@@ -23,11 +26,14 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import mpmath
+import numpy as np
+
 from fogen import __version__
 from fogen.core.cache import cache_dir, write_atomic
 from fogen.fractional.fixed_memory import FixedMemoryScheme, Startup, design_scheme_fresh
 
-FORMAT = 1
+FORMAT = 2                    # 2: deterministic design (detmath, mpmath tables); P, Q, r_edge, G dropped
 SUBDIR = "schemes"
 
 
@@ -43,6 +49,7 @@ def source_hash() -> str:
 def entry_key(alpha: float, h: float, horizon: float, tol: float, graded_startup: bool,
               window: int, margin: float) -> dict[str, Any]:
     return {"format": FORMAT, "fogen": __version__, "source": source_hash(),
+            "mpmath": mpmath.__version__, "numpy": np.__version__,
             "alpha": float(alpha).hex(), "h": float(h).hex(), "horizon": float(horizon).hex(),
             "tol": float(tol).hex(), "graded_startup": bool(graded_startup), "window": int(window),
             "margin": float(margin).hex()}

@@ -68,9 +68,11 @@ NOISE_FLOOR = 1e-10         # relative level below which a run has decayed into 
 # -- closed forms --------------------------------------------------------------
 
 def pece_limit_closed_form(alpha: float) -> float:
-    """lambda*_PECE = Gamma(2 + alpha): full-memory product-trapezoidal PECE, infinite horizon."""
+    """lambda*_PECE = Gamma(2 + alpha): full-memory product-trapezoidal PECE, infinite horizon
+    (mpmath, rounded once: the design rules below feed emitted constants)."""
     _check_alpha(alpha)
-    return math.gamma(2.0 + alpha)
+    with mpmath.workdps(30):
+        return float(mpmath.gamma(2 + mpmath.mpf(alpha)))
 
 
 def zoh_limit_closed_form(alpha: float) -> float:
@@ -234,20 +236,27 @@ def sampled_limit(alpha: float) -> float:
     return min(zoh_limit_closed_form(alpha), pece_limit_closed_form(alpha))
 
 
+def _h_alpha(h: float, alpha: float) -> float:
+    """h^alpha from mpmath, rounded once (the C library's pow has CPU-dependent variants)."""
+    with mpmath.workdps(30):
+        return float(mpmath.mpf(h) ** mpmath.mpf(alpha))
+
+
 def loop_gain_product(alpha: float, h: float, k0: float, D_max: float, eps_inf: float) -> float:
     """z of the fast mode at z_n = 0: (k0 + D_max/eps_inf) h^alpha."""
-    return (k0 + D_max / eps_inf) * h ** alpha
+    return (k0 + D_max / eps_inf) * _h_alpha(h, alpha)
 
 
 def robust_slope_bound(alpha: float, h: float, k0: float, margin: float = DEFAULT_MARGIN) -> float:
     """s_max = (margin lambda* - k0 h^a) / h^a: the largest slope D_hat/eps of the robust
     term at z_n = 0 that keeps the fast mode at (k0 + s) h^a <= margin lambda*.
     Raises ValueError when k0 h^a >= margin lambda* (h too long for the gains c_i)."""
-    room = margin * sampled_limit(alpha) - k0 * h ** alpha
+    ha = _h_alpha(h, alpha)
+    room = margin * sampled_limit(alpha) - k0 * ha
     if not room > 0.0:
-        raise ValueError(f"k0 h^alpha = {k0 * h ** alpha:.3g} leaves no room below "
+        raise ValueError(f"k0 h^alpha = {k0 * ha:.3g} leaves no room below "
                          f"{margin:g} lambda* = {margin * sampled_limit(alpha):.3g}: shorten h or lower c_i")
-    return room / h ** alpha
+    return room / ha
 
 
 def auto_boundary_layer(alpha: float, h: float, D_max: float, k0: float,

@@ -193,3 +193,29 @@ def memory_violations(obj: Path, prefix: str, nm: str, functions: list[str]) -> 
     if cycle := find_cycle(callgraph_info(obj.with_suffix(".ci"))):
         bad.append("recursion " + " -> ".join(cycle))
     return bad
+
+
+_BUILD_LINE = re.compile(r"^(\s*(?:\*|#) Build )([0-9a-f]{64})$", re.MULTILINE)
+MANIFEST_HASH_FIELDS = ("build_hash", "file_sha256", "sha256")
+
+
+def masked(name: str, text: str) -> str:
+    """An emitted file with its build hash masked: the banner's `Build <hash>` line and, in the
+    manifest, the fields that follow from it (build_hash, file_sha256, sha256)."""
+    if name.endswith(".json"):
+        import json
+
+        data = json.loads(text)
+        for key in MANIFEST_HASH_FIELDS:
+            data[key] = "<masked>"
+        return json.dumps(data, indent=2, sort_keys=True)
+    return _BUILD_LINE.sub(r"\1<build hash>", text)
+
+
+def banner_build_hashes(name: str, text: str) -> set[str]:
+    """The build hashes a file states (banner lines; the manifest's build_hash)."""
+    if name.endswith(".json"):
+        import json
+
+        return {json.loads(text)["build_hash"]}
+    return set(m.group(2) for m in _BUILD_LINE.finditer(text))
