@@ -17,6 +17,8 @@ design:
   eta: 0.1                        # the paper's eta
   a: 1                            # not given by the paper; our choice because epsilon = exp(-t) decays on the
                                   # time scale of the run without underflowing
+region:                           # our choice: the box the design is checked for (docs/method.md#operating-region);
+  x: [[-3, 3], [-3, 3], [-3, 3]]  # it holds the paper's initial state x(0) = (0.8, -2, 1)
 simulation:
   theta: [[1], [1], [1]]          # the paper's theta_i = 1
   d: "0.5*sin(2*t) + 3*U(t - 10)" # the paper's disturbance (U: unit step, jump at t = 10 s)

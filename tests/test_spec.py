@@ -462,13 +462,18 @@ def test_g_identically_zero(g: str) -> None:
     ("1 + x1*x2", "changes sign"),
     ("(x1 - 2)**2", "g = 0 near x1 = 2"),
     ("4*x1**2 - 12*x1 + 9", "g = 0 near x1 = 1.5"),
-    ("sqrt(-1 - x1**2)", "cannot be evaluated"),
 ])
 def test_g_that_can_vanish_is_a_warning(g: str, fragment: str) -> None:
     spec = parse(edit('g: "1"', f'g: "{g}"'))
     (warning,) = spec.warnings
     assert warning.startswith(f"{FILE}:6: g: ")
     assert fragment in warning
+
+
+def test_g_not_real_on_the_region_is_an_error() -> None:
+    """sqrt(-1 - x1**2) is real nowhere: the domain check over region.x rejects it (it used to be a
+    warning that g 'cannot be evaluated')."""
+    error(edit('g: "1"', 'g: "sqrt(-1 - x1**2)"  ' + MARK), "g", "must be > 0 over the region")
 
 
 @pytest.mark.parametrize("g", ["1", "-3", "2 + sin(x1)", "x1**2 - 2*sqrt(3)*x1 + 4", "1 + x1**2 + x2**4",

@@ -107,11 +107,15 @@ class _Sampler:
         return out
 
     def point(self) -> dict[sp.Symbol, float]:
+        """x, r and the estimates inside the model's operating region (the spec's `region`,
+        docs/method.md#operating-region); D_hat with a projection on both sides of both ends
+        of [0, D_max] (the projection's switch is part of what is checked)."""
         m, rng = self.m, self.rng
-        pt = {m.t: rng.uniform(0.0, 3.0), m.r: rng.uniform(-1, 1), m.dr: rng.uniform(-1, 1),
+        region = m.region
+        pt = {m.t: rng.uniform(0.0, 3.0), m.r: rng.uniform(*region.r), m.dr: rng.uniform(-1, 1),
               m.d: rng.uniform(-1, 1), m.u: rng.uniform(-1, 1)}
-        pt.update({x: rng.uniform(-1.5, 1.5) for x in m.x})
-        pt.update({s.symbol: rng.uniform(-2, 2) for s in m.estimates})
+        pt.update({x: rng.uniform(*box) for x, box in zip(m.x, region.x)})
+        pt.update({s.symbol: rng.uniform(*box) for s, box in zip(m.estimates, region.est)})
         gains = self.gains() if m.gains else {}
         pt.update(gains)
         if m.D_max is not None:    # both sides of both ends of the projection's range [0, D_max]

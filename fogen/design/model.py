@@ -30,6 +30,13 @@ import sympy as sp
 
 from fogen.core import symbols
 from fogen.design.vocabulary import Label
+from fogen.frontend.schema import (
+    DEFAULT_REGION_D,
+    DEFAULT_REGION_ESTIMATE,
+    DEFAULT_REGION_R,
+    DEFAULT_REGION_X,
+    RegionSpec,
+)
 from fogen.frontend.spec import PlantSpec
 
 
@@ -68,6 +75,17 @@ class SimulationModel:
     d: sp.Expr                                 # disturbance d(t)
     t_end: sp.Rational
     h: sp.Rational                             # integration step of a joint simulation
+
+
+@dataclass(frozen=True)
+class OperatingRegion:
+    """The spec's operating region in the model's layouts (docs/method.md#operating-region):
+    [lo, hi] per state, for r and per entry of the estimate vector."""
+
+    x: tuple[tuple[float, float], ...]         # x_1..x_n
+    r: tuple[float, float]
+    est: tuple[tuple[float, float], ...]       # in the `estimates` layout
+    declared: tuple[str, ...] = ()             # the parts the spec gave ("x", "r", "estimates.D", ...)
 
 
 @dataclass(frozen=True)
@@ -120,6 +138,7 @@ class PlantModel:
     dead_zone: bool = False                    # z_n-driven laws use z_Delta = z_n - sat_eps(z_n)
     # runtime gains (docs/method.md#runtime-gains): () for a constant-gain build
     gains: tuple[Gain, ...] = ()
+    region: OperatingRegion | None = None      # what the design is checked for (build_model always sets it)
 
     @property
     def modified(self) -> bool:
@@ -226,8 +245,25 @@ def build_model(spec: PlantSpec) -> PlantModel:
         preset=design.preset, boundary_layer=design.boundary_layer, D_max=design.D_max,
         sigma_theta=design.leakage.sigma_theta, sigma_rho=design.leakage.sigma_rho,
         sigma_D=design.leakage.sigma_D, leakage_kind=design.leakage.kind, dead_zone=design.dead_zone,
+        region=_region(spec, est),
     )
     return with_runtime_gains(model) if design.runtime_gains else model
+
+
+def _region(spec: PlantSpec, est: list[Slot]) -> OperatingRegion:
+    """The spec's region in model layouts; a PlantSpec made without the reader gets its defaults."""
+    reg = spec.region or RegionSpec(x=(DEFAULT_REGION_X,) * spec.n, r=DEFAULT_REGION_R,
+                                    theta_v=DEFAULT_REGION_ESTIMATE, rho=DEFAULT_REGION_ESTIMATE,
+                                    D=(0, spec.design.D_max if spec.design.D_max is not None else DEFAULT_REGION_D))
+
+    def box(interval):
+        return float(interval[0]), float(interval[1])
+
+    n_theta = sum(spec.q)
+    per_est = [box(reg.theta_v)] * n_theta + [box(reg.rho)] * (spec.n - 1) + [box(reg.D)]
+    assert len(per_est) == len(est)
+    return OperatingRegion(x=tuple(box(i) for i in reg.x), r=box(reg.r), est=tuple(per_est),
+                           declared=reg.declared)
 
 
 #: The PlantModel fields with_runtime_gains turns into gain symbols (and constant() back).

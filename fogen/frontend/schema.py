@@ -91,6 +91,23 @@ class IntegratorSpec:
     tol: sp.Rational                            # relative kernel tolerance; default 1e-9
 
 
+Interval = tuple[sp.Rational, sp.Rational]
+
+
+@dataclass(frozen=True)
+class RegionSpec:
+    """The operating region (YAML key `region`; docs/method.md#operating-region): the box of
+    states, references and estimates the design is checked for and promises. Each entry is
+    [lo, hi] with lo < hi; `declared` names the parts the spec gave (the rest are defaults)."""
+
+    x: tuple[Interval, ...]                     # one per state x_1..x_n
+    r: Interval                                 # the reference r (x_1 tracks it)
+    theta_v: Interval                           # every entry of theta_hat_{v,i}
+    rho: Interval                               # every rho_hat_i
+    D: Interval                                 # D_hat
+    declared: tuple[str, ...] = ()              # of "x", "r", "estimates.theta_v", "estimates.rho", "estimates.D"
+
+
 @dataclass(frozen=True)
 class PlantSpec:
     name: str                                   # C identifier; prefix of every emitted symbol
@@ -101,6 +118,7 @@ class PlantSpec:
     precision: str = "double"                   # double | float
     simulation: SimulationSpec | None = None
     integrator: IntegratorSpec | None = None    # None: no sampling period given (no step function emitted)
+    region: RegionSpec | None = None            # the operating region (defaults filled in by the reader)
     source: str = "<string>"                    # file name for messages
     spec_hash: str = ""                         # sha256 of the canonical spec content
     warnings: tuple[str, ...] = field(default=())  # non-fatal findings, one line each
@@ -129,7 +147,7 @@ class PlantSpec:
 _MAX_SPEC_CHARS = 1_000_000
 
 _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
-_TOP_OPTIONAL = ("precision", "simulation", "integrator")
+_TOP_OPTIONAL = ("precision", "simulation", "integrator", "region")
 _DESIGN_KEYS = ("c", "Gamma", "eta", "a")
 _DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule",
                     "preset", "boundary_layer", "D_max", "leakage", "dead_zone", "runtime_gains")
@@ -139,6 +157,14 @@ _SIM_KEYS = ("theta", "x0", "t_end", "h")
 _SIM_OPTIONAL = ("d", "r", "initial_estimates")
 _INIT_OPTIONAL = ("theta_v", "rho", "D")
 _INTEGRATOR_OPTIONAL = ("h", "horizon", "tol")
+_REGION_OPTIONAL = ("x", "r", "estimates")
+_REGION_ESTIMATES = ("theta_v", "rho", "D")
+# The default operating region (docs/method.md#operating-region): the box verify has always drawn
+# its points from. D_hat: [0, D_max] with a projection, else [0, DEFAULT_REGION_D].
+DEFAULT_REGION_X = (sp.Rational(-3, 2), sp.Rational(3, 2))
+DEFAULT_REGION_R = (sp.Integer(-1), sp.Integer(1))
+DEFAULT_REGION_ESTIMATE = (sp.Integer(-2), sp.Integer(2))
+DEFAULT_REGION_D = sp.Integer(2)
 DEFAULT_HORIZON_STEPS = 10**6       # design horizon of the integrator tables, in steps, by default
 DEFAULT_INTEGRATOR_TOL = 1e-9
 MAX_SIMULATION_STEPS = 10**6        # t_end / h of one simulation run (the run keeps every node in memory)
