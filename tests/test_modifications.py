@@ -24,6 +24,8 @@ from fogen.codegen.emit import emit
 from fogen.core.errors import SpecError
 from fogen.core.symbols import states
 from fogen.design.dag import ExprDAG
+from fogen.design.derive import derive
+from fogen.design.model import build_model
 from fogen.design.show import render_latex, render_text
 from fogen.design.vocabulary import SmoothSign
 from fogen.fractional import stability
@@ -199,10 +201,14 @@ VERIFIED = {
 
 @pytest.mark.parametrize("design", VERIFIED)
 def test_verify_passes_with_modifications(design, controller_of):
+    """The derivation's checks pass with every modification. The sampled-data check runs too; on
+    these hand-made designs (gains not chosen for h) it may FAIL over the default region, which
+    is its verdict on the design, not on the derivation (tests of it: below)."""
     ctrl = controller_of(VERIFIED[design]())
     report = verify(ctrl, emit(ctrl), points=100)
-    assert report.passed, [c.line() for c in report.checks]
+    assert all(c.passed or not c.applicable for c in report.checks[:3]), [c.line() for c in report.checks]
     assert [c.name.split()[0] for c in report.checks] == ["partials", "emitted", "design", "sampled-data"]
+    assert report.checks[3].status in ("ok", "WARN", "FAIL", "skip")
 
 
 def test_verify_float_build_with_every_modification(controller_of):
@@ -501,3 +507,75 @@ def test_sampled_preset_stays_bounded_for_1e4_seconds(controller_of):
         assert np.all(np.isfinite(res.column(s.name)))
     quarter = res.t >= 0.75 * 1e4
     assert np.abs(res.column("z1")[quarter]).max() < 0.05
+
+
+# -- the sampled-data check over the operating region (fogen.checks.loop_jacobian) -------------------
+
+def test_stability_boundary_meets_the_real_axis_at_the_closed_forms():
+    for alpha in (0.5, 0.95):
+        zoh = stability.stability_boundary(alpha, "zoh")
+        pece = stability.stability_boundary(alpha, "pece")
+        assert zoh.radius[0] == pytest.approx(stability.zoh_limit_closed_form(alpha), rel=2e-3)
+        assert pece.radius[0] == pytest.approx(stability.pece_limit_closed_form(alpha), rel=2e-3)
+        assert zoh.edge == pytest.approx(math.pi * (1 - alpha / 2))
+        assert zoh.radius_at(zoh.edge + 1e-9) == 0.0 and all(r > 0 for r in zoh.radius)
+
+
+def test_boundary_radius_is_where_the_complex_run_stops_decaying():
+    """Independent of the multisection: runs just inside and just outside R(psi) at one angle."""
+    b = stability.stability_boundary(0.95, "zoh")
+    psi = b.psi[6]
+    for factor, grows in ((0.97, False), (1.03, True)):
+        w = np.array([-factor * b.radius[6] * np.exp(1j * psi)])
+        assert bool(stability.grows(stability._complex_runs("zoh", 0.95, w, 2048))[0]) is grows
+
+
+def test_loop_jacobian_of_a_first_order_plant_is_the_closed_form():
+    """n = 1, g constant: J_s = phi_x' theta - c1 - D_hat/eps - c0 phi' Gamma phi (the corrector's
+    feedthrough, c0 = h^a/Gamma(a + 2)) at z1 = x1 - r = 0 (sg'(0) = 1/eps) and theta_hat = 0."""
+    from fogen.checks.loop_jacobian import _Loop
+
+    text = (EXAMPLES / "first_order.yaml").read_text()
+    spec = parse_spec(text.replace("\ndesign:\n", "\ndesign:\n  boundary_layer: 0.2\n  D_max: 3\n", 1), "f.yaml")
+    ctrl = derive(build_model(spec))
+    m = ctrl.model
+    loop = _Loop(ctrl)
+    x1 = m.x[0]
+    phi = np.array([float(e.subs(x1, 0.7)) for e in m.phi[0]])
+    dphi = np.array([float(sp.diff(e, x1).subs(x1, 0.7)) for e in m.phi[0]])
+    theta = np.array([float(v) for v in m.simulation.theta])
+    Gamma = np.array(m.Gamma[0].tolist(), dtype=float)
+    c0 = float(m.h) ** float(m.alpha) / math.gamma(float(m.alpha) + 2)
+    for D in (0.0, 1.5, 3.0):
+        est = [0.0] * (m.n_est - 1) + [D]
+        (lam,) = loop.eigenvalues(np.array([[0.7, *est, 0.7]]).T, loop.parameter_values())[0]   # x1 = r
+        expected = dphi @ theta - float(m.c[0]) - D / 0.2 - c0 * phi @ Gamma @ phi
+        assert lam.real == pytest.approx(expected, rel=1e-12) and lam.imag == 0
+
+
+def test_region_check_passes_the_bundled_sampled_example_and_fails_where_it_diverges(controller_of):
+    """Example 1 with the sampled preset: ok on its (default) region; with region.x = [-3, 3]^2,
+    which holds x0 = (3, 0) where the sampled loop diverges in 0.03 s, FAIL, with a safe scaling
+    that leaves x1 = 3 out."""
+    ok = check_sampled(controller_of(load_spec(str(SAMPLED))))
+    assert ok.status == "ok" and ok.worst <= 0.5
+    wide = SAMPLED.read_text().replace("\ndesign:\n", "\nregion:\n  x: [[-3, 3], [-3, 3]]\ndesign:\n", 1)
+    result = check_sampled(controller_of(parse_spec(wide, "wide.yaml")))
+    assert result.status == "FAIL" and result.worst > 0.5
+    scale = float(result.message.split("scaled by ")[1].split()[0])
+    assert 0.2 < scale < 1.0 and 3 * scale < 3
+    assert "x1 in [" in result.message
+
+
+def test_region_check_fails_a_third_order_chain_the_gain_rule_passed(controller_of):
+    """c = (20, 6, 3), preset sampled, D_max 5: (k0 + D_max/eps_inf) h^a = lambda*/2 by the auto rule,
+    but the estimates' feedthrough through phi_{v,3} makes the loop's fast mode leave the region."""
+    text = """name: third
+alpha: 0.95
+phi: [["x1**2"], ["x1*x2"], ["x3 + x1**2"]]
+g: "1"
+design: {c: [20, 6, 3], Gamma: [1, 1, 1], lambda: [1, 1], eta: 1, a: 1, preset: sampled, D_max: 5}
+simulation: {theta: [[1], [1], [1]], d: "0.5*sin(t)", r: "0", x0: [0.5, 0, 0], t_end: 20, h: 0.01}
+"""
+    result = check_sampled(controller_of(parse_spec(text, "third.yaml")))
+    assert result.status == "FAIL", result.line()

@@ -4,7 +4,8 @@ Each configuration below runs `fogen build` in a fresh process with an empty sch
 cache (so the kernel fit and every table are computed again) under a different BLAS
 kernel (OPENBLAS_CORETYPE), BLAS thread count, numpy SIMD level
 (NPY_DISABLE_CPU_FEATURES) and C-library ifunc selection (GLIBC_TUNABLES). The files
-must be byte-identical to each other and to the committed golden folder. Before the
+must be byte-identical to each other, and to the committed golden folder up to the build
+hash (it hashes fogen's own source; tests/test_golden.py masks it the same way). Before the
 design ran on fogen.fractional.detmath, Prescott and Haswell gave different mode tables.
 """
 
@@ -16,7 +17,7 @@ import sys
 
 import pytest
 
-from support.helpers import EXAMPLES, ROOT
+from support.helpers import EXAMPLES, ROOT, masked
 
 CONFIGS = {
     "prescott-1": {"OPENBLAS_CORETYPE": "Prescott", "OPENBLAS_NUM_THREADS": "1"},
@@ -46,8 +47,12 @@ def _build(tmp_path, label: str, env_extra: dict[str, str]) -> dict[str, bytes]:
 @pytest.mark.slow
 def test_emitted_code_is_byte_identical_across_blas_kernels_threads_and_simd(tmp_path):
     builds = {label: _build(tmp_path, label, env) for label, env in CONFIGS.items()}
-    golden = {p.name: p.read_bytes() for p in sorted((ROOT / "generated" / SPEC).iterdir())}
+    first_label, first = next(iter(builds.items()))
     for label, files in builds.items():
-        assert sorted(files) == sorted(golden), f"{label}: files differ"
-        differing = [name for name in files if files[name] != golden[name]]
-        assert not differing, f"{label}: {differing} differ from generated/{SPEC}"
+        assert sorted(files) == sorted(first), f"{label}: files differ"
+        differing = [name for name in files if files[name] != first[name]]
+        assert not differing, f"{label}: {differing} differ from the {first_label} build"
+    golden = {p.name: p.read_text() for p in sorted((ROOT / "generated" / SPEC).iterdir())}
+    assert sorted(golden) == sorted(first)
+    stale = [name for name, data in first.items() if masked(name, data.decode()) != masked(name, golden[name])]
+    assert not stale, f"{stale} differ from generated/{SPEC} beyond the build hash"

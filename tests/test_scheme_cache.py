@@ -173,7 +173,7 @@ def test_bad_entry_is_recomputed(cache, damage):
         path.write_text(json.dumps(entry))
     elif damage == "tampered":
         entry = json.loads(text)
-        entry["scheme"]["lam"][0] *= 1.0000001
+        entry["payload"]["lam"][0] *= 1.0000001
         path.write_text(json.dumps(entry))
     else:
         path.unlink()

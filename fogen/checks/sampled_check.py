@@ -2,9 +2,12 @@
 
 lambda*, the stability limit of the sampled loop on D^a y = -lambda y at the spec's alpha and
 h, by bisection on runs through the zero-order hold and through the emitted integrator
-(fogen.fractional.stability); against it the gain (k0 + slope of the robust term at z_n = 0)
-h^alpha of the loop's fast mode: FAIL above SAMPLED_MARGIN lambda* with a boundary layer and
-D_max, WARN with the predicted onset t* for the paper's eps(t) -> 0.
+(fogen.fractional.stability). With a bounded robust term (a boundary layer or atan10, and
+D_max) the loop is then checked over the operating region by the frozen Jacobian of the
+sampled loop (fogen.checks.loop_jacobian): every mode at every point of the region must stay
+inside SAMPLED_MARGIN times the stability region of the scheme in the complex plane; FAIL
+with the worst point and the largest scaling of the region that passes. For the paper's
+eps(t) -> 0 the check WARNs with the predicted onset t*.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+from fogen.checks.loop_jacobian import region_verdict
 from fogen.checks.results import SampledCheck
 from fogen.design.derive import Controller
 from fogen.fractional import stability
@@ -88,17 +92,12 @@ def check_sampled(ctrl: Controller) -> SampledCheck:
                               "sampled loop chatters and can diverge (docs/method.md#chattering); "
                               "design.boundary_layer with D_max bounds the gain")
     kind = "boundary layer" if per_D is None else f"robust term {m.robust}"
-    slope_text = "D_max/eps_inf" if per_D is None else f"{per_D:g} D_max"
     if D_max is None:
         D_half = (SAMPLED_MARGIN * lam - k0 * ha) / (ha * slope_per_D)
         D_full = (lam - k0 * ha) / (ha * slope_per_D)
         return result("WARN", f"{kind} without D_max: D_hat is not bounded, and the fast mode passes lambda*/2 "
                               f"once D_hat > {D_half:.4g} and lambda* once D_hat > {D_full:.4g}; give design.D_max")
-    gain = (k0 + slope_per_D * D_max) * ha
-    bound = SAMPLED_MARGIN * lam
-    text = (f"{kind}: (k0 + {slope_text}) h^alpha = ({k0:g} + {slope_per_D * D_max:.4g}) x {ha:.4g} = {gain:.4f}")
-    # within the resolution of the bisection, lambda* from runs is the closed form the auto rule uses
-    if gain <= bound * (1.0 + SAMPLED_RTOL):
-        return result("ok", f"{text} <= lambda*/2 = {bound:.4f}", gain)
-    return result("FAIL", f"{text} > lambda*/2 = {bound:.4f}: too close to (or beyond) the stability limit of the "
-                          "sampled loop; use boundary_layer: auto, a smaller D_max or a shorter h", gain)
+    verdict = region_verdict(ctrl, SAMPLED_MARGIN)
+    status = "ok" if verdict.worst <= SAMPLED_MARGIN else "FAIL"
+    return SampledCheck(name, verdict.points, verdict.worst, SAMPLED_MARGIN, str(verdict.point), status=status,
+                        message=f"{limits}; {kind}, D_max = {D_max:g}: {verdict.describe(SAMPLED_MARGIN)}")

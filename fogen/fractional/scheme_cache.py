@@ -33,7 +33,7 @@ from fogen import __version__
 from fogen.core.cache import cache_dir, write_atomic
 from fogen.fractional.fixed_memory import FixedMemoryScheme, Startup, design_scheme_fresh
 
-FORMAT = 2                    # 2: deterministic design (detmath, mpmath tables); P, Q, r_edge, G dropped
+FORMAT = 3                    # 2: deterministic design, P, Q, r_edge, G dropped; 3: entries {key, sha256, payload}
 SUBDIR = "schemes"
 
 
@@ -56,8 +56,7 @@ def entry_key(alpha: float, h: float, horizon: float, tol: float, graded_startup
 
 
 def entry_path(key: dict[str, Any]) -> Path:
-    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
-    return cache_dir(SUBDIR) / f"{digest[:40]}.json"
+    return json_entry_path(SUBDIR, key)
 
 
 def scheme_to_plain(scheme: FixedMemoryScheme) -> dict[str, Any]:
@@ -89,8 +88,9 @@ def _checksum(plain: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
 
 
-def load_entry(path: Path, key: dict[str, Any]) -> FixedMemoryScheme | None:
-    """The cached scheme, or None when the entry is missing, foreign or corrupt."""
+def load_json(path: Path, key: dict[str, Any]) -> Any | None:
+    """The payload of a cache entry {key, sha256, payload}, or None when the entry is missing,
+    not a regular file of this user, for another key or corrupt."""
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0))
     except OSError:
@@ -102,9 +102,9 @@ def load_entry(path: Path, key: dict[str, Any]) -> FixedMemoryScheme | None:
         with os.fdopen(fd, "rb") as fh:
             fd = -1
             entry = json.loads(fh.read().decode())
-        if entry.get("key") != key or entry.get("sha256") != _checksum(entry["scheme"]):
+        if entry.get("key") != key or entry.get("sha256") != _checksum(entry["payload"]):
             return None
-        return scheme_from_plain(entry["scheme"])
+        return entry["payload"]
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
     finally:
@@ -112,10 +112,27 @@ def load_entry(path: Path, key: dict[str, Any]) -> FixedMemoryScheme | None:
             os.close(fd)
 
 
-def store_entry(path: Path, key: dict[str, Any], scheme: FixedMemoryScheme) -> None:
-    plain = scheme_to_plain(scheme)
-    text = json.dumps({"key": key, "sha256": _checksum(plain), "scheme": plain}, sort_keys=True)
+def store_json(path: Path, key: dict[str, Any], payload: Any) -> None:
+    text = json.dumps({"key": key, "sha256": _checksum(payload), "payload": payload}, sort_keys=True)
     write_atomic(path, text.encode())
+
+
+def json_entry_path(subdir: str, key: dict[str, Any]) -> Path:
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+    return cache_dir(subdir) / f"{digest[:40]}.json"
+
+
+def load_entry(path: Path, key: dict[str, Any]) -> FixedMemoryScheme | None:
+    """The cached scheme, or None when the entry is missing, foreign or corrupt."""
+    plain = load_json(path, key)
+    try:
+        return None if plain is None else scheme_from_plain(plain)
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
+def store_entry(path: Path, key: dict[str, Any], scheme: FixedMemoryScheme) -> None:
+    store_json(path, key, scheme_to_plain(scheme))
 
 
 def cached_scheme(alpha: float, h: float, horizon: float, tol: float, graded_startup: bool,

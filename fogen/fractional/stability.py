@@ -39,6 +39,14 @@ on long runs of the actual integrators and are the check of both formulas
 (and the only way to get the limit of the fixed-memory scheme and of the
 ZOH loop whose plant is integrated by the PECE on h/M).
 
+Complex plane (`stability_boundary`).  For D^a y = lambda y with lambda h^a = -r e^{i psi}
+(psi = pi - |arg lambda|, the angle from the negative real axis), the run decays for
+r < R(psi). The continuous equation is stable for psi < pi (1 - a/2) (|arg lambda| > a pi/2,
+Matignon), and R -> 0 at that edge: a lightly damped mode is destabilised by the smallest
+phase lag. R(0) is lambda*. The boundary is measured by runs on a grid of psi (complex y as
+two real components), for the ZOH loop and for the full-memory PECE (the fixed-memory
+scheme is within its kernel tolerance of it), and cached per alpha.
+
 Design rule for the sampled loop (docs/sampled_design.md): the fast mode of
 the closed loop is x_n with gain k = k_0 + D_hat/eps, where
 k_0 = -g du/dx_n at D_hat = 0 = c_1 + ... + c_n + sum_i theta_hat_{v,i}' d phi_{v,i}/d x_i
@@ -54,6 +62,8 @@ from typing import Callable
 
 import mpmath
 import numpy as np
+
+from dataclasses import dataclass
 
 from fogen.fractional.abm import rectangle_weights
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
@@ -279,3 +289,107 @@ def onset_time(alpha: float, h: float, D_hat: float, decay: float, k0: float = 0
     if room <= 0.0:
         return 0.0
     return max(0.0, math.log(room / (D_hat * h ** alpha)) / decay)
+
+
+# -- the stability region in the complex plane ------------------------------------------
+
+BOUNDARY_FRACTIONS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.98, 0.995)   # of the sector
+BOUNDARY_STEPS = 2048
+BOUNDARY_RTOL = 1e-3
+BOUNDARY_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class StabilityBoundary:
+    """R(psi) of one scheme at one alpha: D^a y = lambda y with lambda h^a = -r e^{+-i psi} decays
+    for r < R(psi), measured on a grid of psi from 0 (the negative real axis) to just inside the
+    sector edge pi (1 - a/2) (BOUNDARY_FRACTIONS)."""
+
+    alpha: float
+    kind: str                        # "zoh" | "pece"
+    psi: tuple[float, ...]
+    radius: tuple[float, ...]
+
+    @property
+    def edge(self) -> float:
+        """pi (1 - a/2): beyond it the continuous mode itself grows."""
+        return math.pi * (1.0 - self.alpha / 2.0)
+
+    def radius_at(self, psi) -> np.ndarray:
+        """R at each psi: linear between the grid angles, and from the last one (just inside the
+        edge) down to 0 at the edge; 0 beyond."""
+        psi = np.abs(np.asarray(psi, dtype=float))
+        return np.interp(psi, (*self.psi, self.edge), (*self.radius, 0.0), right=0.0)
+
+
+def _complex_runs(kind: str, alpha: float, w: np.ndarray, steps: int) -> np.ndarray:
+    """|y_0..y_steps| (steps+1 x trials) of D^a y = lambda y, y(0) = 1, lambda h^a = w (complex,
+    one trial each), h = 1: "zoh" the exact plant with lambda y_k held, "pece" the full-memory
+    product-trapezoidal PECE. Complex y as two real components [Re; Im]."""
+    T = w.size
+    wr, wi = w.real, w.imag
+    with np.errstate(invalid="ignore", over="ignore"):
+        if kind == "zoh":
+            b = rectangle_weights(alpha, 1.0, steps)
+
+            def step(u, accs):
+                a, c = accs[0][:T], accs[0][T:]
+                return np.concatenate([1.0 + (wr * a - wi * c), wr * c + wi * a])
+
+            y = online_convolution(steps + 1, 2 * T, [b], step).T
+        elif kind == "pece":
+            def f(t, y):
+                a, c = y[:T], y[T:]
+                return np.concatenate([wr * a - wi * c, wr * c + wi * a])
+
+            _, y = solve_full_memory(alpha, f, np.concatenate([np.ones(T), np.zeros(T)]), 1.0, steps)
+        else:
+            raise ValueError("kind must be 'zoh' or 'pece'")
+        return np.hypot(y[:, :T], y[:, T:])
+
+
+def _measure_boundary(alpha: float, kind: str, steps: int, rtol: float) -> StabilityBoundary:
+    """Multisection on r along every ray at once (one batched run per round): each round runs
+    _TRIALS radii per ray inside its bracket [lo, hi] (lo stable, hi unstable)."""
+    edge = math.pi * (1.0 - alpha / 2.0)
+    psi = np.array([edge * f for f in BOUNDARY_FRACTIONS])
+    direction = -np.exp(1j * psi)
+    lo, hi = np.zeros(psi.size), np.full(psi.size, 4.0)
+    while True:                                    # every hi unstable (grow the bracket where not)
+        bad = grows(_complex_runs(kind, alpha, hi * direction, steps))
+        if bad.all():
+            break
+        lo, hi = np.where(bad, lo, hi), np.where(bad, hi, 2.0 * hi)
+        if hi.max() > 1e6:
+            raise ValueError("stability_boundary: no instability found up to |z| = 1e6")
+    frac = np.arange(1, _TRIALS + 1) / (_TRIALS + 1)
+    while np.any(hi - lo > rtol * hi):
+        r = lo[:, None] + (hi - lo)[:, None] * frac[None, :]          # rays x trials
+        bad = grows(_complex_runs(kind, alpha, (r * direction[:, None]).ravel(), steps)).reshape(r.shape)
+        for k in range(psi.size):
+            hits = np.flatnonzero(bad[k])
+            if hits.size == 0:
+                lo[k] = r[k, -1]
+            else:
+                i = hits[0]
+                hi[k], lo[k] = r[k, i], (r[k, i - 1] if i > 0 else lo[k])
+    radius = 0.5 * (lo + hi)
+    return StabilityBoundary(float(alpha), kind, tuple(float(p) for p in psi), tuple(float(v) for v in radius))
+
+
+def stability_boundary(alpha: float, kind: str, steps: int = BOUNDARY_STEPS,
+                       rtol: float = BOUNDARY_RTOL) -> StabilityBoundary:
+    """The measured boundary (above), through the disk cache (a few seconds cold)."""
+    from fogen.fractional.scheme_cache import json_entry_path, load_json, source_hash, store_json
+
+    _check_alpha(alpha)
+    key = {"format": BOUNDARY_FORMAT, "source": source_hash(), "alpha": float(alpha).hex(), "kind": kind,
+           "steps": int(steps), "rtol": float(rtol).hex(), "fractions": [float(f).hex() for f in BOUNDARY_FRACTIONS]}
+    path = json_entry_path("stability", key)
+    plain = load_json(path, key)
+    if plain is not None:
+        return StabilityBoundary(plain["alpha"], plain["kind"], tuple(plain["psi"]), tuple(plain["radius"]))
+    found = _measure_boundary(float(alpha), kind, int(steps), float(rtol))
+    store_json(path, key, {"alpha": found.alpha, "kind": found.kind, "psi": list(found.psi),
+                           "radius": list(found.radius)})
+    return found
