@@ -17,14 +17,14 @@ design:
   eta: 4                          # the paper's eta
   a: 1                            # as in paper_second_order_tracking.yaml; with the boundary layer a only
                                   # shapes the first second (eps = max(exp(-t), eps_inf))
-  preset: sampled                 # boundary_layer: auto (eps_inf from h, alpha, D_max and c) + the D_max
-                                  # projection of D_hat (docs/method.md#presets)
+  preset: sampled                 # boundary_layer: adaptive (eps_inf from h, alpha, D_max and c), the D_max
+                                  # projection of D_hat and the region guard (docs/method.md#presets)
   D_max: 20                       # our choice: above the disturbance bound the projection argument needs
-                                  # (|d| <= sqrt(2) + 2 = 3.41); the auto rule fixes the slope D_max/eps_inf
+                                  # (|d| <= sqrt(2) + 2 = 3.41); the layer rule fixes the slope D_max/eps_inf
                                   # of the robust term at z2 = 0 (42.8 here), so D_max only sets the level the
                                   # robust term saturates at: 20 gave the best transient of 5, 10, 20 (sup|u|
                                   # 7.1 vs 10.2 at 5) and the same steady state (docs/method.md#presets)
-                                  # => eps_inf = 0.467 (auto), (c1 + c2 + D_max/eps_inf) h^a = 0.93 = lambda*/2
+                                  # => eps_inf = 0.467, (c1 + c2 + D_max/eps_inf) h^a = 0.93 = lambda*/2
 simulation:
   theta: [[1], [1]]               # the paper's theta_1 = theta_2 = 1
   d: "sin(t) + cos(t) + 2*U(t - 15)"   # the paper's disturbance (U: unit step, jump at t = 15 s)
@@ -32,7 +32,7 @@ simulation:
   x0: [0.5, -0.5]                 # as in paper_second_order_tracking.yaml
   t_end: 40                       # as in paper_second_order_tracking.yaml
   h: 0.01                         # as in paper_second_order_tracking.yaml; also the controller's sampling
-                                  # period, from which boundary_layer: auto derives eps_inf
+                                  # period, from which the boundary layer derives eps_inf
   initial_estimates:              # zero, as in paper_second_order_tracking.yaml (inside [0, D_max])
     theta_v: [[0], [0, 0]]
     rho: [0]

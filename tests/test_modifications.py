@@ -381,12 +381,12 @@ def test_auto_layer_needs_room_below_the_limit():
     _error(text.replace("  h: 0.01 ", "  h: 0.1 "), "design.boundary_layer", "leaves no room", "h = 1/10")
 
 
-def test_preset_sampled_sets_the_auto_layer_and_keys_override_it():
+def test_preset_sampled_sets_the_adaptive_layer_and_keys_override_it():
     spec = parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20"), "t.yaml")
     d = spec.design
     k0, ha = 31.0, 0.01 ** 0.95
     eps_inf = 20 * ha / (stability.DEFAULT_MARGIN * stability.sampled_limit(0.95) - k0 * ha)
-    assert d.boundary_layer == "auto" and d.D_max == 20
+    assert d.boundary_layer == "adaptive" and d.D_max == 20 and spec.region.guard
     assert eps_inf <= float(d.eps_min) <= eps_inf * (1 + 1e-2)          # rounded up to 3 digits
     assert (k0 + 20 / float(d.eps_min)) * ha <= stability.DEFAULT_MARGIN * stability.sampled_limit(0.95)
     fixed = parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20\n  boundary_layer: 0.6"), "t.yaml")

@@ -47,6 +47,7 @@ SEARCH_STARTS = 3            # Nelder-Mead searches from the worst points
 SEARCH_EVALS = 300           # evaluations per search
 LATE_TIME = 1e3              # t at which eps(t) = exp(-a t) has reached its floor
 SEED = 0
+SLOW_MODE = 0.1              # modes with |h^a lambda| below this are not judged (see _ratios)
 
 
 @dataclass(frozen=True)
@@ -68,7 +69,7 @@ class RegionVerdict:
                 f"{'<=' if self.worst <= margin else '>'} {margin:g} for lambda = {lam.real:.4g}"
                 f"{lam.imag:+.4g}i (h^a |lambda| = {self.h_alpha * abs(lam):.4g}) at {at}")
         if self.unjudged:
-            head += (f"; {self.unjudged} points have a mode outside the continuous stability sector "
+            head += (f"; {self.unjudged} points have a fast mode outside the continuous stability sector "
                      "(not judged: the frozen continuous dynamics grow there)")
         if self.worst <= margin:
             return head
@@ -138,14 +139,19 @@ class _Loop:
 
 
 def _ratios(eig: np.ndarray, h_alpha: float, zoh, pece) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(ratio per point, index of its worst mode, point has an unjudged mode)."""
+    """(ratio per point, index of its worst mode, point has an unjudged mode). A slow mode
+    (|h^a lambda| < SLOW_MODE) is not judged: the scheme follows it closely (R(psi) >= SLOW_MODE
+    up to within a few degrees of the sector edge, where the continuous mode itself is on the
+    brink), so its fate is the continuous design's (e.g. the plant's own modes where the
+    actuator saturates and the loop is open)."""
     psi = math.pi - np.abs(np.angle(eig))
     inside = psi < zoh.edge
+    slow = np.abs(eig) * h_alpha < SLOW_MODE
     radius = np.minimum(zoh.radius_at(psi), pece.radius_at(psi))
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(inside, np.abs(eig) * h_alpha / radius, 0.0)
+        ratio = np.where(inside & ~slow, np.abs(eig) * h_alpha / radius, 0.0)
     ratio = np.where(np.isfinite(ratio), ratio, np.inf)
-    return ratio.max(axis=1), ratio.argmax(axis=1), (~inside & (np.abs(eig) > 0)).any(axis=1)
+    return ratio.max(axis=1), ratio.argmax(axis=1), (~inside & ~slow).any(axis=1)
 
 
 def region_verdict(ctrl: Controller, margin: float, region: OperatingRegion | None = None,

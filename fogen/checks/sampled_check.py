@@ -79,7 +79,8 @@ def check_sampled(ctrl: Controller) -> SampledCheck:
     if slope_per_D is None:
         # the paper's eps(t) = exp(-a t) -> 0: the slope D_hat e^{a t} grows without bound
         a = float(m.a)
-        D0 = float(m.simulation.est0[-1]) if m.simulation is not None else 0.0
+        D0 = float(m.simulation.est0[m.estimates.index(next(e for e in m.estimates if e.symbol == m.D_hat))]) \
+            if m.simulation is not None else 0.0
         cases = [(D0 if D0 > 0 else 1.0, f"D_hat = D_hat(0) = {D0:g}" if D0 > 0 else "D_hat = 1 (D_hat(0) = 0)")]
         if D_max is not None:
             cases.append((D_max, f"D_hat = D_max = {D_max:g}"))

@@ -332,8 +332,10 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     rho_hat = set(m.rho_hat)
     extended = m.chain_rule == "extended"
     phi_v_th_tilde = [((ctrl.phi_v[i].T * (m.theta_v(i) - m.theta_hat_v[i - 1]))[0]) for i in range(1, n + 1)]
+    # the actuator's deficit g (sat(v) - v): what clip leaves in D^a z_n (docs/method.md#actuator-limits)
+    deficit = m.g * (ctrl.u - ctrl.u_free) if m.saturation == "clip" else sp.Integer(0)
     probe_exprs = (list(ctrl.z) + list(ctrl.virtual_control) + rhs + phi_v_th_tilde
-                   + list(ctrl.adaptive_law) + list(ctrl.phi_v[n]))
+                   + list(ctrl.adaptive_law) + list(ctrl.phi_v[n]) + [deficit])
     fprobe, base = casadi_function(ctrl, probe_exprs)
     index = {b: k for k, b in enumerate(base)}
     # directional derivative of alpha_1..alpha_{n-1} by CasADi's forward AD: an
@@ -344,6 +346,8 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
     fjvp = ca.Function("jvp", [b_sym, dirn], [ca.jtimes(alpha_sx, b_sym, dirn)])
     # est layout: theta_hat_{v,1..n}, rho_hat_1..n-1, D_hat
     offsets = np.cumsum([0, *m.q])
+    i_D = est_syms.index(m.D_hat)
+    i_chi = est_syms.index(m.chi) if m.chi is not None else None
     sampler = _Sampler(ctrl, seed)
     bounds = np.random.default_rng(seed + 1000)     # the true rho_bar and D of the Lyapunov function
     acc = _Worst()
@@ -363,11 +367,15 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         dx = vals[ofs:ofs + n]
         ptt = vals[ofs + n:ofs + 2 * n]
         dest = vals[ofs + 2 * n:ofs + 2 * n + len(est_syms)]
-        phi_vn = vals[ofs + 2 * n + len(est_syms):]
+        phi_vn = vals[ofs + 2 * n + len(est_syms):-1]
+        du = vals[-1]
         D_hat = v[index[m.D_hat]]
         d = v[index[m.d]]
         eps = mods.eps(v[index[m.t]], D_hat)
-        s_n = robust_value(m.robust, z[n - 1], eps)
+        # anti-windup (docs/method.md#actuator-limits): step n works on zbar_n = z_n - chi
+        chi = v[index[m.chi]] if m.chi is not None else 0.0
+        zn = z[n - 1] - chi
+        s_n = robust_value(m.robust, zn, eps)
         # the paper's chain rule: alpha_{i-1} moves along D^a x and D^a theta_hat_{v,j} only;
         # the rho_hat, r and D^a r terms belong to the approximation error rho (docs/method.md#terms-left-to-rho).
         # The "extended" design also moves it along D^a rho_hat and D^a r.
@@ -385,20 +393,22 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
                 chain = v[index[m.dr]]
             else:
                 chain = float(fjvp(v, direction)[i - 2])
-            lhs = dx[i - 1] - chain
+            lhs = dx[i - 1] - chain - (dest[i_chi] if i == n and m.chi is not None else 0.0)
             lhs_z.append(lhs)
-            rhs_i = (z[i] if i < n else 0.0) - (z[i - 2] if i > 1 else 0.0) - c[i - 1] * z[i - 1] + ptt[i - 1]
+            z_i = zn if i == n else z[i - 1]
+            rhs_i = (z[i] if i < n else 0.0) - (z[i - 2] if i > 1 else 0.0) - c[i - 1] * z_i + ptt[i - 1]
             if i > 1:
                 rhs_i -= v[index[m.rho_hat[i - 2]]]
             if i == n:
-                rhs_i += -s_n * mods.D_bar(D_hat) + d
+                rhs_i += -s_n * mods.D_bar(D_hat) + d + du
             err = _rel(lhs - rhs_i, rhs_i, max(1.0, abs(dx[i - 1]), abs(chain)))   # vs the largest term
             acc.add(err, lambda: f"i = {i} (D^a z_i = {lhs:.12g}, identity gives {rhs_i:.12g})")
         # Lyapunov identity (docs/method.md#lyapunov-identity)
         rho_bar = bounds.uniform(0.5, 1.5, n - 1)
         D_true = bounds.uniform(0.5, 1.5)
         est = np.array([pt[s] for s in est_syms])
-        terms_lhs = [z[i] * lhs_z[i] for i in range(n)]
+        z_eff = [*z[:n - 1], zn]                   # the errors whose squares V sums
+        terms_lhs = [z_eff[i] * lhs_z[i] for i in range(n)]
         th_tilde = []
         for i in range(1, n + 1):
             lo, hi = offsets[i - 1], offsets[i]
@@ -408,20 +418,22 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
         r0 = offsets[n]
         for i in range(2, n + 1):
             terms_lhs.append(-(rho_bar[i - 2] - est[r0 + i - 2]) * dest[r0 + i - 2] / lam[i - 2])
-        terms_lhs.append(-(D_true - D_hat) * dest[-1] / eta)
-        e_n = mods.drive(z[n - 1], eps)
+        terms_lhs.append(-(D_true - D_hat) * dest[i_D] / eta)
+        e_n = mods.drive(zn, eps)
         s_th, s_rho, s_D = mods.sigma
         w = [mods.weight(zi) for zi in z]
         f_free = eta * (e_n * s_n - s_D * w[n - 1] * D_hat)
-        terms_rhs = [-c[i] * z[i] ** 2 for i in range(n)]
-        terms_rhs += [-rho_bar[i - 2] * z[i - 1] for i in range(2, n + 1)]
-        terms_rhs += [z[n - 1] * d, -D_true * z[n - 1] * s_n,
-                      z[n - 1] * s_n * (D_hat - mods.D_bar(D_hat)),                        # clamp in u
+        terms_rhs = [-c[i] * z_eff[i] ** 2 for i in range(n)]
+        terms_rhs += [-rho_bar[i - 2] * z_eff[i - 1] for i in range(2, n + 1)]
+        terms_rhs += [zn * d, zn * du, -D_true * zn * s_n,
+                      zn * s_n * (D_hat - mods.D_bar(D_hat)),                              # clamp in u
                       (D_true - D_hat) * (f_free - mods.projected(f_free, D_hat)) / eta]     # projection
         dead = th_tilde[n - 1] @ phi_vn + (D_true - D_hat) * s_n
         if n > 1:
             dead += rho_bar[n - 2] - est[r0 + n - 2]
-        terms_rhs.append(-(e_n - z[n - 1]) * dead)                                           # dead zone
+        terms_rhs.append(-(e_n - zn) * dead)                                                 # dead zone
+        if n > 1:
+            terms_rhs.append(z[n - 2] * chi)              # z_{n-1} z_n - z_{n-1} zbar_n: the auxiliary coupling
         terms_rhs += [s_th * w[i - 1] * th_tilde[i - 1] @ est[offsets[i - 1]:offsets[i]]
                       for i in range(1, n + 1)]                                              # leakage
         terms_rhs += [s_rho * w[i - 1] * (rho_bar[i - 2] - est[r0 + i - 2]) * est[r0 + i - 2]

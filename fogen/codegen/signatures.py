@@ -279,9 +279,17 @@ GAIN_STATUS = {
 }
 
 
-def status_codes(gains: bool = False) -> dict[str, tuple[int, str]]:
-    """The status codes of a build: STATUS, and GAIN_STATUS with runtime gains."""
-    return {**STATUS, **GAIN_STATUS} if gains else dict(STATUS)
+#: The status code the region guard adds (docs/method.md#region-guard).
+GUARD_STATUS = {
+    "OUT_OF_REGION": (7, "sample taken outside the operating region (x or r beyond the region's box): u is "
+                         "computed and returned, the estimates are frozen for this sample"),
+}
+
+
+def status_codes(gains: bool = False, guard: bool = False) -> dict[str, tuple[int, str]]:
+    """The status codes of a build: STATUS, GAIN_STATUS with runtime gains, GUARD_STATUS with the
+    region guard."""
+    return {**STATUS, **(GAIN_STATUS if gains else {}), **(GUARD_STATUS if guard else {})}
 
 
 def wrap_c(text: str, width: int = WIDTH) -> str:

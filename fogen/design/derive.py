@@ -64,6 +64,7 @@ class Controller:
     u: sp.Expr                                       # the control (eq:equn)
     plant_rhs: tuple[sp.Expr, ...]                   # D^alpha x (eq:eqPro), in x, u, theta, d
     D_used: sp.Expr | None = None                    # the D_hat u uses: D_hat, or D_bar with D_max
+    u_free: sp.Expr | None = None                    # with an actuator limit: the control before it (u = sat(u_free))
 
     @property
     def controller_inputs(self) -> tuple[sp.Symbol, ...]:
@@ -97,6 +98,7 @@ def derive(model: PlantModel) -> Controller:
     dalpha_dtheta: dict[tuple[int, int], sp.ImmutableMatrix] = {}
     theta_law: list[sp.ImmutableMatrix] = []
     u = sp.Integer(0)
+    v = None
     s_n = sp.Integer(0)
 
     def named(name: str, expr, kind: str, latex: str, *index: int) -> sp.Expr:
@@ -150,8 +152,12 @@ def derive(model: PlantModel) -> Controller:
             core = (-z[i - 2] - m.c[i - 1] * z[i - 1] - (phi_v[i - 1].T * th)[0]
                     - zeta[i - 2] - m.rho_hat[i - 2])                                 # eq:eqai
         drive[i] = z[i - 1]
+        if i == n and m.chi is not None:     # anti-windup: step n works on zbar_n = z_n - chi (docs/method.md#actuator-limits)
+            zbar = named("zbar", z[n - 1] - m.chi, "z", rf"\bar{{z}}_{{{n}}}", n)
+            drive[i] = zbar
+            core = core + m.c[n - 1] * (z[n - 1] - zbar) - m.aux_gain * m.chi
         if i == n and m.dead_zone:
-            drive[i] = named("z_dz", dead_zone_error(z[n - 1], eps), "dead_zone", r"z_{\Delta}", n)
+            drive[i] = named("z_dz", dead_zone_error(drive[n], eps), "dead_zone", r"z_{\Delta}", n)
         law_i = m.Gamma[i - 1] * phi_v[i - 1] * drive[i]
         if m.sigma_theta > 0:
             law_i = m.Gamma[i - 1] * (phi_v[i - 1] * drive[i] + sp.ImmutableMatrix([leak(m.sigma_theta, i, s) for s in th]))
@@ -160,8 +166,12 @@ def derive(model: PlantModel) -> Controller:
         if i < n:
             alpha.append(named(f"alpha{i}", core, "alpha", rf"\alpha_{{{i}}}", i))
         else:
-            s_n = named("s_robust", RobustTerm(m.robust).expression(z[n - 1], eps), "robust", "s")
+            e_n = z[n - 1] if m.chi is None else zbar      # the error of step n's own dynamics
+            s_n = named("s_robust", RobustTerm(m.robust).expression(e_n, eps), "robust", "s")
             u = named("u_ctrl", (core - s_n * D_used) / m.g, "u", "u")                   # eq:equn
+            if m.saturation is not None:     # the actuator's limit (docs/method.md#actuator-limits)
+                v = u
+                u = named("u_sat", saturate(v, -m.u_max, m.u_max), "u", r"\operatorname{sat}(u)")
 
     rho_laws = [named(f"law_rho{i}", rho_law(i + 1), "law", rf"D^{{\alpha}}\hat{{\rho}}_{{{i}}}", i)
                 for i in range(1, n)]                                                   # eq:eqALi
@@ -172,7 +182,10 @@ def derive(model: PlantModel) -> Controller:
         D_law = named("law_D_free", D_law, "law_free", r"f_{\hat{D}}")
         D_law = projected(D_law, m.D_hat, m.D_max)
     D_law = named("law_D", D_law, "law", r"D^{\alpha}\hat{D}")
-    laws = tuple([e for v in theta_law for e in v] + rho_laws + [D_law])
+    laws = [e for vec in theta_law for e in vec] + rho_laws + [D_law]
+    if m.chi is not None:      # D^a chi = -c_chi chi + g (sat(v) - v): what the actuator did not deliver
+        laws.append(named("law_chi", -m.aux_gain * m.chi + m.g * (u - v), "law", r"D^{\alpha}\chi"))
+    laws = tuple(laws)
 
     rhs = [m.x[i] + (m.phi[i - 1].T * m.theta[i - 1])[0] for i in range(1, n)]
     rhs.append(m.g * m.u + (m.phi[n - 1].T * m.theta[n - 1])[0] + m.d)                 # eq:eqPro
@@ -180,5 +193,5 @@ def derive(model: PlantModel) -> Controller:
     return Controller(
         model=m, dag=dag, z=OneBased(z), virtual_control=OneBased(alpha), phi_v=OneBased(phi_v),
         zeta=OneBased(zeta, first=2), dalpha_dx=dalpha_dx, dalpha_dtheta=dalpha_dtheta,
-        adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs), D_used=D_used,
+        adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs), D_used=D_used, u_free=v,
     )

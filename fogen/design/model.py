@@ -86,6 +86,7 @@ class OperatingRegion:
     r: tuple[float, float]
     est: tuple[tuple[float, float], ...]       # in the `estimates` layout
     declared: tuple[str, ...] = ()             # the parts the spec gave ("x", "r", "estimates.D", ...)
+    guard: bool = False                        # the emitted step reports OUT_OF_REGION outside x and r
 
 
 @dataclass(frozen=True)
@@ -139,6 +140,14 @@ class PlantModel:
     # runtime gains (docs/method.md#runtime-gains): () for a constant-gain build
     gains: tuple[Gain, ...] = ()
     region: OperatingRegion | None = None      # what the design is checked for (build_model always sets it)
+    # actuator limits (docs/method.md#actuator-limits): u = sat(v) = min(max(v, -u_max), u_max) for
+    # saturation "clip" and "auxiliary"; "auxiliary" adds the estimate slot chi (last) with
+    # D^a chi = -aux_gain chi + g (sat(v) - v)
+    u_max: sp.Rational | None = None
+    rate_max: sp.Rational | None = None        # simulation only: the plant input moves at most rate_max h per sample
+    saturation: str | None = None
+    aux_gain: sp.Rational | None = None
+    chi: sp.Symbol | None = None               # the auxiliary state (saturation "auxiliary")
 
     @property
     def modified(self) -> bool:
@@ -221,13 +230,18 @@ def build_model(spec: PlantSpec) -> PlantModel:
         est.append(Slot(sym.name, sym, f"rho_hat_{i}: estimate of the bound of the approximation error rho_{i}",
                         rf"\hat{{\rho}}_{{{i}}}"))
     est.append(Slot(D_hat.name, D_hat, "D_hat: estimate of the disturbance bound D", r"\hat{D}"))
+    design = spec.design
+    chi = sp.Symbol("chi", real=True) if design.saturation == "auxiliary" else None
+    if chi is not None:
+        est.append(Slot(chi.name, chi, "chi: state of the anti-windup auxiliary system (docs/method.md#actuator-limits)",
+                        r"\chi"))
 
     theta = tuple(_vec(f"theta{i}", p[i - 1]) for i in range(1, n + 1))
     theta_slots = tuple(
         Slot(s.name, s, f"theta_{i}[{k}]: true parameter", rf"\theta_{{{i},{k}}}")
         for i in range(1, n + 1) for k, s in enumerate(theta[i - 1], start=1)
     )
-    design = spec.design
+    actuator = spec.actuator
     model = PlantModel(
         name=spec.name, n=n, p=p, q=q, alpha=spec.alpha,
         x=symbols.states(n),
@@ -246,6 +260,11 @@ def build_model(spec: PlantSpec) -> PlantModel:
         sigma_theta=design.leakage.sigma_theta, sigma_rho=design.leakage.sigma_rho,
         sigma_D=design.leakage.sigma_D, leakage_kind=design.leakage.kind, dead_zone=design.dead_zone,
         region=_region(spec, est),
+        u_max=actuator.u_max if actuator is not None else None,
+        rate_max=actuator.rate_max if actuator is not None else None,
+        saturation=design.saturation,
+        aux_gain=(design.aux_gain if design.aux_gain is not None else design.c[-1]) if chi is not None else None,
+        chi=chi,
     )
     return with_runtime_gains(model) if design.runtime_gains else model
 
@@ -261,10 +280,14 @@ def _region(spec: PlantSpec, est: list[Slot]) -> OperatingRegion:
 
     n_theta = sum(spec.q)
     per_est = [box(reg.theta_v)] * n_theta + [box(reg.rho)] * (spec.n - 1) + [box(reg.D)]
+    if len(est) > len(per_est):          # chi, the auxiliary state (0 while the actuator is not saturated)
+        per_est.append(CHI_BOX)
     assert len(per_est) == len(est)
     return OperatingRegion(x=tuple(box(i) for i in reg.x), r=box(reg.r), est=tuple(per_est),
-                           declared=reg.declared)
+                           declared=reg.declared, guard=reg.guard)
 
+
+CHI_BOX = (-1.0, 1.0)    # where verify draws the auxiliary state chi (it is not part of the spec's region)
 
 #: The PlantModel fields with_runtime_gains turns into gain symbols (and constant() back).
 GAIN_FIELDS = ("c", "Gamma", "lam", "eta", "a", "eps_min", "D_max", "sigma_theta", "sigma_rho", "sigma_D")
@@ -327,7 +350,8 @@ def _simulation(spec: PlantSpec) -> SimulationModel | None:
     init = sim.initial_estimates
     return SimulationModel(
         x0=tuple(sim.x0),
-        est0=(*(v for vec in init.theta_v for v in vec), *init.rho, init.D),
+        est0=(*(v for vec in init.theta_v for v in vec), *init.rho, init.D,
+              *((sp.Integer(0),) if spec.design.saturation == "auxiliary" else ())),
         theta=tuple(v for vec in sim.theta for v in vec),
         r=sim.r, d=sim.d, t_end=sim.t_end, h=sim.h)
 

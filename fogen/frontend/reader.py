@@ -42,6 +42,8 @@ from fogen.frontend.schema import (
     _DESIGN_OPTIONAL,
     _INIT_OPTIONAL,
     _INTEGRATOR_OPTIONAL,
+    _ACTUATOR_KEYS,
+    _ACTUATOR_OPTIONAL,
     _REGION_ESTIMATES,
     _REGION_OPTIONAL,
     DEFAULT_REGION_D,
@@ -49,6 +51,8 @@ from fogen.frontend.schema import (
     DEFAULT_REGION_R,
     DEFAULT_REGION_X,
     RegionSpec,
+    SATURATION_KINDS,
+    ActuatorSpec,
     _LEAKAGE_OPTIONAL,
     _SIM_KEYS,
     _SIM_OPTIONAL,
@@ -235,7 +239,8 @@ class _Reader:
         precision = self.option(top, "precision", "precision", PRECISIONS)
         p = tuple(len(row) for row in phi)
         q = tuple(itertools.accumulate(p))
-        design = self.design(top["design"], n, q)
+        actuator = self.actuator(top.get("actuator"))
+        design = self.design(top["design"], n, q, actuator)
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
         integrator = self.integrator(top.get("integrator"), simulation, alpha)
         design = self.boundary_layer(design, alpha, integrator)
@@ -244,7 +249,8 @@ class _Reader:
         self.precision_range(Precision(precision))
         return PlantSpec(
             name=name, alpha=alpha, phi=phi, g=g, design=design, precision=precision,
-            simulation=simulation, integrator=integrator, region=region, source=self.source, spec_hash=digest,
+            simulation=simulation, integrator=integrator, region=region, actuator=actuator, source=self.source,
+            spec_hash=digest,
             warnings=self.g_warnings(g, n, Precision(precision)) + self.region_warnings(region, simulation),
             lines=dict(self.lines),
         )
@@ -290,8 +296,10 @@ class _Reader:
         if design.D_max is not None and D[1] > design.D_max:
             self.fail("region.estimates.D", f"D_hat stays in [0, D_max = {_num(design.D_max)}] (projection): "
                                             f"the interval must end at <= D_max, got {_num(D[1])}")
+        guard = self.flag(sec, "guard", "region.guard") if "guard" in sec else design.preset == "sampled"
         return RegionSpec(x=x, r=r, theta_v=boxes.get("theta_v", DEFAULT_REGION_ESTIMATE),
-                          rho=boxes.get("rho", DEFAULT_REGION_ESTIMATE), D=D, declared=tuple(declared))
+                          rho=boxes.get("rho", DEFAULT_REGION_ESTIMATE), D=D, declared=tuple(declared),
+                          guard=guard)
 
     def domains(self, phi, g: sp.Expr, region: RegionSpec, simulation: SimulationSpec | None) -> None:
         """Every expression is real and smooth on the region (fogen.frontend.domain): phi_i and g on
@@ -305,6 +313,12 @@ class _Reader:
                 self.fail(path, f"{_show(expr)}: {problem.describe()} ({where}); declare region.x where "
                                 "it holds")
         if simulation is not None:
+            lo, hi = sampled_range(simulation.r, TIME, 0.0, float(simulation.t_end))
+            x1 = region.x[0]
+            if lo < float(x1[0]) or hi > float(x1[1]):
+                self.fail("simulation.r", f"r(t) reaches [{lo:.4g}, {hi:.4g}] on [0, t_end], outside {where}[0] = "
+                                          f"[{_num(x1[0])}, {_num(x1[1])}]: x1 tracks r, so the region must hold "
+                                          "its target (widen region.x[0] or change r)")
             t_box = {TIME: (0.0, float(simulation.t_end))}
             for key in ("r", "d"):
                 expr = getattr(simulation, key)
@@ -394,7 +408,17 @@ class _Reader:
             out.append(tuple(self.expression(e, f"{path}[{k}]", field) for k, e in enumerate(entries)))
         return tuple(out)
 
-    def design(self, value: Any, n: int, q: tuple[int, ...]) -> DesignSpec:
+    def actuator(self, value: Any) -> ActuatorSpec | None:
+        """actuator: {u_max, rate_max}; None when absent (an actuator that delivers any u)."""
+        if value is None:
+            return None
+        sec = self.mapping(value, "actuator", _ACTUATOR_KEYS, _ACTUATOR_OPTIONAL)
+        u_max = self.positive(sec["u_max"], "actuator.u_max", "the actuator limit u_max")
+        rate = (self.positive(sec["rate_max"], "actuator.rate_max", "the rate limit rate_max")
+                if "rate_max" in sec else None)
+        return ActuatorSpec(u_max=u_max, rate_max=rate)
+
+    def design(self, value: Any, n: int, q: tuple[int, ...], actuator: ActuatorSpec | None = None) -> DesignSpec:
         required = _DESIGN_KEYS + (("lambda",) if n >= 2 else ())
         design = self.mapping(value, "design", required, tuple(k for k in _DESIGN_OPTIONAL if k not in required))
         gammas = self.sequence(design["Gamma"], "design.Gamma", f"Gamma_1..Gamma_{n}", n)
@@ -403,6 +427,7 @@ class _Reader:
             self.fail("design.eps_min", f"the floor on epsilon must be >= 0, got {design['eps_min'].text}")
         modifications = self.modifications(design, eps_min)
         eps_min = modifications.pop("eps_min", eps_min)
+        modifications.update(self.saturation(design, modifications["preset"], actuator))
         return DesignSpec(
             c=self.gains(design["c"], "design.c", "c", n),
             Gamma=tuple(self.gamma(g, i, qi) for i, (g, qi) in enumerate(zip(gammas, q), start=1)),
@@ -424,7 +449,7 @@ class _Reader:
         is resolved once the sampling period is known (see `boundary_layer`)."""
         preset = self.option(design, "preset", "design.preset", PRESETS)
         D_max = self.positive(design["D_max"], "design.D_max", "the bound D_max of D_hat") if "D_max" in design else None
-        layer = design.get("boundary_layer", _AUTO_TEXT if preset == "sampled" else None)
+        layer = design.get("boundary_layer", _ADAPTIVE_TEXT if preset == "sampled" else None)
         out: dict[str, Any] = dict(preset=preset, D_max=D_max, boundary_layer=None)
         if preset == "sampled" and D_max is None:
             self.fail("design.D_max", "preset sampled needs D_max, the bound the projection keeps D_hat in "
@@ -452,6 +477,25 @@ class _Reader:
                                           "(design.boundary_layer or preset: sampled): without one eps(t) -> 0")
         out.update(dead_zone=dead_zone, leakage=self.leakage(design.get("leakage")))
         return out
+
+    def saturation(self, design: dict[str, Any], preset: str, actuator: ActuatorSpec | None) -> dict[str, Any]:
+        """design.saturation and design.aux_gain (docs/method.md#actuator-limits): with actuator.u_max
+        the default is auxiliary under preset: sampled, else clip; without it neither key is allowed."""
+        if "saturation" in design:
+            kind = self.choice(design["saturation"], "design.saturation", SATURATION_KINDS)
+            if actuator is None:
+                self.fail("design.saturation", f"saturation: {kind} needs the actuator's limit: give actuator.u_max")
+        elif actuator is not None:
+            kind = "auxiliary" if preset == "sampled" else "clip"
+        else:
+            kind = None
+        gain = None
+        if "aux_gain" in design:
+            gain = self.positive(design["aux_gain"], "design.aux_gain", "the auxiliary system's gain aux_gain")
+            if kind != "auxiliary":
+                self.fail("design.aux_gain", "aux_gain is the gain of the anti-windup auxiliary system: it needs "
+                                             "design.saturation: auxiliary (and actuator.u_max)")
+        return dict(saturation=kind, aux_gain=gain)
 
     def flag(self, section: dict[str, Any], key: str, path: str) -> bool:
         """An optional boolean (default false)."""
@@ -584,7 +628,7 @@ class _Reader:
 
 _EMPTY: list[Any] = []
 _ZERO_TEXT = Scalar("0", TAG + "int")
-_AUTO_TEXT = Scalar("auto", TAG + "str")
+_ADAPTIVE_TEXT = Scalar("adaptive", TAG + "str")   # the sampled preset's layer (docs/method.md#presets)
 
 
 # --- helpers ----------------------------------------------------------------------------

@@ -23,6 +23,7 @@ PRECISIONS = ("double", "float")
 PRESETS = ("paper", "sampled")          # design.preset (docs/method.md#deployable-modifications)
 LEAKAGE_KINDS = ("sigma", "e")          # design.leakage.kind: sigma- or e-modification
 LAYER_RULES = ("auto", "adaptive")      # design.boundary_layer values that derive eps_inf from h
+SATURATION_KINDS = ("clip", "auxiliary")  # design.saturation with actuator.u_max (docs/method.md#actuator-limits)
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,18 @@ class DesignSpec:
     # the gains as run-time inputs of the emitted C (a <name>_gains struct; docs/method.md#runtime-gains);
     # the values above are their defaults
     runtime_gains: bool = False
+    # actuator limits (docs/method.md#actuator-limits): None without actuator.u_max; "clip" saturates u,
+    # "auxiliary" adds the anti-windup auxiliary system chi with gain aux_gain (default c_n)
+    saturation: str | None = None
+    aux_gain: sp.Rational | None = None
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """The actuator (YAML key `actuator`; docs/method.md#actuator-limits)."""
+
+    u_max: sp.Rational                          # |u| <= u_max
+    rate_max: sp.Rational | None = None         # |du/dt| <= rate_max (simulation: per sample)
 
 
 @dataclass(frozen=True)
@@ -106,6 +119,7 @@ class RegionSpec:
     rho: Interval                               # every rho_hat_i
     D: Interval                                 # D_hat
     declared: tuple[str, ...] = ()              # of "x", "r", "estimates.theta_v", "estimates.rho", "estimates.D"
+    guard: bool = False                         # region.guard: <name>_step reports OUT_OF_REGION (docs/method.md#region-guard)
 
 
 @dataclass(frozen=True)
@@ -119,6 +133,7 @@ class PlantSpec:
     simulation: SimulationSpec | None = None
     integrator: IntegratorSpec | None = None    # None: no sampling period given (no step function emitted)
     region: RegionSpec | None = None            # the operating region (defaults filled in by the reader)
+    actuator: ActuatorSpec | None = None        # actuator limits; None: an actuator that delivers any u
     source: str = "<string>"                    # file name for messages
     spec_hash: str = ""                         # sha256 of the canonical spec content
     warnings: tuple[str, ...] = field(default=())  # non-fatal findings, one line each
@@ -147,17 +162,20 @@ class PlantSpec:
 _MAX_SPEC_CHARS = 1_000_000
 
 _TOP_KEYS = ("name", "alpha", "phi", "g", "design")
-_TOP_OPTIONAL = ("precision", "simulation", "integrator", "region")
+_TOP_OPTIONAL = ("precision", "simulation", "integrator", "region", "actuator")
+_ACTUATOR_KEYS = ("u_max",)
+_ACTUATOR_OPTIONAL = ("rate_max",)
 _DESIGN_KEYS = ("c", "Gamma", "eta", "a")
 _DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule",
-                    "preset", "boundary_layer", "D_max", "leakage", "dead_zone", "runtime_gains")
+                    "preset", "boundary_layer", "D_max", "leakage", "dead_zone", "runtime_gains",
+                    "saturation", "aux_gain")
 _LEAKAGE_OPTIONAL = ("sigma_theta", "sigma_rho", "sigma_D", "kind")
 AUTO_LAYER_DIGITS = 3               # eps_inf of boundary_layer: auto, rounded up to this many digits
 _SIM_KEYS = ("theta", "x0", "t_end", "h")
 _SIM_OPTIONAL = ("d", "r", "initial_estimates")
 _INIT_OPTIONAL = ("theta_v", "rho", "D")
 _INTEGRATOR_OPTIONAL = ("h", "horizon", "tol")
-_REGION_OPTIONAL = ("x", "r", "estimates")
+_REGION_OPTIONAL = ("x", "r", "estimates", "guard")
 _REGION_ESTIMATES = ("theta_v", "rho", "D")
 # The default operating region (docs/method.md#operating-region): the box verify has always drawn
 # its points from. D_hat: [0, D_max] with a projection, else [0, DEFAULT_REGION_D].
