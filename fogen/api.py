@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import os
 import re
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
@@ -43,8 +44,8 @@ ESTIMATE_ACCESSORS = ("estimates", "get_estimates", "read_estimates", "ctrl_esti
 
 
 class ControllerStepError(RuntimeError):
-    """The C step refused a sample (status != OK): u is the held last u, the
-    estimates are unchanged."""
+    """The C step refused a sample (an ERR_* status; fogen.codegen.signatures.refused): u is the
+    held last u, the estimates are unchanged."""
 
     def __init__(self, name: str, status: str, code: int, t: float, u: float):
         self.status, self.code, self.t, self.u = status, code, t, u
@@ -171,13 +172,21 @@ class Controller:
     """The emitted controller object `<name>_ctrl` with `<name>_init` / `<name>_step`.
 
     step(t, x, r, dr) -> u takes one sample (t: time since init, x: the measured
-    state, r and dr = D^alpha r at t) and returns the control to hold until the next
-    sample. `status` is the name of the last status code ("OK", "ERR_INPUT",
-    "ERR_GAIN", "ERR_NONFINITE"; see the manifest). A refused sample raises
-    ControllerStepError (with raise_on_error=False it returns the held u instead
-    and only sets `status`). Sizes, signatures and codes come from the manifest."""
+    state, n values, r and dr = D^alpha r at t) and returns the control to hold until
+    the next sample. `status` is the name of the last status code ("OK",
+    "BEYOND_HORIZON": taken; "ERR_INPUT", "ERR_GAIN", "ERR_NONFINITE": refused; see the
+    manifest). A refused sample raises ControllerStepError (with raise_on_error=False
+    it returns the held u instead and only sets `status`). Sizes, signatures and codes
+    come from the manifest; an array of another length or shape is a ValueError.
+
+    Threads: every call holds the instance's lock, so threads sharing one Controller
+    take turns (each call sees its own x and gets its own u; `status` is the last
+    call's, of whichever thread). The C itself is re-entrant per instance, not
+    shareable: one <name>_ctrl per thread runs in parallel, one shared needs a lock."""
 
     def __init__(self, build: Build, est0=None, raise_on_error: bool = True):
+        from fogen.codegen.signatures import refused
+
         manifest = build.manifest
         if manifest is None or not manifest.has("step"):
             raise FogenError(f"{build.name}: no controller step was emitted (the spec gives no sampling "
@@ -190,10 +199,12 @@ class Controller:
         self._lib = _library(build.code)
         self._struct = self._lib.struct("ctrl")
         self._codes = {v: k for k, v in manifest.status.items()}
+        self._taken = {v for k, v in manifest.status.items() if not refused(k)}    # OK, BEYOND_HORIZON
         self._x = np.zeros(manifest.sizes["NX"], dtype=self._lib.dtype)
         self._u = np.zeros(1, dtype=self._lib.dtype)
         self._accessor = next((a for a in ESTIMATE_ACCESSORS if manifest.has(a)), None)
         self._groups = _estimate_groups(manifest)
+        self._lock = threading.RLock()         # one call at a time on the struct and the buffers
         self.status = "OK"
         self.reset(est0)
 
@@ -216,11 +227,10 @@ class Controller:
         """`<name>_init` again: estimates est0 (NEST values in the manifest's layout;
         default default_est0()), the history emptied, the next sample is sample 0. In a
         runtime-gain build init loads the default gains: set_gains again after a reset."""
-        values = self.default_est0() if est0 is None else np.asarray(est0, dtype=float).ravel()
-        if values.size != self.n_est:
-            raise ValueError(f"{self.name}: est0 needs {self.n_est} values, got {values.size}")
-        code = int(self._lib.init(self._struct, self.h, self._lib.as_array(values)))
-        self.status = self._codes.get(code, str(code))
+        values = self.default_est0() if est0 is None else self._vector(est0, self.n_est, "est0", "NEST")
+        with self._lock:
+            code = int(self._lib.init(self._struct, self.h, self._lib.as_array(values)))
+            self.status = self._codes.get(code, str(code))
         if code != 0:
             raise FogenError(f"{self.name}_init failed: {self.status} ({code})")
 
@@ -233,7 +243,8 @@ class Controller:
         """name -> default value (<name>_gains_default); a runtime-gain build only."""
         self._need_gains()
         g = np.zeros(self.manifest.sizes["NGAINS"], dtype=self._lib.dtype)
-        self._lib.gains_default(g)
+        with self._lock:
+            self._lib.gains_default(g)
         return {name: float(v) for name, v in zip(self.gain_names, g)}
 
     @property
@@ -241,7 +252,8 @@ class Controller:
         """name -> the value in use (<name>_get_gains)."""
         self._need_gains()
         g = np.zeros(self.manifest.sizes["NGAINS"], dtype=self._lib.dtype)
-        self._lib.get_gains(self._struct, g)
+        with self._lock:
+            self._lib.get_gains(self._struct, g)
         return {name: float(v) for name, v in zip(self.gain_names, g)}
 
     def set_gains(self, gains) -> None:
@@ -250,14 +262,13 @@ class Controller:
         (ERR_GAINS: not finite, not > 0, or a Gamma_i not symmetric positive definite); the
         gains in use are then unchanged. A Gamma_i entry given by name sets its mirror too."""
         self._need_gains()
-        if isinstance(gains, Mapping):
-            in_use = self.gains
-            vector = self.manifest.gain_vector(dict(gains), base=[in_use[n] for n in self.gain_names])
-        else:
-            vector = np.asarray(gains, dtype=float).ravel()
-            if vector.size != len(self.gain_names):
-                raise ValueError(f"{self.name}: {len(self.gain_names)} gains needed, got {vector.size}")
-        code = int(self._lib.set_gains(self._struct, self._lib.as_array(vector)))
+        with self._lock:                         # the gains in use read and replaced in one go
+            if isinstance(gains, Mapping):
+                in_use = self.gains
+                vector = self.manifest.gain_vector(dict(gains), base=[in_use[n] for n in self.gain_names])
+            else:
+                vector = self._vector(gains, len(self.gain_names), "the gain vector", "NGAINS")
+            code = int(self._lib.set_gains(self._struct, self._lib.as_array(vector)))
         if code != 0:
             raise FogenError(f"{self.name}_set_gains refused the gains: {self._codes.get(code, code)} "
                              "(a gain not finite or not > 0, or a Gamma_i not symmetric positive definite); "
@@ -267,14 +278,31 @@ class Controller:
         if not self.manifest.gains:
             raise FogenError(f"{self.name}: this build has constant gains (build with runtime_gains=True)")
 
+    def _vector(self, values, size: int, what: str, macro: str) -> np.ndarray:
+        """values as exactly `size` floats: a 1-D sequence of that length (a scalar when size is 1).
+        Anything else is a ValueError naming the size (numpy would broadcast a scalar or a
+        1-element list over every entry)."""
+        try:
+            array = np.asarray(values, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{self.name}: {what} must be {size} real numbers ({macro} = {size}): {exc}") from None
+        if array.ndim == 0 and size == 1:
+            array = array.reshape(1)
+        if array.shape != (size,):
+            raise ValueError(f"{self.name}: {what} must be a 1-D sequence of {macro} = {size} values, "
+                             f"got shape {array.shape}")
+        return array
+
     def step(self, t: float, x, r: float = 0.0, dr: float = 0.0) -> float:
-        """One sample of `<name>_step`; returns u."""
-        self._x[:] = np.asarray(x, dtype=float).ravel()
-        code = int(self._lib.step(self._struct, float(t), self._x, float(r), float(dr), self._u))
-        self.status = self._codes.get(code, str(code))
-        u = float(self._u[0])
-        if code != 0 and self.raise_on_error:
-            raise ControllerStepError(self.name, self.status, code, float(t), u)
+        """One sample of `<name>_step`; returns u. x: the n = NX state values (1-D)."""
+        values = self._vector(x, self.n, "x", "n")
+        with self._lock:
+            self._x[:] = values
+            code = int(self._lib.step(self._struct, float(t), self._x, float(r), float(dr), self._u))
+            self.status = status = self._codes.get(code, str(code))
+            u = float(self._u[0])
+        if self.raise_on_error and code not in self._taken:
+            raise ControllerStepError(self.name, status, code, float(t), u)
         return u
 
     def save(self) -> bytes:
@@ -282,13 +310,15 @@ class Controller:
         history, estimates, last u); restore() returns to it. Valid for this build on this
         machine only. With save/restore the controller is a pure function of (state, input),
         as a discrete-time system library expects (see tests/test_python_control.py)."""
-        return bytes(self._struct)
+        with self._lock:
+            return bytes(self._struct)
 
     def restore(self, snapshot: bytes) -> None:
         """Continue from a save() of this build."""
         if len(snapshot) != len(self._struct):
             raise ValueError(f"{self.name}: a snapshot has {len(self._struct)} bytes, got {len(snapshot)}")
-        ctypes.memmove(self._struct, snapshot, len(self._struct))
+        with self._lock:
+            ctypes.memmove(self._struct, snapshot, len(self._struct))
 
     @property
     def estimates(self) -> dict[str, np.ndarray]:
@@ -307,7 +337,8 @@ class Controller:
                 f"(none of {', '.join(ESTIMATE_ACCESSORS)} in the manifest); the emitted C of this "
                 "fogen version keeps them private to <name>_ctrl")
         out = np.zeros(self.n_est, dtype=self._lib.dtype)
-        getattr(self._lib, self._accessor)(self._struct, out)
+        with self._lock:
+            getattr(self._lib, self._accessor)(self._struct, out)
         return out.astype(float)
 
 

@@ -112,6 +112,79 @@ def test_refused_sample_raises_or_holds(second):
         ctrl.reset([0.0, 1.0])
 
 
+@pytest.mark.parametrize("x", [[0.5], 0.5, [0.5, -0.5, 0.1], [[0.5], [-0.5]], [[0.5, -0.5]], "ab", [0.5, "x"]])
+def test_step_refuses_an_x_of_another_length_or_shape(second, x):
+    """n = 2: a scalar or a 1-element x used to be broadcast to both states (u computed, status OK)."""
+    ctrl = second.controller()
+    with pytest.raises(ValueError, match=r"\bn = 2\b"):
+        ctrl.step(0.0, x)
+    assert ctrl.status == "OK" and ctrl.step(0.0, (0.5, -0.5)) == second.controller().step(0.0, [0.5, -0.5])
+
+
+def test_est0_and_snapshots_must_have_their_size(second):
+    ctrl = second.controller()
+    for est0 in ([0.0] * 4, [0.0] * 6, 0.0, np.zeros((5, 1)), np.zeros((1, 5))):
+        with pytest.raises(ValueError, match="NEST = 5"):
+            ctrl.reset(est0)
+    with pytest.raises(ValueError, match="bytes"):
+        ctrl.restore(ctrl.save()[:-1])
+
+
+def test_a_scalar_x_is_taken_when_n_is_1():
+    b = fogen.build(EXAMPLES / "first_order.yaml")
+    assert b.controller().step(0.0, 0.3) == b.controller().step(0.0, [0.3])
+    with pytest.raises(ValueError, match=r"\bn = 1\b"):
+        b.controller().step(0.0, [0.3, 0.3])
+
+
+def test_threads_sharing_a_controller_take_turns(second):
+    """Two threads stepping one Controller: each C call sees the x its thread passed and each
+    thread gets the u that call computed (without the instance lock the shared x/u buffers and
+    the struct were used by both at once: 180 of 40000 calls returned the other thread's u). The
+    C step is wrapped to record what it saw and to sleep inside the call (releasing the GIL, as a
+    slow step would), so an unguarded overlap is all but certain; with the lock there is none."""
+    import threading
+    import time
+
+    ctrl = second.controller(raise_on_error=False)
+    inner = ctrl._lib._functions["step"]
+    books = threading.Lock()
+    inside, most, seen = [0], [0], {}
+
+    def recording_step(c, t, x, r, dr, u):
+        with books:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        x_seen = x.copy()
+        time.sleep(0.0005)
+        status = inner(c, t, x, r, dr, u)
+        seen[(threading.get_ident(), t)] = (x_seen, float(u[0]))
+        with books:
+            inside[0] -= 1
+        return status
+
+    ctrl._lib._functions["step"] = recording_step
+    start = threading.Barrier(2)
+    got: dict = {}
+
+    def worker(sign: float) -> None:
+        start.wait()
+        for k in range(40):
+            x = np.array([sign * 0.5 * (1 + k / 40), -sign * 0.5])
+            got[(threading.get_ident(), k * 0.01)] = (x, ctrl.step(k * 0.01, x))
+
+    threads = [threading.Thread(target=worker, args=(s,)) for s in (1.0, -1.0)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert most[0] == 1, "two C steps ran at once on one controller"
+    assert len(got) == 80 and set(got) == set(seen)
+    for key, (x, u) in got.items():
+        x_seen, u_seen = seen[key]
+        assert np.array_equal(x_seen, x) and u == u_seen
+
+
 def test_no_step_without_sampling_period():
     spec = {"name": "bare", "alpha": 0.9, "phi": [["x1"]], "g": "1",
             "design": {"c": [2], "Gamma": [1], "eta": 1, "a": 1}}

@@ -270,6 +270,11 @@ def test_api_controller_gains(sampled):
     assert c.gains["Gamma2_1_2"] == 0.5
     with pytest.raises(FogenError, match="constant gains"):
         fogen.build(SAMPLED).controller().set_gains({"eta": 1.0})
+    vector = list(c.gains.values())
+    for wrong in (vector[:-1], vector + [1.0], 8.0, [vector]):    # a scalar used to be broadcast to every gain
+        with pytest.raises(ValueError, match=f"NGAINS = {len(vector)}"):
+            c.set_gains(wrong)
+    assert list(c.gains.values()) == vector
 
 
 # --------------------------------------------------------------------------

@@ -272,6 +272,18 @@ STATUS = {
                           "is approximated beyond tol)"),
 }
 
+#: The statuses of <name>_step that take the sample; every other one (ERR_*) refuses it (u held,
+#: estimates unchanged) and is an error of the run it happens in (simulate, sweep, the API's
+#: Controller.step and Result.status). BEYOND_HORIZON is taken: a note, not an error.
+TAKEN = ("OK", "BEYOND_HORIZON")
+
+
+def refused(status: str) -> bool:
+    """True for a status name of <name>_step that refuses the sample (ERR_*, or a code unknown to
+    the manifest); False for OK and BEYOND_HORIZON."""
+    return status not in TAKEN
+
+
 #: The status code runtime-gain builds add (docs/method.md#runtime-gains).
 GAIN_STATUS = {
     "ERR_GAINS": (6, "set_gains: a gain is not finite or not positive, or a Gamma_i is not symmetric positive "
