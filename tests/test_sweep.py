@@ -426,9 +426,23 @@ def test_evaluator_pickles_small_and_without_builds(evaluator):
     assert clone.run(Case.of({"x0[1]": 0.1})).metrics == evaluator.run(Case.of({"x0[1]": 0.1})).metrics
 
 
-def test_evaluator_accepts_spec_text():
-    ev = Evaluator(SPEC_PATH.read_text(), t_end=1.0)
+def test_evaluator_takes_spec_text_only_when_told():
+    ev = Evaluator.from_text(SPEC_PATH.read_text(), t_end=1.0)
     assert ev.spec_hash == SPEC.spec_hash and ev.source == "<string>"
+    with pytest.raises(SpecError, match="cannot read spec file"):      # a str is a path, never YAML
+        Evaluator(SPEC_PATH.read_text(), t_end=1.0)
+
+
+def test_a_spec_path_with_newlines_is_a_path(tmp_path):
+    """The evaluator used to take any string with a newline for YAML text: the reader had validated
+    the file, the evaluator parsed its name as YAML (here the start of another plant) instead."""
+    folder = tmp_path / "name: other_plant\nalpha: 0.5"
+    folder.mkdir()
+    path = folder / "spec\n.yaml"
+    path.write_text(SPEC_PATH.read_text())
+    for given in (path, str(path)):
+        ev = Evaluator(given, t_end=1.0)
+        assert ev.spec_hash == SPEC.spec_hash and ev.spec().name == SPEC.name and ev.source == str(path)
 
 
 def test_chunks_group_by_design(evaluator):

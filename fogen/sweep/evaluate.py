@@ -2,7 +2,8 @@
 
 Interface (what executors, results and tuning rely on):
 
-    ev = Evaluator(spec_path_or_text, t_end=None, metrics=METRICS, chatter=Chatter(), mode="sampled")
+    ev = Evaluator(spec_path, t_end=None, metrics=METRICS, chatter=Chatter(), mode="sampled")
+    ev = Evaluator.from_text(spec_text, source="<string>", ...)    the same from YAML text
     ev.run(case) -> Row          never raises for a diverged run (Row.diverged_at is set), nor for a
                                  case the spec's reader refuses (status error, its message)
     ev.design_key(case) -> str   runs with equal keys share one controller build (here: equal h)
@@ -33,7 +34,6 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Sequence
 
 from fogen import __version__
@@ -79,15 +79,22 @@ class Evaluator:
 
     kind = "fogen.simulate/emitted-C/runtime-gains"
 
-    def __init__(self, spec: str | os.PathLike[str], *, t_end: float | None = None,
+    def __init__(self, spec_path: str | os.PathLike[str], *, t_end: float | None = None,
                  metrics: Sequence[str] = METRICS, chatter: Chatter = Chatter(), source: str | None = None,
-                 mode: str = "sampled"):
+                 mode: str = "sampled", text: str | None = None):
+        """spec_path: the spec file, always a path (whatever its characters: a name with a newline
+        is a name, never YAML). `text`: the spec's YAML text instead of reading spec_path (which
+        then only names it in messages); from_text is the spelling for that."""
         if mode not in MODES:
             raise ValueError(f"unknown simulation mode {mode!r} (one of {', '.join(MODES)})")
+        if not isinstance(spec_path, (str, os.PathLike)):
+            raise TypeError(f"Evaluator: spec_path must be a path, got {type(spec_path).__name__}")
+        if text is not None and not isinstance(text, str):
+            raise TypeError(f"Evaluator: text must be str, got {type(text).__name__}")
         self.mode = mode
-        text, src = _spec_text(spec)
-        self.spec_text = text
-        self.source = source or src
+        path = os.fspath(spec_path)
+        self.spec_text = read_text_file(path, "spec") if text is None else text
+        self.source = source or path
         self.t_end = None if t_end is None else float(t_end)
         unknown = [m for m in metrics if m not in METRICS]
         if unknown:
@@ -100,6 +107,11 @@ class Evaluator:
         self.spec_hash = parsed.spec_hash
         self.horizon = self.t_end if self.t_end is not None else float(parsed.simulation.t_end)
         self.estimate_names = _estimate_names(parsed)
+
+    @classmethod
+    def from_text(cls, text: str, *, source: str = "<string>", **settings) -> Evaluator:
+        """An Evaluator of spec YAML text (not read from a file); source names it in messages."""
+        return cls(source, text=text, **settings)
 
     # -- pickling: the text and settings only --
 
@@ -256,13 +268,3 @@ def _estimate_names(spec: PlantSpec) -> list[str]:
     from fogen.design.model import build_model
 
     return [s.name for s in build_model(spec).estimates]
-
-
-def _spec_text(spec: str | os.PathLike[str]) -> tuple[str, str]:
-    """(text, source name): a path (a PathLike, or a one-line string naming a file) is read;
-    any other string is the spec's YAML text."""
-    if isinstance(spec, os.PathLike) or ("\n" not in spec and (spec.endswith((".yaml", ".yml"))
-                                                                  or Path(spec).is_file())):
-        path = os.fspath(spec)
-        return read_text_file(path, "spec"), path
-    return spec, "<string>"
