@@ -2,7 +2,7 @@
 
     fogen build SPEC [-o DIR] [--precision double|float] [--history double|float] [--runtime-gains]
                 [--force] [--report]
-    fogen verify SPEC [--points N] [--seed S] [--precision double|float] [--runtime-gains]
+    fogen verify SPEC [--points N] [--seed S] [--precision double|float] [--runtime-gains] [--strict]
     fogen show SPEC [--latex]
     fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--solver pece|implicit|implicit-trapezoid]
                    [--substeps M] [--log samples|nodes] [--dr exact|on-target] [--uncontrolled]
@@ -274,15 +274,16 @@ def cmd_verify(args, ui: _Ui) -> int:
         report = verify(ctrl, code, points=args.points, seed=args.seed)
     for check in report.checks:
         ui.result(check.line())
-    ui.result(f"{spec.name}: {'all checks passed' if report.passed else 'VERIFICATION FAILED'}")
+    strict_failure = args.strict and report.passed and bool(report.warned)
+    passed = report.passed and not strict_failure
+    verdict = "all checks passed" if passed else "VERIFICATION FAILED"
+    if strict_failure:
+        verdict += f" (--strict: {len(report.warned)} WARN)"
+    ui.result(f"{spec.name}: {verdict}")
     ui.summary.update(
-        command="verify", name=spec.name, status="ok" if report.passed else "failed", passed=report.passed,
-        precision=precision, points=args.points, seed=args.seed,
-        checks=[dict(name=c.name, applicable=c.applicable, passed=c.passed, comparisons=c.count, worst=c.worst,
-                     tolerance=c.tol, where=c.where, note=c.note,
-                     **({"status": c.status, "message": c.message} if hasattr(c, "status") else {}))
-                for c in report.checks])
-    return EXIT_OK if report.passed else EXIT_VERIFY_FAILED
+        command="verify", name=spec.name, status="ok" if passed else "failed", passed=passed, strict=args.strict,
+        precision=precision, points=args.points, seed=args.seed, checks=[c.summary() for c in report.checks])
+    return EXIT_OK if passed else EXIT_VERIFY_FAILED
 
 
 def cmd_simulate(args, ui: _Ui) -> int:
@@ -448,6 +449,7 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
     v.add_argument("--runtime-gains", action="store_true",
                    help="verify the runtime-gain build (random gains; and against the constant build)")
+    v.add_argument("--strict", action="store_true", help="a WARN fails too (exit 1), not only a FAIL")
     v.set_defaults(func=cmd_verify)
 
     m = sub.add_parser("simulate", parents=[common, machine],
@@ -553,9 +555,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _json_safe(value):
-    """Strict JSON: non-finite floats become the strings "nan", "inf", "-inf"."""
+    """Strict JSON: a non-finite float becomes null (a number is a number or null, never a string)."""
     if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
+        return None
     if isinstance(value, dict):
         return {str(k): _json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

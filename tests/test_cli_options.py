@@ -11,6 +11,7 @@ never a traceback.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -97,14 +98,56 @@ def test_build_json_is_the_only_stdout(capsys, tmp_path):
     assert code == 0 and json.loads(out)["up_to_date"] is True and err == ""
 
 
+def _strings_that_are_numbers(value) -> list[str]:
+    if isinstance(value, dict):
+        return [s for v in value.values() for s in _strings_that_are_numbers(v)]
+    if isinstance(value, list):
+        return [s for v in value for s in _strings_that_are_numbers(v)]
+    return [value] if isinstance(value, str) and value.strip().lower() in ("nan", "inf", "-inf", "infinity") else []
+
+
 def test_verify_json_and_quiet(capsys):
+    """Every check has a status ok | warn | fail | skip; its figures are numbers or null (the
+    sampled-data WARN used to read "comparisons": 0, "worst": "nan"); a WARN passes."""
     code, out, err = run(capsys, "verify", GOOD, "--points", "3", "--json", "-q")
     assert code == 0 and err == ""
     summary = json.loads(out)
-    numeric = [c for c in summary["checks"] if "status" not in c]
-    verdicts = [c for c in summary["checks"] if "status" in c]        # the sampled-data check
-    assert summary["passed"] and [c["comparisons"] > 0 for c in numeric] == [True] * 3
-    assert [c["status"] for c in verdicts] == ["WARN"]                 # the paper's eps(t) -> 0
+    checks = summary["checks"]
+    assert summary["passed"] and summary["status"] == "ok" and summary["strict"] is False
+    assert [c["status"] for c in checks] == ["ok", "ok", "ok", "warn"]          # the paper's eps(t) -> 0
+    assert [c["comparisons"] > 0 for c in checks[:3]] == [True] * 3
+    warn = checks[3]
+    assert warn["passed"] is True and warn["comparisons"] is None and "lambda*" in warn["message"]
+    for c in checks:
+        assert all(c[key] is None or isinstance(c[key], (int, float)) for key in ("worst", "tolerance"))
+    assert _strings_that_are_numbers(summary) == []
+
+
+def test_verify_strict_fails_on_a_warn(capsys):
+    code, out, err = run(capsys, "verify", GOOD, "--points", "2", "--strict", "-q")
+    assert code == 1 and out.splitlines()[3].startswith("WARN ")
+    assert out.splitlines()[-1].endswith("VERIFICATION FAILED (--strict: 1 WARN)")
+    code, out, _ = run(capsys, "verify", GOOD, "--points", "2", "--strict", "--json", "-q")
+    summary = json.loads(out)
+    assert code == 1 and summary["exit_code"] == 1 and summary["status"] == "failed" and not summary["passed"]
+    assert summary["strict"] is True and [c["status"] for c in summary["checks"]][3] == "warn"
+    # the sampled preset has no WARN: --strict passes it
+    code, out, err = run(capsys, "verify", EXAMPLES / "paper_second_order_sampled.yaml", "--points", "2",
+                         "--strict", "-q")
+    assert code == 0 and out.splitlines()[-1].endswith("all checks passed"), out + err
+
+
+def test_check_statuses_and_json_numbers():
+    from fogen.checks.results import VERDICTS, CheckResult, SampledCheck
+
+    assert CheckResult("c", 3, 1e-13, 1e-9, "").verdict == "ok"
+    assert CheckResult("c", 3, math.nan, 1e-9, "").summary()["worst"] is None
+    assert CheckResult("c", 3, math.inf, 1e-9, "x").summary()["status"] == "fail"
+    assert CheckResult("p", 0, 0.0, 1e-9, "", applicable=False).verdict == "skip"
+    for status, verdict in (("ok", "ok"), ("WARN", "warn"), ("FAIL", "fail"), ("skip", "skip")):
+        check = SampledCheck("s", 0, math.nan, 0.9, "", status=status, message="m")
+        assert check.verdict == verdict in VERDICTS and check.summary()["comparisons"] is None
+        assert check.summary()["worst"] is None
 
 
 def test_errors_under_json_are_still_one_json_object(capsys, tmp_path):
