@@ -421,6 +421,16 @@ class Result:
         return self.raw.stopped
 
     @property
+    def status(self) -> str:
+        """ok, diverged (stopped early) or step_error (the controller's step refused samples with an
+        ERR_* status and held u there: `step_errors`, name -> (samples, first t)); as the CLI's."""
+        return self.raw.outcome
+
+    @property
+    def step_errors(self) -> dict[str, tuple[int, float]]:
+        return dict(self.raw.step_errors)
+
+    @property
     def notes(self) -> list[str]:
         return list(self.raw.notes)
 

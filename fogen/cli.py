@@ -53,7 +53,7 @@ EXIT_CODES = f"""exit status:
   {EXIT_OK}  ok
   {EXIT_VERIFY_FAILED}  verification failed (verify; build's self-check)
   {EXIT_BAD_INPUT}  bad input: spec, option or output path (one line on stderr, nothing written)
-  {EXIT_DIVERGED}  simulation diverged (simulate)
+  {EXIT_DIVERGED}  simulation diverged, or its controller step refused samples (simulate)
   {EXIT_INTERNAL}  internal error (one line; run with --debug for the traceback)"""
 
 
@@ -322,13 +322,13 @@ def cmd_simulate(args, ui: _Ui) -> int:
     import numpy as np
 
     ui.summary.update(
-        command="simulate", name=spec.name, status="diverged" if result.stopped else "ok",
-        stopped=result.stopped, csv=str(csv_path), plots=[str(p) for p in plots], rows=len(result.data),
+        command="simulate", name=spec.name, status=result.outcome, stopped=result.stopped,
+        step_errors={k: dict(samples=c, first_t=t) for k, (c, t) in result.step_errors.items()}, csv=str(csv_path), plots=[str(p) for p in plots], rows=len(result.data),
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
         dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,
         solver=result.solver, solver_id=result.solver_id, logged=result.logged)
-    return EXIT_DIVERGED if result.stopped else EXIT_OK
+    return EXIT_OK if result.outcome == "ok" else EXIT_DIVERGED
 
 
 def cmd_paper(args, ui: _Ui) -> int:

@@ -185,6 +185,32 @@ def test_threads_sharing_a_controller_take_turns(second):
         assert np.array_equal(x_seen, x) and u == u_seen
 
 
+def test_beyond_the_horizon_is_taken_not_refused():
+    """BEYOND_HORIZON takes the sample (a note, not an error): step returns the new u and does not
+    raise; it used to raise ControllerStepError like a refused sample."""
+    data = yaml.safe_load(SECOND.read_text())
+    data["integrator"] = {"horizon": 0.02}                  # 2 steps: past 10x the horizon after ~25
+    ctrl = fogen.build(data).controller()
+    statuses, us = [], []
+    for k in range(40):
+        us.append(ctrl.step(k * 0.01, [0.5, -0.5]))
+        statuses.append(ctrl.status)
+    assert statuses[0] == "OK" and statuses[-1] == "BEYOND_HORIZON" and set(statuses) == {"OK", "BEYOND_HORIZON"}
+    assert us[-1] != us[-2]                                 # taken: the estimates moved on
+
+
+def test_a_run_whose_step_refuses_samples_is_not_ok():
+    """Result.status: an e-modification rate of 1e300 (no static bound: its rate scales with |z|)
+    makes every step after the first ERR_NONFINITE; the run used to report nothing but a note."""
+    data = yaml.safe_load(SECOND.read_text())
+    data["design"]["leakage"] = {"sigma_theta": 1e300, "kind": "e"}
+    res = fogen.simulate(data, t_end=0.5)
+    assert res.stopped is None and res.status == "step_error"
+    count, first = res.step_errors["ERR_NONFINITE"]
+    assert count == 50 and first == pytest.approx(0.01)
+    assert fogen.simulate(SECOND, t_end=0.5).status == "ok"
+
+
 def test_no_step_without_sampling_period():
     spec = {"name": "bare", "alpha": 0.9, "phi": [["x1"]], "g": "1",
             "design": {"c": [2], "Gamma": [1], "eta": 1, "a": 1}}

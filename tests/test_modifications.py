@@ -341,6 +341,13 @@ BAD = {
     "negative sigma_theta": ("  leakage: {sigma_theta: -1}  " + MARK, "design.leakage.sigma_theta", ">= 0"),
     "unknown leakage kind": ("  leakage:\n    kind: ioannou  " + MARK, "design.leakage.kind", "expected one of sigma, e"),
     "unknown leakage key": ("  leakage:\n    sigma: 0.1  " + MARK, "design.leakage.sigma", "unknown key"),
+    # the sigma-modification's own mode past the integrator's limit (Gamma = 2, lambda = 2, eta = 4, h = 0.01)
+    "sigma_theta beyond the limit": ("  leakage: {sigma_theta: 1e300}  " + MARK, "design.leakage.sigma_theta",
+                                     "lambda* = Gamma(2 + alpha) = 1.9108", "must be below 75.89"),
+    "sigma_rho beyond the limit": ("  leakage:\n    sigma_rho: 80  " + MARK, "design.leakage.sigma_rho",
+                                   "max lambda_i h^alpha", "must be below 75.89"),
+    "sigma_D beyond the limit": ("  leakage:\n    sigma_D: 40  " + MARK, "design.leakage.sigma_D",
+                                 "eta h^alpha = 40 x 4", "must be below 37.94"),
     "dead zone without layer": ("  dead_zone: true  " + MARK, "design.dead_zone", "needs a boundary layer"),
     "dead zone not a flag": ("  boundary_layer: 0.1\n  dead_zone: 1  " + MARK, "design.dead_zone", "true or false"),
 }
@@ -348,8 +355,42 @@ BAD = {
 
 @pytest.mark.parametrize("case", BAD)
 def test_bad_modification_is_one_located_line(case):
-    lines, key, fragment = BAD[case]
-    _error(_with_design_lines(lines), key, fragment)
+    lines, key, *fragments = BAD[case]
+    _error(_with_design_lines(lines), key, *fragments)
+
+
+def test_leakage_bound_is_where_the_estimates_stop_decaying(monkeypatch):
+    """The reader's bound on a sigma-modification rate (fogen.frontend.schema.leakage_problem:
+    sigma lambda_max(Gamma) h^alpha < Gamma(2 + alpha)) is the line between a loop that runs and
+    one the leakage alone wrecks: 10 % below it the sampled run stays bounded to t_end, 10 %
+    above it (the reader's check bypassed) it does not. sigma_theta = 1e300 used to be accepted,
+    verify passed and every step returned ERR_NONFINITE."""
+    import yaml
+
+    import fogen
+    import fogen.frontend.reader as reader
+    from fogen.fractional.stability import pece_limit_closed_form
+
+    data = yaml.safe_load(SAMPLED.read_text())
+    data["simulation"]["t_end"] = 5
+    bound = pece_limit_closed_form(0.95) / (2 * 0.01 ** 0.95)          # Gamma_i = 2 I, h = 0.01
+    data["design"]["leakage"] = {"sigma_theta": 0.9 * bound}
+    below = fogen.simulate(data)
+    assert below.status == "ok" and np.all(np.abs(below.est) < 100), below.summary()
+    data["design"]["leakage"] = {"sigma_theta": 1.1 * bound}
+    with pytest.raises(SpecError, match="sigma_theta must be below"):
+        fogen.load_spec(data)
+    monkeypatch.setattr(reader, "leakage_problem", lambda *args: None)
+    above = fogen.simulate(data)
+    assert above.status != "ok" and above.t[-1] < 5, above.summary()
+
+
+def test_leakage_bound_applies_to_the_sigma_modification_with_a_step():
+    """kind e: the rate sigma |z_i| depends on the error, no static bound; no sampling period:
+    no step to bound."""
+    parse_spec(_with_design_lines("  leakage: {sigma_theta: 1e300, kind: e}"), "t.yaml")
+    text = _with_design_lines("  leakage: {sigma_theta: 1e300}")
+    parse_spec(text[:text.index("simulation:")], "t.yaml")
 
 
 def test_preset_sampled_without_D_max_names_the_override():

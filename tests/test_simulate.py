@@ -252,3 +252,28 @@ def test_sampled_uncontrolled_divergence_stops_with_a_message():
     assert np.all(np.isfinite(res.data[:-1]))
     est = res.data[:, -ctrl.model.n_est:]
     assert np.all(est == est[0])                   # no controller: the estimates stay put
+
+
+def test_refused_samples_make_the_run_exit_3(tmp_path, capsys):
+    """A run whose <name>_step returns ERR_* (here ERR_NONFINITE at every sample after the first:
+    an e-modification rate of 1e300, which the reader cannot bound) is not "ok": exit 3, status
+    step_error in --json and in the sidecar, the count and first time in the summary line. It used
+    to say `status ok`, exit 0."""
+    from fogen.cli import main
+
+    spec = tmp_path / "leaky.yaml"
+    spec.write_text((EXAMPLES / "paper_second_order.yaml").read_text().replace(
+        "  a: 1 ", "  leakage: {sigma_theta: 1e300, kind: e}\n  a: 1 ", 1))
+    out = tmp_path / "out"
+    code = main(["simulate", str(spec), "-o", str(out), "--t-end", "0.5", "--no-plots", "-q", "--json"])
+    summary = json.loads(capsys.readouterr().out)
+    assert code == 3 and summary["exit_code"] == 3 and summary["status"] == "step_error"
+    assert summary["stopped"] is None and summary["step_errors"] == {"ERR_NONFINITE": {"samples": 50, "first_t": 0.01}}
+    side = json.loads((out / "paper_second_order.csv.json").read_text())
+    assert side["status"] == "step_error" and side["step_errors"]["ERR_NONFINITE"]["samples"] == 50
+    assert main(["simulate", str(spec), "-o", str(out), "--t-end", "0.5", "--no-plots", "-q"]) == 3
+    assert "STEP ERRORS: paper_second_order_step returned ERR_NONFINITE at 50 samples from t = 0.01" in \
+        capsys.readouterr().out
+    assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.5",
+                 "--no-plots", "-q"]) == 0
+    assert json.loads((out / "paper_second_order.csv.json").read_text())["status"] == "ok"

@@ -433,6 +433,15 @@ def test_evaluator_takes_spec_text_only_when_told():
         Evaluator(SPEC_PATH.read_text(), t_end=1.0)
 
 
+def test_a_case_whose_step_refuses_samples_is_a_step_error_row():
+    """The row of a run whose step returned ERR_* (u held there) is not ok (it used to be)."""
+    text = SPEC_PATH.read_text().replace("  a: 1 ", "  leakage: {sigma_theta: 1e300, kind: e}\n  a: 1 ", 1)
+    assert text != SPEC_PATH.read_text()
+    row = Evaluator.from_text(text, t_end=0.5).run(Case.of({}))
+    assert row.status == "step_error" and "ERR_NONFINITE at 50 samples from t = 0.01" in row.message
+    assert Evaluator(SPEC_PATH, t_end=0.5).run(Case.of({})).status == "ok"
+
+
 def test_a_spec_path_with_newlines_is_a_path(tmp_path):
     """The evaluator used to take any string with a newline for YAML text: the reader had validated
     the file, the evaluator parsed its name as YAML (here the start of another plant) instead."""

@@ -3,7 +3,8 @@ prints its one-line message and exits with its exit code (2: bad input),
 never a traceback. `echo` is the one way a message quotes user text.
 
 Exit codes of the command line (README, `fogen --help`):
-    0 ok, 1 verification failed, 2 bad input, 3 simulation diverged, 4 internal error.
+    0 ok, 1 verification failed, 2 bad input, 3 simulation diverged (or its controller step
+    refused samples: an ERR_* status), 4 internal error.
 """
 
 from __future__ import annotations

@@ -56,6 +56,7 @@ from fogen.frontend.schema import (
     _TOP_OPTIONAL,
     _num,
     integrator_design_problem,
+    leakage_problem,
 )
 from fogen.frontend.yaml_tree import TAG, Scalar, shorten
 
@@ -239,6 +240,9 @@ class _Reader:
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
         integrator = self.integrator(top.get("integrator"), simulation, alpha)
         design = self.boundary_layer(design, alpha, integrator)
+        problem = leakage_problem(alpha, integrator.h if integrator else None, design)
+        if problem is not None:
+            self.fail(*problem)
         region = self.region(top.get("region"), n, design)
         self.domains(phi, g, region, simulation)
         self.precision_range(Precision(precision))

@@ -207,6 +207,41 @@ def integrator_design_problem(alpha, h, horizon, tol) -> tuple[str, str] | None:
     return None
 
 
+def leakage_problem(alpha, h, design: DesignSpec) -> tuple[str, str] | None:
+    """(key, one-line message) when a leakage rate of the sigma-modification makes the loop
+    meaningless at the sampling period h, else None (also without h: no step is emitted).
+
+    With w = 1 each leaky law holds the linear mode D^a est = -sigma k est, k = lambda_max(Gamma_i)
+    (sigma_theta), lambda_i (sigma_rho) or eta (sigma_D), integrated by the controller's own PECE
+    every h. That mode is stable only for sigma k h^a < lambda*_PECE = Gamma(2 + a)
+    (fogen.fractional.stability): beyond it the leakage, meant to keep the estimates bounded,
+    makes them grow by itself until the step returns ERR_NONFINITE at every sample. The
+    e-modification's rate sigma |z_i| k depends on the error: no bound here."""
+    leak = design.leakage
+    if h is None or leak.kind != "sigma" or not leak.active:
+        return None
+    import numpy as np
+
+    from fogen.fractional.stability import pece_limit_closed_form
+
+    limit = pece_limit_closed_form(float(alpha))
+    ha = float(h) ** float(alpha)
+    laws = (("sigma_theta", leak.sigma_theta, "lambda_max(Gamma_i)",
+             max(float(np.linalg.eigvalsh(np.array(g.tolist(), dtype=float)).max()) for g in design.Gamma)),
+            ("sigma_rho", leak.sigma_rho, "max lambda_i", max((float(v) for v in design.lam), default=0.0)),
+            ("sigma_D", leak.sigma_D, "eta", float(design.eta)))
+    for key, sigma, label, gain in laws:
+        z = float(sigma) * gain * ha
+        if sigma > 0 and gain > 0 and not z < limit:
+            return f"design.leakage.{key}", (
+                f"{key} {label} h^alpha = {_num(sigma)} x {gain:.4g} x {ha:.4g} = {z:.4g} is not below "
+                f"lambda* = Gamma(2 + alpha) = {limit:.4f}, the stability limit of the controller's integrator: "
+                f"the leakage by itself makes the estimates grow without bound (the loop diverges, or every step "
+                f"returns ERR_NONFINITE); "
+                f"at h = {_num(h)} {key} must be below {limit / (gain * ha):.4g} (docs/method.md#leakage)")
+    return None
+
+
 def max_horizon_steps(tol: float) -> float:
     """The longest design horizon, in steps, integrator_design_problem accepts at `tol`."""
     log_8x = SOE_MODE_ESTIMATE_MAX * math.pi ** 2 / math.log(16.0 / tol)

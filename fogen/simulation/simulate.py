@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from fogen.codegen.binding import bind
+from fogen.codegen.signatures import refused, status_codes
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode, emit
@@ -49,6 +50,9 @@ DR_METHODS = ("exact", "on-target")     # D^alpha r: closed form / quadrature, o
 #: the implicit references (fogen.simulation.implicit): "implicit" = fractional backward Euler,
 #: "implicit-trapezoid" = the product trapezoid's corrector solved by Newton
 SOLVERS = ("pece", "implicit", "implicit-trapezoid")
+#: SimulationResult.outcome: diverged (stopped: non-finite or |x| > DIVERGENCE_BOUND), else step_error
+#: (sampled mode: <name>_step refused samples, an ERR_* status: u held there, the run went on), else ok
+RUN_STATUSES = ("ok", "diverged", "step_error")
 
 
 @dataclass
@@ -69,6 +73,16 @@ class SimulationResult:
     solver_id: str = "pece"        # one of SOLVERS
     logged: str = "nodes"          # rows: "nodes" (every integration node) | "samples" (sampled mode: t = k h)
     status: np.ndarray | None = None   # sampled: status of the last sample, per row
+    step_errors: dict[str, tuple[int, float]] = field(default_factory=dict)   # ERR_* -> (samples, first t)
+
+    @property
+    def outcome(self) -> str:
+        """One of RUN_STATUSES (BEYOND_HORIZON is a note only)."""
+        return "diverged" if self.stopped else "step_error" if self.step_errors else "ok"
+
+    def step_error_text(self) -> str:
+        return "; ".join(f"{self.name}_step returned {name} at {count} samples from t = {first:.6g}"
+                         for name, (count, first) in self.step_errors.items())
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
@@ -82,7 +96,8 @@ class SimulationResult:
         u = self.column("u")
         msg = (f"{self.name} ({self.mode}): t_end = {self.t[-1]:.6g}, final |z1| = {abs(z1[-1]):.3e}, "
                f"sup |u| = {np.max(np.abs(u)):.4g}, wall time {self.wall_time:.2f} s")
-        return msg + (f" -- STOPPED: {self.stopped}" if self.stopped else "")
+        msg += f" -- STOPPED: {self.stopped}" if self.stopped else ""
+        return msg + (f" -- STEP ERRORS: {self.step_error_text()}" if self.step_errors else "")
 
     def sidecar(self) -> dict:
         """What the CSV's companion <csv>.json records about the run."""
@@ -90,7 +105,9 @@ class SimulationResult:
                 "plant_step": self.h / self.substeps if self.substeps else self.h, "solver": self.solver,
                 "solver_id": self.solver_id, "logged": self.logged,
                 "rows": int(len(self.data)), "t_end": float(self.t[-1]) if len(self.data) else 0.0,
-                "stopped": self.stopped, "dr_method": self.dr_method, "columns": self.columns}
+                "stopped": self.stopped, "status": self.outcome,
+                "step_errors": {k: {"samples": c, "first_t": t} for k, (c, t) in self.step_errors.items()},
+                "dr_method": self.dr_method, "columns": self.columns}
 
 
 class _Progress:
@@ -399,12 +416,17 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
         res.dr_method = (f"D^alpha r: on-target, {m.name}_ref_step from the samples of r (fixed-memory L1, "
                          f"window {code.manifest.sizes['REF_WINDOW']}, {code.manifest.sizes['REF_MODES']} modes), "
                          "held between samples")
-    at_samples = res.status[::1 if samples_only else S]
-    refused = {name: int(np.count_nonzero(at_samples == value)) for name, value in code.manifest.status.items()
-               if name.startswith("ERR_")}
-    for name, count in refused.items():
-        if count:
-            res.notes.append(f"{m.name}_step returned {name} at {count} samples (u held, estimates unchanged there)")
+    stride = 1 if samples_only else S
+    at_samples, sample_t = res.status[::stride], times[::stride]
+    for name, value in code.manifest.status.items():
+        hits = np.flatnonzero(at_samples == value)
+        if name == "OK" or not hits.size:
+            continue
+        if refused(name):
+            res.step_errors[name] = (int(hits.size), float(sample_t[hits[0]]))
+        meaning = status_codes(gains=True).get(name, (value, "unknown status"))[1]
+        res.notes.append(f"{m.name}_step returned {name} at {hits.size} samples from t = {sample_t[hits[0]]:.6g} "
+                         f"({meaning})")
     return res
 
 

@@ -44,15 +44,16 @@ from fogen.sweep.cases import Case
 from fogen.sweep.config import METRICS, MODES, Chatter
 from fogen.sweep.quantities import QuantityError, apply_values
 
-STATUSES = ("ok", "diverged", "error")
+STATUSES = ("ok", "diverged", "step_error", "error")
 _CACHE_SIZE = 16                   # controller builds kept per process
 
 
 @dataclass(frozen=True)
 class Row:
     """The outcome of one case. metrics: name -> float (NaN: not measured / did not happen).
-    status: ok | diverged (the simulator stopped the run) | error (the run could not start;
-    message says why)."""
+    status: ok | diverged (the simulator stopped the run) | step_error (the controller's step
+    refused samples, ERR_*: u held there; measured to t_end) | error (the run could not start);
+    message says why for all but ok."""
 
     case_hash: str
     values: tuple[tuple[str, float], ...]
@@ -181,8 +182,8 @@ class Evaluator:
             return error(str(exc))
         values = run_metrics(result, self.horizon, self.metrics, self.chatter)
         metrics = tuple((m, values[m]) for m in self.metric_columns())
-        status = "diverged" if result.stopped else "ok"
-        return Row(case.hash, case.items, metrics, status, result.stopped or "", time.perf_counter() - t0)
+        return Row(case.hash, case.items, metrics, result.outcome, result.stopped or result.step_error_text(),
+                   time.perf_counter() - t0)
 
 
 def run_metrics(result, t_end: float, names: Sequence[str], chatter: Chatter) -> dict[str, float]:

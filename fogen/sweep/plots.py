@@ -17,6 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
+from fogen.sweep.evaluate import STATUSES
+
 
 def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "_-" else "_" for ch in name).strip("_")
@@ -116,8 +118,7 @@ def summary_markdown(records: Sequence[dict], values: Sequence[str], metrics: Se
     statuses = [r.get("status", "") for r in records]
     lines = [f"# {title}", ""]
     lines += [f"- {note}" for note in notes]
-    lines += [f"- cases: {len(records)}; ok {statuses.count('ok')}, diverged {statuses.count('diverged')}, "
-              f"error {statuses.count('error')}", ""]
+    lines += [f"- cases: {len(records)}; " + ", ".join(f"{s} {statuses.count(s)}" for s in STATUSES), ""]
     lines += ["| parameter | min | max |", "| --- | --- | --- |"]
     for name in values:
         x = _column(records, name)

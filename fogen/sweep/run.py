@@ -9,7 +9,7 @@ from pathlib import Path
 from fogen.core.errors import FogenError
 from fogen.sweep.cases import Case
 from fogen.sweep.config import SweepConfig
-from fogen.sweep.evaluate import Evaluator
+from fogen.sweep.evaluate import STATUSES, Evaluator
 from fogen.sweep.executors import Executor
 from fogen.sweep.progress import Progress
 from fogen.sweep.results import ResultStore
@@ -59,7 +59,7 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
     todo = [case for case in unique if not store.done(case)]
     resumed = len(unique) - len(todo)
     bar = Progress(len(todo), "fogen sweep", stream=stream, enabled=progress)
-    counts = {"ok": 0, "diverged": 0, "error": 0}
+    counts = dict.fromkeys(STATUSES, 0)
     done = 0
     try:
         for row in executor.imap(ev, todo, chunk):
@@ -93,7 +93,7 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
         written.append(out_dir / "summary.md")
     seconds = bar.elapsed()
     line = (f"fogen sweep: {len(cases)} cases ({resumed} resumed, {len(todo)} run) on {executor.name} in "
-            f"{seconds:.1f} s: {statuses.count('ok')} ok, {statuses.count('diverged')} diverged, "
-            f"{statuses.count('error')} error -> {out_dir / 'results.parquet'}")
+            f"{seconds:.1f} s: {', '.join(f'{statuses.count(s)} {s}' for s in STATUSES)} "
+            f"-> {out_dir / 'results.parquet'}")
     bar.close(line)
     return SweepOutcome(out_dir, records, values, metrics, resumed, len(todo), seconds, line, written)
