@@ -247,6 +247,27 @@ def test_overrides_stay_exact():
     assert spec.simulation.t_end == sp.Rational(1, 3) and spec.integrator.h == sp.Rational(1, 300)
 
 
+def test_two_sampling_periods_are_refused():
+    """integrator.h 0.002 with simulation.h 0.01: build shipped h = 0.002 while simulate, sweep and
+    tune ran h = 0.01 without a word. Now one located line; equal periods, or either alone, pass."""
+    message = rejected(BASE + "integrator:\n  h: 0.002\n", "integrator.h", "h = 0.002 differs from simulation.h = 0.01")
+    assert message.startswith(f"{FILE}:{BASE.count(chr(10)) + 2}: integrator.h: ")
+    assert parse_spec(BASE + "integrator:\n  h: 0.01\n", FILE).integrator.h == sp.Rational(1, 100)
+    alone = BASE[:BASE.index("simulation:")] + "integrator:\n  h: 0.002\n"
+    assert parse_spec(alone, FILE).integrator.h == sp.Rational(1, 500)
+
+
+def test_a_step_override_moves_both_periods():
+    """--step (and a sweep's h) sets integrator.h too when the spec gives it; an override of
+    simulation.h alone is the same mismatch as in the file, named by its origin."""
+    spec = parse_spec(BASE + "integrator:\n  h: 0.01\n", FILE)
+    run = simulation_overrides(spec, h="0.005", labels={"simulation.h": "option --step"})
+    assert run.simulation.h == run.integrator.h == sp.Rational(1, 200)
+    with pytest.raises(SpecError, match=r"integrator.h: the controller's sampling period h = 0.01 differs from "
+                                        r"simulation.h = 0.005.*\(with option --step\)"):
+        with_overrides(spec, {"simulation.h": "0.005"}, labels={"simulation.h": "option --step"})
+
+
 # --- item 9: names and what messages echo ------------------------------------------------------
 
 @pytest.mark.parametrize("name", ["_", "_a", "_A", "__x"])

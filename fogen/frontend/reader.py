@@ -365,6 +365,10 @@ class _Reader:
         problem = integrator_design_problem(alpha, h, horizon, tol)
         if problem is not None:
             self.fail(*problem)
+        if simulation is not None and h != simulation.h:     # simulate, sweep and tune run simulation.h
+            self.fail("integrator.h", f"the controller's sampling period h = {_num(h)} differs from simulation.h = "
+                                      f"{_num(simulation.h)}: build would ship one and simulate, sweep and tune run "
+                                      "the other; give one period (integrator.h defaults to simulation.h)")
         return IntegratorSpec(h=h, horizon=horizon, tol=tol)
 
     def c_name(self, value: Any) -> str:

@@ -132,8 +132,11 @@ def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | N
     overrides: dict[str, Any] = dict(extra or {})
     if t_end is not None:
         overrides["simulation.t_end"] = t_end
-    if h is not None:
+    if h is not None:                  # one period: a spec's integrator.h moves with the step
         overrides["simulation.h"] = h
+        if isinstance(spec.tree, dict) and isinstance(spec.tree.get("integrator"), dict) \
+                and "h" in spec.tree["integrator"]:
+            overrides["integrator.h"] = h
     if robust is not None:
         overrides["design.robust"] = robust
     staged = with_overrides(spec, overrides, "option", labels) if overrides else spec
