@@ -145,7 +145,7 @@ def test_tune_end_to_end_writes_a_buildable_best_spec(tuned):
     out = tuned.out_dir
     assert tuned.trials == 4 and tuned.run_now == 4
     best = load_spec(out / "best.yaml")                     # what `fogen build` reads
-    assert best.name == SPEC.name and best.phi == SPEC.phi and best.simulation.theta == SPEC.simulation.theta
+    assert best.name == f"{SPEC.name}_tuned" and best.phi == SPEC.phi and best.simulation.theta == SPEC.simulation.theta
     assert float(best.design.c[0]) == tuned.best_params["c[0]"] and float(best.design.eta) == tuned.best_params["eta"]
     assert float(best.simulation.h) == tuned.best_params["h"]
     assert best.design.c[1] == SPEC.design.c[1] and best.design.Gamma == SPEC.design.Gamma
@@ -168,6 +168,71 @@ def test_best_value_is_the_objective_of_its_values(tuned):
     ev = Evaluator(SPEC_PATH, t_end=sp.t_end, metrics=TUNE_METRICS)
     rows = [ev.run(Case.of({**s, **tuned.best_params})) for s in sp.robustness.cases()]
     assert trial_score(rows, sp) == tuned.best_value
+
+
+def test_trial_0_is_the_spec_and_the_best_is_never_worse(tuned):
+    """Trial 0 runs the spec's own gains (c[0] = 30, eta = 4, h = 0.01 here: unrounded), scored as
+    the spec itself scores on the tuning samples; the best trial is at least as good."""
+    from fogen.sweep.cases import Case
+    from fogen.sweep.evaluate import Evaluator
+    from fogen.sweep.tune import TUNE_METRICS, trial_score
+
+    trial, objective, c0, eta, h = _params(tuned.out_dir)[0]
+    assert trial == "0" and (float(c0), float(eta), float(h)) == (30.0, 4.0, 0.01)
+    sp = space()
+    ev = Evaluator(SPEC_PATH, t_end=sp.t_end, metrics=TUNE_METRICS)
+    assert float(objective) == trial_score([ev.run(Case.of(s)) for s in sp.robustness.cases()], sp)
+    assert tuned.best_value <= float(objective)
+
+
+def test_start_values_are_the_specs_own():
+    from fogen.frontend.spec import with_overrides
+    from fogen.sweep.tune import start_values, tuned_name
+
+    sp = space("search:\n  c[1]: {low: 0.1, high: 5}\n  Gamma[0]: {low: 1, high: 4}\n  Gamma[1]: {low: 1, high: 4}\n"
+               "  lambda[0]: {low: 1, high: 4}\n  a: {low: 0.5, high: 2}\n  h: {choices: [0.02]}\n")
+    assert start_values(SPEC, sp) == {"c[1]": 1.0, "Gamma[0]": 2.0, "Gamma[1]": 2.0, "lambda[0]": 2.0, "a": 1.0,
+                                      "h": 0.01}
+    matrix = with_overrides(SPEC, {"design.Gamma[1]": [[2, "1/2"], ["1/2", 1]]})   # not s I: the spec's stays
+    assert "Gamma[1]" not in start_values(matrix, sp) and start_values(matrix, sp)["Gamma[0]"] == 2.0
+    assert tuned_name("p") == "p_tuned" and tuned_name("x" * 40) == "x" * 34 + "_tuned"
+
+
+def test_a_study_where_no_trial_can_run_fails_without_best_yaml(tmp_path):
+    """t_end below h: every sample of every trial is an error row. It used to exit 0 with
+    `best #0 objective 1000` and a best.yaml."""
+    from fogen.sweep.tune import TuneFailed, run_tune
+
+    out = tmp_path / "study"
+    with pytest.raises(TuneFailed, match="no trial could run") as err:
+        run_tune(SPEC_PATH, space("t_end: 0.001\nsearch:\n  eta: {low: 1, high: 8}\n"), 2, out, InlineExecutor(),
+                 plots=False, progress=False)
+    assert err.value.exit_code == 1 and "larger than t_end" in str(err.value)
+    assert not (out / "best.yaml").exists()
+    with open(out / "trials.csv", newline="") as fh:
+        assert [(r["trial"], r["eta"]) for r in csv.DictReader(fh)][0] == ("0", "4.0")    # the start ran too
+
+
+def test_best_spec_keeps_one_sampling_period(tmp_path):
+    """A tuned h goes to simulation.h and to the spec's integrator.h; a spec whose two periods
+    differ is refused before any trial (build would ship one, tune would run the other)."""
+    import yaml
+
+    from fogen.frontend.spec import parse_spec
+    from fogen.sweep.tune import best_spec_data
+
+    text = SPEC_PATH.read_text() + "integrator:\n  h: 0.01\n"
+    data = best_spec_data(text, {"h": 0.02, "eta": 2.0})
+    assert data["simulation"]["h"] == data["integrator"]["h"] == 0.02 and data["name"] == f"{SPEC.name}_tuned"
+    assert parse_spec(yaml.safe_dump(data)).integrator.h == parse_spec(yaml.safe_dump(data)).simulation.h
+    mismatched = tmp_path / "plant.yaml"
+    mismatched.write_text(SPEC_PATH.read_text() + "integrator:\n  h: 0.002\n")
+    (tmp_path / "space.yaml").write_text(SPACE)
+    from fogen.cli import main
+
+    assert main(["tune", str(mismatched), "--space", str(tmp_path / "space.yaml"), "--trials", "1",
+                 "-o", str(tmp_path / "t")]) == 2
+    assert not (tmp_path / "t").exists()
 
 
 def test_resumed_study_repeats_the_uninterrupted_one(tuned, tmp_path):
@@ -204,7 +269,7 @@ def test_cli_tune_output_builds(tmp_path):
     assert tuned.stderr.strip().splitlines()[-1].startswith("fogen tune: 2 trials (2 run now, 2 samples each)")
     built = fogen("build", tmp_path / "t" / "best.yaml", "-o", tmp_path / "gen")
     assert built.returncode == 0, built.stderr
-    assert (tmp_path / "gen" / f"{SPEC.name}.c").exists()
+    assert (tmp_path / "gen" / f"{SPEC.name}_tuned.c").exists()
 
 
 def test_study_of_another_space_is_refused(tuned):

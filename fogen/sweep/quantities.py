@@ -96,6 +96,23 @@ def parse_quantity(name: str, spec: PlantSpec) -> Quantity:
     return Quantity(name, kind, index)
 
 
+def spec_value(quantity: Quantity, spec: PlantSpec) -> sp.Rational | None:
+    """The spec's own value of a design quantity, on the scale apply_values sets it (Gamma[i]:
+    s of Gamma_i = s I), or None where the spec has none there (a Gamma_i that is not a multiple
+    of I, no simulation section for h). Plant quantities: None."""
+    design, kind = spec.design, quantity.kind
+    if kind in ("c", "lambda"):
+        return (design.c if kind == "c" else design.lam)[quantity.index[0]]
+    if kind == "Gamma":
+        gamma = design.Gamma[quantity.index[0]]
+        return gamma[0, 0] if gamma == gamma[0, 0] * sp.eye(gamma.rows) else None
+    if kind in ("eta", "a", "D_max"):
+        return getattr(design, kind)
+    if kind == "h" and spec.simulation is not None:
+        return spec.simulation.h
+    return None
+
+
 def rational(value: float) -> sp.Rational:
     """The exact Rational of a float's shortest decimal text (0.1 -> 1/10)."""
     return sp.Rational(repr(float(value)))

@@ -24,8 +24,15 @@ stopped (a trial cut off mid-way is marked failed, which TPE ignores, and asked 
 values run are the values recorded and written). `--trials N` is the total number of
 complete trials the study should have.
 
-Outputs: DIR/best.yaml (the spec with the best trial's values; `fogen build` takes it),
-DIR/trials.csv, DIR/history.png and DIR/importances.png (optuna's matplotlib plots).
+Trial 0 of a new study is the spec's own design (its value of every searched quantity, enqueued
+unrounded; a quantity the spec has no value of on the search's scale, e.g. a Gamma_i that is not
+a multiple of I, keeps the spec's), so best.yaml is never worse than the start on the tuning
+samples. A study in which no sample of any trial could run (every row an error: t_end below h,
+a broken compiler) fails (TuneFailed, exit 1) with trials.csv and without best.yaml.
+
+Outputs: DIR/best.yaml (the spec with the best trial's values, named `<name>_tuned` so that its
+build does not replace the original's; `fogen build` takes it), DIR/trials.csv, DIR/history.png
+and DIR/importances.png (optuna's matplotlib plots).
 """
 
 from __future__ import annotations
@@ -41,17 +48,27 @@ from pathlib import Path
 import yaml
 
 from fogen.core.cache import replace_atomically
-from fogen.core.errors import FogenError
-from fogen.frontend.spec import parse_spec
+from fogen.core.errors import EXIT_VERIFY_FAILED, FogenError
+from fogen.frontend.spec import PlantSpec, parse_spec
 from fogen.sweep.cases import Case
 from fogen.sweep.config import SearchParameter, SpaceConfig
 from fogen.sweep.evaluate import Evaluator, Row
 from fogen.sweep.executors import Executor
 from fogen.sweep.progress import Progress
+from fogen.sweep.quantities import spec_value
 from fogen.sweep.run import distinct
 
 TUNE_METRICS = ("z1_last_quarter", "tv_u_rate", "sup_u", "diverged_at")
 _DIGITS = 6
+START = "fogen_start"               # user attribute of the enqueued trial 0: the spec's own design
+TUNED_SUFFIX = "_tuned"             # best.yaml's name: <name>_tuned
+_MAX_NAME = 40                      # the spec reader's longest name
+
+
+class TuneFailed(FogenError):
+    """No trial of the study could run: nothing to choose a best from (exit 1)."""
+
+    exit_code = EXIT_VERIFY_FAILED
 
 
 @dataclass
@@ -92,6 +109,21 @@ def _suggest(trial, param: SearchParameter) -> float:
     return _round(trial.suggest_float(param.name, param.low, param.high, log=param.log))
 
 
+def start_values(spec: PlantSpec, space: SpaceConfig) -> dict[str, float]:
+    """The spec's own value of each searched quantity that has one (trial 0's design)."""
+    values = {p.name: spec_value(p.quantity, spec) for p in space.search}
+    return {name: float(v) for name, v in values.items() if v is not None}
+
+
+def _in_space(param: SearchParameter, value: float) -> bool:
+    return value in param.choices if param.choices else param.low <= value <= param.high
+
+
+def tuned_name(name: str) -> str:
+    """best.yaml's spec name: <name>_tuned (the name cut so that it stays a valid spec name)."""
+    return name[:_MAX_NAME - len(TUNED_SUFFIX)] + TUNED_SUFFIX
+
+
 def _seed(seed: int, k: int) -> int:
     return int.from_bytes(hashlib.sha256(f"fogen-tune:{seed}:{k}".encode()).digest()[:4], "big")
 
@@ -126,25 +158,46 @@ def run_tune(spec: str | os.PathLike[str], space: SpaceConfig, trials: int, out_
                          "robustness sweep or objective: choose another -o")
     from optuna.trial import TrialState
 
-    for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
+    for stale in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         study.tell(stale.number, state=TrialState.FAIL)          # left by a run that was stopped
     complete = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
     todo = max(0, trials - complete)
+    start = start_values(ev.spec(), space)
+    fixed = {p.name: start[p.name] for p in space.search if p.name in start and _in_space(p, start[p.name])}
+    waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))   # trial 0 enqueued, never asked
+    if complete == 0 and todo and not waiting:           # trial 0 (again, if a stopped run left it failed)
+        study.enqueue_trial(fixed, user_attrs={START: True})
     chunk = max(1, math.ceil(len(samples) / max(1, executor.workers)))
     bar = Progress(todo, "fogen tune", stream=stream, enabled=progress)
     for done in range(todo):
         study.sampler = optuna.samplers.TPESampler(seed=_seed(space.seed, complete + done))   # trial k's seed
         trial = study.ask()
-        design = {p.name: _suggest(trial, p) for p in space.search}
+        if trial.user_attrs.get(START):                  # the spec's own values, unrounded
+            for p in space.search:
+                if p.name in fixed:
+                    _suggest(trial, p)                   # records the enqueued value in the study
+            design = dict(start)
+        else:
+            design = {p.name: _suggest(trial, p) for p in space.search}
         cases = [Case.of({**sample, **design}) for sample in samples]
         by_hash = {row.case_hash: row for row in executor.imap(ev, distinct(cases), chunk)}
         rows = [by_hash[c.hash] for c in cases]
         value = trial_score(rows, space)
         trial.set_user_attr("values", design)
         trial.set_user_attr("diverged", sum(r.status != "ok" for r in rows))
+        trial.set_user_attr("ran", sum(r.status != "error" for r in rows))
+        trial.set_user_attr("error", next((r.message for r in rows if r.status == "error"), ""))
         trial.set_user_attr("samples", [[r.case_hash[:16], sample_score(r, space)] for r in rows])
         study.tell(trial, value)
         bar.update(done + 1, f"best {study.best_value:.4g}")
+    finished = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    if not any(t.user_attrs.get("ran", 1) for t in finished):
+        write_trials_csv(study, space, out_dir / "trials.csv")
+        bar.close(f"fogen tune: {len(finished)} trials ({todo} run now, {len(samples)} samples each) on "
+                  f"{executor.name} in {bar.elapsed():.1f} s: none could run -> {out_dir / 'trials.csv'}")
+        raise TuneFailed(f"no trial could run: every sample of the {len(finished)} trials failed before its loop "
+                         f"started, so there is no best.yaml; the last trial's first error: "
+                         f"{finished[-1].user_attrs.get('error', '')}")
     best = study.best_trial
     best_values = {k: float(v) for k, v in best.user_attrs["values"].items()}
     written = [write_best_spec(ev, best_values, out_dir / "best.yaml",
@@ -161,8 +214,10 @@ def run_tune(spec: str | os.PathLike[str], space: SpaceConfig, trials: int, out_
 
 
 def best_spec_data(spec_text: str, values: dict[str, float]) -> dict:
-    """The spec as plain YAML data with the design values (and h) set."""
+    """The spec as plain YAML data with the design values (and h: simulation.h and, if the spec
+    gives it, integrator.h) set, named tuned_name(name)."""
     data = yaml.safe_load(spec_text)
+    data["name"] = tuned_name(str(data["name"]))
     design = data["design"]
     for name, value in sorted(values.items()):
         kind, _, rest = name.partition("[")
@@ -185,7 +240,7 @@ def best_spec_data(spec_text: str, values: dict[str, float]) -> dict:
 def write_best_spec(ev: Evaluator, values: dict[str, float], path: Path, note: str) -> Path:
     """best.yaml: the spec with the tuned values, checked by the spec parser before it is written."""
     data = best_spec_data(ev.spec_text, values)
-    header = (f"# Tuned by `fogen tune` from {ev.source}: {note}.\n"
+    header = (f"# Tuned by `fogen tune` from {ev.source} (spec {ev.spec().name}): {note}.\n"
               f"# Tuned values: {', '.join(f'{k} = {v!r}' for k, v in sorted(values.items()))}.\n")
     text = header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
     parse_spec(text, source=str(path))                  # fails loudly rather than write a bad spec
