@@ -215,8 +215,8 @@ def leakage_problem(alpha, h, design: DesignSpec) -> tuple[str, str] | None:
     (sigma_theta), lambda_i (sigma_rho) or eta (sigma_D), integrated by the controller's own PECE
     every h. That mode is stable only for sigma k h^a < lambda*_PECE = Gamma(2 + a)
     (fogen.fractional.stability): beyond it the leakage, meant to keep the estimates bounded,
-    makes them grow by itself until the step returns ERR_NONFINITE at every sample. The
-    e-modification's rate sigma |z_i| k depends on the error: no bound here."""
+    makes them grow by itself until the loop diverges or every step returns ERR_NONFINITE.
+    The e-modification's rate sigma |z_i| k depends on the error: no bound here."""
     leak = design.leakage
     if h is None or leak.kind != "sigma" or not leak.active:
         return None
@@ -236,9 +236,9 @@ def leakage_problem(alpha, h, design: DesignSpec) -> tuple[str, str] | None:
             return f"design.leakage.{key}", (
                 f"{key} {label} h^alpha = {_num(sigma)} x {gain:.4g} x {ha:.4g} = {z:.4g} is not below "
                 f"lambda* = Gamma(2 + alpha) = {limit:.4f}, the stability limit of the controller's integrator: "
-                f"the leakage by itself makes the estimates grow without bound (the loop diverges, or every step "
-                f"returns ERR_NONFINITE); "
-                f"at h = {_num(h)} {key} must be below {limit / (gain * ha):.4g} (docs/method.md#leakage)")
+                f"the leakage by itself makes the estimates grow without bound (the loop diverges, or every "
+                f"step returns ERR_NONFINITE); at h = {_num(h)} {key} must be below {limit / (gain * ha):.4g} "
+                "(docs/method.md#leakage)")
     return None
 
 

@@ -40,11 +40,12 @@ from fogen import __version__
 from fogen.core.errors import FogenError
 from fogen.frontend.spec import PlantSpec, parse_spec, read_text_file
 from fogen.simulation import metrics as M
+from fogen.simulation.simulate import RUN_STATUSES
 from fogen.sweep.cases import Case
 from fogen.sweep.config import METRICS, MODES, Chatter
 from fogen.sweep.quantities import QuantityError, apply_values
 
-STATUSES = ("ok", "diverged", "step_error", "error")
+STATUSES = RUN_STATUSES + ("error",)  # a run's outcome (fogen.simulation.simulate), or: it could not start
 _CACHE_SIZE = 16                   # controller builds kept per process
 
 
