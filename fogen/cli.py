@@ -323,7 +323,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
 
     ui.summary.update(
         command="simulate", name=spec.name, status=result.outcome, stopped=result.stopped,
-        step_errors={k: dict(samples=c, first_t=t) for k, (c, t) in result.step_errors.items()}, csv=str(csv_path), plots=[str(p) for p in plots], rows=len(result.data),
+        step_errors=result.sidecar()["step_errors"], csv=str(csv_path), plots=[str(p) for p in plots],
+        rows=len(result.data),
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
         dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,

@@ -118,7 +118,8 @@ def summary_markdown(records: Sequence[dict], values: Sequence[str], metrics: Se
     statuses = [r.get("status", "") for r in records]
     lines = [f"# {title}", ""]
     lines += [f"- {note}" for note in notes]
-    lines += [f"- cases: {len(records)}; " + ", ".join(f"{s} {statuses.count(s)}" for s in STATUSES), ""]
+    lines += [f"- cases: {len(records)}; " + ", ".join(f"{status} {statuses.count(status)}" for status in STATUSES),
+              ""]
     lines += ["| parameter | min | max |", "| --- | --- | --- |"]
     for name in values:
         x = _column(records, name)
