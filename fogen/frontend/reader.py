@@ -60,6 +60,7 @@ from fogen.frontend.schema import (
     _TOP_OPTIONAL,
     _num,
     integrator_design_problem,
+    leakage_problem,
 )
 from fogen.frontend.yaml_tree import TAG, Scalar, shorten
 
@@ -244,6 +245,9 @@ class _Reader:
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
         integrator = self.integrator(top.get("integrator"), simulation, alpha)
         design = self.boundary_layer(design, alpha, integrator)
+        problem = leakage_problem(alpha, integrator.h if integrator else None, design)
+        if problem is not None:
+            self.fail(*problem)
         region = self.region(top.get("region"), n, design)
         self.domains(phi, g, region, simulation)
         self.precision_range(Precision(precision))
@@ -375,6 +379,10 @@ class _Reader:
         problem = integrator_design_problem(alpha, h, horizon, tol)
         if problem is not None:
             self.fail(*problem)
+        if simulation is not None and h != simulation.h:     # simulate, sweep and tune run simulation.h
+            self.fail("integrator.h", f"the controller's sampling period h = {_num(h)} differs from simulation.h = "
+                                      f"{_num(simulation.h)}: build would ship one and simulate, sweep and tune run "
+                                      "the other; give one period (integrator.h defaults to simulation.h)")
         return IntegratorSpec(h=h, horizon=horizon, tol=tol)
 
     def c_name(self, value: Any) -> str:
