@@ -33,12 +33,14 @@ PHI1 = '"-0.4*x1**2"'
 X1, X2, X3 = states(3)
 
 
-def spec_text(phi1: str, region: str | None = None, phi2: str | None = None) -> str:
+def spec_text(phi1: str, region: str | None = None) -> str:
+    """Example 1 with phi_1 replaced; with a region, r(t) is set to the middle of x1's box (the
+    region must hold the target x1 = r)."""
     text = BASE.replace(PHI1, f'"{phi1}"')
-    if phi2 is not None:
-        text = text.replace('"0.6*x1**3"', f'"{phi2}"')
     if region is not None:
-        text = text.replace("design:", f"region:\n  x: {region}\ndesign:", 1)
+        text = text.replace("\ndesign:\n", f"\nregion:\n  x: {region}\ndesign:\n", 1)
+        lo, hi = (float(v) for v in region.strip("[]").split("]")[0].split(","))
+        text = text.replace('  r: "0" ', f'  r: "{(lo + hi) / 2:g}" ', 1)
     return text
 
 
@@ -72,6 +74,7 @@ def test_verify_draws_inside_the_region():
     m = ctrl.model
     assert all(0.1 <= p[m.x[0]] <= 2 and -3 <= p[m.x[1]] <= -1 for p in points)
     assert all(0.1 <= p[m.r] <= 1 for p in points)              # default r range clipped into x1's box
+    assert spec.simulation.r == sp.Rational(21, 20)
 
 
 @pytest.mark.parametrize("expr, box, expected", [
