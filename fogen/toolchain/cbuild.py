@@ -74,13 +74,8 @@ def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") ->
     Returns the path of the library (its digest verified)."""
     cc = find_cc()
     cmd = [cc, *STRICT_FLAGS, opt, "-fPIC", "-shared", main_source, "-o", LIBRARY, "-lm"]
-    key = hashlib.sha256(repr((sorted(files.items()), main_source, cmd)).encode()).hexdigest()[:32]
-    cache = cache_dir()
-    entry = cache / key
-    if _entry_valid(entry):
-        return entry / LIBRARY
-    tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=cache))      # 0700
-    try:
+
+    def build(tmp: Path) -> None:
         for name, text in files.items():
             (tmp / name).write_text(text)
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
@@ -88,6 +83,23 @@ def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") ->
             first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip())
             raise InternalError(f"the emitted C does not compile ({' '.join(cmd[:1] + cmd[-5:])}): "
                                 f"{echo(first, 300)}", detail=proc.stderr)
+
+    return cached_library(repr((sorted(files.items()), main_source, cmd)), build)
+
+
+def cached_library(key_material: str, build) -> Path:
+    """The library `build(folder)` writes as folder/lib.so, cached under the sha256 of
+    `key_material` (everything that shapes it: sources, compiler, flags). `build` runs in a
+    private temporary folder of the cache only on a miss. Returns the path of the library
+    (its digest verified)."""
+    key = hashlib.sha256(key_material.encode()).hexdigest()[:32]
+    cache = cache_dir()
+    entry = cache / key
+    if _entry_valid(entry):
+        return entry / LIBRARY
+    tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=cache))      # 0700
+    try:
+        build(tmp)
         (tmp / DIGEST).write_text(_sha256(tmp / LIBRARY) + "\n")
         if _entry_valid(entry):                           # another process finished it meanwhile
             return entry / LIBRARY
