@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml examples/paper_second_order_sampled.yaml
 
-EXTRAS := dev,bench,sweep
+EXTRAS := dev,bench,sweep,fmu
 LOCK := constraints.txt
 
 .PHONY: demo test regen bench paper paper-deployable lock clean

@@ -12,5 +12,5 @@ DATA = {"fogen.templates": "templates", "fogen.examples": "examples"}
 setup(
     packages=find_packages(include=["fogen", "fogen.*"]) + sorted(DATA),
     package_dir=DATA,
-    package_data={"fogen.templates": ["*.j2"], "fogen.examples": ["*.yaml"]},
+    package_data={"fogen.templates": ["*.j2", "fmu/*.j2"], "fogen.examples": ["*.yaml"]},
 )

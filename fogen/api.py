@@ -5,6 +5,7 @@
     ctrl = b.controller()                           # the emitted C, compiled and bound
     u = ctrl.step(t, x, r, dr)                      # one sample of <name>_step
     res = fogen.simulate(spec, t_end=20)            # closed loop through the emitted C
+    fmus = fogen.export_fmu(spec, "out/fmu", plant=True)   # FMI co-simulation FMUs (docs/fmu.md)
     res.t, res.x, res.u, res.z, res.estimates["D"]; res.to_pandas(); res.plot()
 
 Errors in the input (spec, options) raise fogen.FogenError (SpecError for the
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
     from fogen.codegen.emit import EmittedCode
     from fogen.codegen.manifest import Manifest
     from fogen.design.derive import Controller as Derivation
+    from fogen.fmu.export import ExportedFmu
     from fogen.frontend.spec import PlantSpec
     from fogen.simulation.simulate import SimulationResult
 
@@ -120,6 +122,14 @@ class Build:
         return Controller(self, est0=est0, raise_on_error=raise_on_error)
 
 
+def _with_runtime_gains(spec: PlantSpec, runtime_gains: bool) -> PlantSpec:
+    if runtime_gains and not spec.design.runtime_gains:
+        import dataclasses
+
+        return dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
+    return spec
+
+
 def build(spec: SpecLike, out: str | os.PathLike[str] | None = None, precision: str | None = None,
           history: str | None = None, runtime_gains: bool = False) -> Build:
     """Derive the controller of `spec` and emit its C (precision: double | float, default the
@@ -129,11 +139,7 @@ def build(spec: SpecLike, out: str | os.PathLike[str] | None = None, precision: 
     from fogen.design.derive import derive
     from fogen.design.model import build_model
 
-    spec = load_spec(spec)
-    if runtime_gains and not spec.design.runtime_gains:
-        import dataclasses
-
-        spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
+    spec = _with_runtime_gains(load_spec(spec), runtime_gains)
     if precision is not None and precision not in ("double", "float"):
         raise FogenError(f"precision must be double or float, not {precision!r}")
     ctrl = derive(build_model(spec))
@@ -143,6 +149,23 @@ def build(spec: SpecLike, out: str | os.PathLike[str] | None = None, precision: 
         result.out_dir = Path(out)
         result.written = write(code, result.out_dir)
     return result
+
+
+def export_fmu(spec: SpecLike, out: str | os.PathLike[str], fmi: int = 2, precision: str | None = None,
+               plant: bool = False, dr: str = "exact", runtime_gains: bool = False,
+               force: bool = False) -> list[ExportedFmu]:
+    """`fogen fmu`: the controller of `spec` as an FMI `fmi` (2 or 3) co-simulation FMU
+    out/<name>.fmu, with `plant` also the plant out/<name>_plant.fmu (docs/fmu.md). dr
+    "on-target": the FMU computes D^alpha r from the samples of r (no dr input). Checks the
+    request before the derivation; writes all files or none. Returns what was written (path,
+    interface, token, size)."""
+    from fogen.design.model import build_model
+    from fogen.fmu.export import check_request, export
+
+    spec = _with_runtime_gains(load_spec(spec), runtime_gains)
+    check_request(build_model(spec), spec.source, fmi, dr, plant)
+    b = build(spec, precision=precision)
+    return export(b.derivation, b.code, out, fmi=fmi, dr=dr, plant=plant, force=force)
 
 
 # -- the emitted controller --------------------------------------------------------------

@@ -9,13 +9,15 @@
                    [--t-end T] [--step H]
                    [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
+    fogen fmu SPEC -o DIR [--fmi 2|3] [--precision double|float] [--plant] [--dr exact|on-target]
+              [--runtime-gains] [--force]
     fogen paper [-o DIR] [--quick] [--deployable]
     fogen examples [NAME]
     fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
     fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]
 
 Common options: -h/--help, -q/--quiet (no progress), --json (build, verify,
-simulate: one JSON object on stdout, nothing else there), --debug (tracebacks).
+simulate, fmu: one JSON object on stdout, nothing else there), --debug (tracebacks).
 Progress, warnings and errors go to stderr; an error is one line.
 
 Every option that sets a spec value (--precision, --t-end, --step, --robust)
@@ -332,6 +334,31 @@ def cmd_simulate(args, ui: _Ui) -> int:
     return EXIT_OK if result.outcome == "ok" else EXIT_DIVERGED
 
 
+def cmd_fmu(args, ui: _Ui) -> int:
+    from fogen.codegen.emit import emit
+    from fogen.design.model import build_model
+    from fogen.fmu.export import check_request, export
+
+    spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
+    out_dir = check_output_dir(args.output)
+    model = build_model(spec)
+    check_request(model, spec.source, args.fmi, args.dr, args.plant)
+    ui.summary.update(command="fmu", name=spec.name, output=str(out_dir), fmi=args.fmi, precision=precision,
+                      plant=args.plant, dr=args.dr, runtime_gains=spec.design.runtime_gains)
+    ctrl = _derive(ui, spec, model)
+    with ui.stage(f"emitting C ({precision})"):
+        code = emit(ctrl, precision)
+    with ui.stage(f"building the FMI {args.fmi}.0 co-simulation FMU{'s' if args.plant else ''}"):
+        written = export(ctrl, code, out_dir, fmi=args.fmi, dr=args.dr, plant=args.plant, force=args.force)
+    for fmu in written:
+        ui.result(f"wrote {fmu.path} ({fmu.interface.kind}, FMI {args.fmi}.0, {fmu.size / 1024:.1f} kB, "
+                  f"token {fmu.token})")
+    ui.summary.update(status="ok", build_hash=code.build_hash,
+                      written=[dict(path=str(f.path), kind=f.interface.kind, identifier=f.interface.identifier,
+                                    token=f.token, bytes=f.size) for f in written])
+    return EXIT_OK
+
+
 def cmd_paper(args, ui: _Ui) -> int:
     from fogen.study.paper import run_deployable, run_study
 
@@ -479,6 +506,22 @@ def make_parser() -> argparse.ArgumentParser:
                    help="D^alpha r: exact (closed form or quadrature, default) or on-target (sampled mode: "
                         "<name>_ref_step from the samples of r, as firmware computes it)")
     m.set_defaults(func=cmd_simulate)
+
+    f = sub.add_parser("fmu", parents=[common, machine], help="export the controller (and with --plant the plant) "
+                       "as FMI co-simulation FMUs (docs/fmu.md)", **kw)
+    f.add_argument("spec", help="plant spec (YAML)")
+    f.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder: DIR/<name>.fmu")
+    f.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default 2)")
+    f.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
+    f.add_argument("--plant", action="store_true",
+                   help="also DIR/<name>_plant.fmu: the spec's plant (its simulation section) on h/substeps")
+    f.add_argument("--dr", choices=("exact", "on-target"), default="exact",
+                   help="exact: D^alpha r is an input dr (default); on-target: the FMU computes it from the "
+                        "samples of r (<name>_ref_step), no dr input")
+    f.add_argument("--runtime-gains", action="store_true",
+                   help="the gains as tunable parameters (= design.runtime_gains: true)")
+    f.add_argument("--force", action="store_true", help="replace a file in the way that fogen did not write")
+    f.set_defaults(func=cmd_fmu)
 
     pp = sub.add_parser("paper", parents=[common], help="reproduce the paper's simulation study into docs/paper/", **kw)
     pp.add_argument("-o", "--output", help="output folder (default docs/paper, with --deployable docs/paper/deployable)")

@@ -2,7 +2,7 @@
 every import of fogen code points to the same or a lower layer (never up).
 
     core -> fractional, toolchain -> frontend -> design -> codegen -> simulation
-         -> checks -> study, sweep -> api -> cli
+         -> checks, fmu -> study, sweep -> api -> cli
 """
 
 import ast
@@ -20,14 +20,14 @@ LAYERS = {          # layer number of each stage folder / top-level module
     "design": 3,
     "codegen": 4,
     "simulation": 5,
-    "checks": 6,
+    "checks": 6, "fmu": 6,
     "study": 7, "sweep": 7,
     "api": 8,
     "cli": 9, "__main__": 10,
     "__init__": 9,          # the public package namespace re-exports the API
 }
-#: fractional and toolchain are independent libraries of the same layer
-INDEPENDENT = {("fractional", "toolchain"), ("toolchain", "fractional")}
+#: fractional and toolchain are independent libraries of the same layer; so are checks and fmu
+INDEPENDENT = {("fractional", "toolchain"), ("toolchain", "fractional"), ("checks", "fmu"), ("fmu", "checks")}
 
 
 def _stage(module: str) -> str:

@@ -73,7 +73,8 @@ def test_wheel_holds_package_templates_examples(dist):
     names = wheel_names(dist)
     package = {p.relative_to(ROOT).as_posix() for p in (ROOT / "fogen").rglob("*.py")}
     assert package <= names, sorted(package - names)
-    templates = {f"fogen/templates/{p.name}" for p in (ROOT / "templates").glob("*.j2")}
+    templates = {f"fogen/templates/{p.relative_to(ROOT / 'templates').as_posix()}"
+                 for p in (ROOT / "templates").rglob("*.j2")}
     examples = {f"fogen/examples/{p.name}" for p in (ROOT / "examples").glob("*.yaml")}
     assert templates and templates <= names
     assert examples and examples <= names
