@@ -10,7 +10,9 @@ so absolute times move with the load shown next to them.
 
     python benchmarks/report.py [--quick] [--only NAME ...] [-o docs/benchmarks.md]
 
---quick: shorter settings for a smoke run (the file says so). Progress on stderr.
+--quick: shorter settings for a smoke run (the file says so). --only NAME ...: run these and
+replace their sections of an existing output file, keeping the others (each section says
+when and how it was run). Progress on stderr.
 Exit status: 0 when every benchmark ran, 1 when one failed (its stderr tail is written
 into its section; the others still run).
 """
@@ -53,6 +55,9 @@ BENCHES = (
           "D^alpha r computed on the target from the samples of r, against the exact form, in the closed loop"),
     Bench("startup", "bench_startup.py", ("--runs", "5"), ("--runs", "3"),
           "whole-process start-up of fogen simulate and the cold integrator design"),
+    Bench("fmu", "bench_fmu.py", ("--runs", "5"), ("--runs", "2"),
+          "fogen fmu: export time (fresh compile, cached, cold process) against fogen.build, FMU sizes, and the "
+          "goals of the FMU export (<= 2 s warm, <= 100 kB)"),
     Bench("sweep", "bench_sweep.py", ("--cases", "48", "--mc", "200"), ("--cases", "12", "--mc", "24",
                                                                          "--noop-tasks", "200"),
           "fogen sweep executors (process pool, Dask LocalCluster) on the sampled design: runs/s and overhead"),
@@ -94,7 +99,8 @@ def run(bench: Bench, quick: bool) -> tuple[list[str], bool]:
     wall, after = time.perf_counter() - t0, _load()
     ok = proc.returncode == 0
     lines = [f"## {bench.name}", "", bench.what + ".", "",
-             f"`{shown}` — {wall:.0f} s wall, load average (1/5/15 min) {before} before, {after} after"
+             f"`{shown}` — {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {_commit()}, {wall:.0f} s wall, "
+             f"load average (1/5/15 min) {before} before, {after} after"
              + ("" if ok else f", **failed with exit status {proc.returncode}**") + ".", ""]
     # a benchmark's own headings sit below this file's section heading
     body = "\n".join("##" + line if line.startswith("#") else line for line in proc.stdout.strip("\n").splitlines())
@@ -103,6 +109,34 @@ def run(bench: Bench, quick: bool) -> tuple[list[str], bool]:
         lines += ["```", *proc.stderr.strip().splitlines()[-15:], "```", ""]
     print(f"[bench] {bench.name}: {'done' if ok else 'FAILED'} in {wall:.0f} s", file=sys.stderr, flush=True)
     return lines, ok
+
+
+def _sections(path: Path) -> dict[str, list[str]]:
+    """The benchmark sections of an existing report (`## name` up to the next one)."""
+    names = {b.name for b in BENCHES}
+    out: dict[str, list[str]] = {}
+    current = None
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return out
+    for line in text.splitlines():
+        if line.startswith("## ") and line[3:].strip() in names:
+            current = line[3:].strip()
+            out[current] = []
+        if current is not None:
+            out[current].append(line)
+    return out
+
+
+def _previous_run(path: Path) -> str:
+    """"date ..., commit ..." of an existing report's own run."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError:
+        return ""
+    found = [line[2:] for line in lines if line.startswith(("- date: ", "- commit: "))][:2]
+    return ", ".join(found)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,12 +157,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         head += ["", "**Quick settings** (`--quick`): shorter runs than the defaults; a smoke run, not the "
                  "numbers to quote."]
-    body, failed = [], []
+    sections = _sections(args.output) if args.only else {}
+    failed = []
     for bench in chosen:
         lines, ok = run(bench, args.quick)
-        body += lines
+        sections[bench.name] = lines
         if not ok:
             failed.append(bench.name)
+    if args.only:
+        before = _previous_run(args.output)
+        head += ["", f"Sections rerun on this date: {', '.join(b.name for b in chosen)} (`--only`); the others "
+                 f"are kept from the previous run{f' ({before})' if before else ''}."]
+    body = [line for b in BENCHES if b.name in sections for line in sections[b.name]]
     args.output.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.output.with_suffix(".md.tmp")
     tmp.write_text("\n".join(head + [""] + body).rstrip("\n") + "\n", encoding="utf-8")
