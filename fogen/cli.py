@@ -337,12 +337,13 @@ def cmd_simulate(args, ui: _Ui) -> int:
 def cmd_fmu(args, ui: _Ui) -> int:
     from fogen.codegen.emit import emit
     from fogen.design.model import build_model
-    from fogen.fmu.export import check_request, export
+    from fogen.fmu.export import check_request, check_targets, export
 
     spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
     out_dir = check_output_dir(args.output)
     model = build_model(spec)
     check_request(model, spec.source, args.fmi, args.dr, args.plant)
+    check_targets(out_dir, spec.name, args.plant, args.force)
     ui.summary.update(command="fmu", name=spec.name, output=str(out_dir), fmi=args.fmi, precision=precision,
                       plant=args.plant, dr=args.dr, runtime_gains=spec.design.runtime_gains)
     ctrl = _derive(ui, spec, model)

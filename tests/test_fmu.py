@@ -223,10 +223,12 @@ def test_closed_loop_of_the_two_fmus_matches_the_sampled_simulation(made, sample
 
 @pytest.mark.parametrize("key", [("paper", 2, "double", ""), ("chua", 3, "float", ""), ("paper", 3, "double", "gains"),
                                  ("paper", 3, "double", "on-target")], ids=lambda k: "-".join(map(str, k)))
-def test_fmpy_rebuilds_from_sources_with_the_same_outputs(made, key, tmp_path):
+def test_fmpy_rebuilds_from_sources_with_the_same_outputs(made, key, tmp_path, monkeypatch):
     """FMPy's own build (CMake, gcc) of sources/ without fogen's binary: the rebuilt controller
     and plant give the outputs of the exported binaries."""
     kinds = list(made[key].items())
+    # fmpy runs `cmake`: the one its dependency installs beside this interpreter, if not on PATH
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
 
     def rebuild(item):
         kind, fmu = item

@@ -1,6 +1,7 @@
 """Export a build as FMI co-simulation FMUs (docs/fmu.md).
 
     check_request(model, source, fmi=2, dr="exact", plant=False)     before any work: FogenError
+    check_targets(out_dir, name, plant=False, force=False)            the files in the way
     export(ctrl, code, out_dir, fmi=2, dr="exact", plant=False, force=False) -> list[ExportedFmu]
 
 writes out_dir/<name>.fmu (the controller) and with `plant` out_dir/<name>_plant.fmu,
@@ -19,7 +20,7 @@ from pathlib import Path
 
 from fogen.codegen.emit import EmittedCode
 from fogen.codegen.output import ForeignFileError
-from fogen.core.errors import FogenError, echo
+from fogen.core.errors import FogenError, InternalError, echo
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
 from fogen.fmu.interface import Interface, controller_interface, exporter_fingerprint, plant_interface
@@ -56,6 +57,19 @@ def check_request(model: PlantModel, source: str, fmi: int = 2, dr: str = "exact
     platform_folder(fmi)
 
 
+def check_targets(out_dir: str | os.PathLike, name: str, plant: bool = False, force: bool = False) -> list[Path]:
+    """The files an export of spec `name` writes: out_dir/<name>.fmu (and <name>_plant.fmu).
+    One that exists and is not an FMU fogen wrote is refused unless `force` (exit 2)."""
+    out_dir = Path(out_dir)
+    targets = [out_dir / f"{name}.fmu"] + ([out_dir / f"{name}_plant.fmu"] if plant else [])
+    foreign = [t.name for t in targets if os.path.lexists(t) and not written_by_fogen(t)]
+    if foreign and not force:
+        raise ForeignFileError(f"{echo(os.fspath(out_dir), 120)}: {', '.join(foreign)} not written by fogen "
+                               "(not an FMU with generationTool fogen): refusing to replace; move it away or "
+                               "pass --force")
+    return targets
+
+
 def fingerprint() -> str:
     """Of the exporter itself (this package's sources and its templates): part of the token."""
     here = Path(__file__).resolve().parent
@@ -85,17 +99,12 @@ def export(ctrl: Controller, code: EmittedCode, out_dir: str | os.PathLike, fmi:
            plant: bool = False, force: bool = False) -> list[ExportedFmu]:
     """Write the FMU(s) of the build `code` of `ctrl` into out_dir (see the module doc)."""
     check_request(ctrl.model, ctrl.model.name, fmi, dr, plant)
-    out_dir = Path(out_dir)
+    targets = check_targets(out_dir, ctrl.model.name, plant, force)
     fmus = interfaces(ctrl, code, fmi, dr, plant)
-    targets = [out_dir / f"{fmu.identifier}.fmu" for fmu in fmus]
-    if not force:
-        foreign = [t.name for t in targets if os.path.lexists(t) and not written_by_fogen(t)]
-        if foreign:
-            raise ForeignFileError(f"{echo(os.fspath(out_dir), 120)}: {', '.join(foreign)} not written by fogen "
-                                   "(not an FMU with generationTool fogen): refusing to replace; move it away or "
-                                   "pass --force")
+    if [f"{fmu.identifier}.fmu" for fmu in fmus] != [t.name for t in targets]:
+        raise InternalError(f"{ctrl.model.name}: the FMUs' identifiers do not name the files checked")
     archives = [build_fmu(ctrl, code, fmu)[1] for fmu in fmus]
-    _write_all(out_dir, list(zip(targets, archives)))
+    _write_all(Path(out_dir), list(zip(targets, archives)))
     return [ExportedFmu(t, fmu, len(data)) for t, fmu, data in zip(targets, fmus, archives)]
 
 

@@ -17,7 +17,7 @@ import hashlib
 from dataclasses import dataclass
 
 from fogen.codegen.manifest import Manifest
-from fogen.core.errors import FogenError
+from fogen.core.errors import FogenError, InternalError
 from fogen.design.model import SimulationModel
 
 #: What u is after doStep: stated in the controller FMU's description and in docs/fmu.md.
@@ -229,6 +229,10 @@ def plant_interface(m: Manifest, sim: SimulationModel | None, fmi: int, fingerpr
 
 def _interface(m: Manifest, sim, fmi: int, kind: str, identifier: str, variables, description: str,
                dr_on_target: bool, fingerprint: str) -> Interface:
+    names = [v.name for v in variables]
+    if len(set(names)) != len(names):
+        raise InternalError(f"{m.name}: two FMU variables of the same name: "
+                            f"{sorted({n for n in names if names.count(n) > 1})}")
     return Interface(
         kind=kind, name=m.name, identifier=identifier, fmi=fmi, precision=m.precision, h=float(m.h),
         substeps=int(m.substeps), t_end=float(sim.t_end) if sim is not None else None,
