@@ -398,8 +398,8 @@ def test_do_step_allocates_nothing(made, kind, fmi, tmp_path):
     inputs = [v.vr for v in iface.variables if v.causality == "input" and v.name != "d_scale"]
     first_output = next(v.vr for v in iface.variables if v.causality == "output" and not v.integer)
     src = tmp_path / "fmu_alloc.c"
-    src.write_text(c_source("fmu_alloc.c", FMI=fmi, STEPS=3000 if kind == "controller" else 1000, H=repr(iface.h), TOKEN=iface.token,
-                            INPUTS=", ".join(map(str, inputs)), OUTPUT=first_output))
+    src.write_text(c_source("fmu_alloc.c", FMI=fmi, STEPS=3000 if kind == "controller" else 1000, H=repr(iface.h),
+                            TOKEN=iface.token, INPUTS=", ".join(map(str, inputs)), OUTPUT=first_output))
     exe = tmp_path / "fmu_alloc"
     built = run(["gcc", "-std=c99", "-O1", "-rdynamic", "-I", fmi_header_dir(), src, "-o", exe, "-ldl", "-lm"])
     assert built.returncode == 0, built.stderr

@@ -20,14 +20,21 @@ from pathlib import Path
 
 from fogen.codegen.emit import EmittedCode
 from fogen.codegen.output import ForeignFileError
-from fogen.core.errors import FogenError, InternalError, echo
+from fogen.core.errors import FogenError, echo
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
-from fogen.fmu.interface import Interface, controller_interface, exporter_fingerprint, plant_interface
+from fogen.fmu.interface import (
+    Interface,
+    controller_interface,
+    exporter_fingerprint,
+    identifier,
+    plant_interface,
+)
 from fogen.fmu.package import archive, compile_binary, platform_folder
 from fogen.fmu.sources import TEMPLATES, FmuFiles, render, template_dir
 
 FMI_VERSIONS = (2, 3)
+KINDS = ("controller", "plant")            # what an export writes, in this order
 DR_MODES = ("exact", "on-target")
 
 
@@ -61,7 +68,7 @@ def check_targets(out_dir: str | os.PathLike, name: str, plant: bool = False, fo
     """The files an export of spec `name` writes: out_dir/<name>.fmu (and <name>_plant.fmu).
     One that exists and is not an FMU fogen wrote is refused unless `force` (exit 2)."""
     out_dir = Path(out_dir)
-    targets = [out_dir / f"{name}.fmu"] + ([out_dir / f"{name}_plant.fmu"] if plant else [])
+    targets = [out_dir / f"{identifier(name, kind)}.fmu" for kind in KINDS[:1 + plant]]
     foreign = [t.name for t in targets if os.path.lexists(t) and not written_by_fogen(t)]
     if foreign and not force:
         raise ForeignFileError(f"{echo(os.fspath(out_dir), 120)}: {', '.join(foreign)} not written by fogen "
@@ -101,8 +108,6 @@ def export(ctrl: Controller, code: EmittedCode, out_dir: str | os.PathLike, fmi:
     check_request(ctrl.model, ctrl.model.name, fmi, dr, plant)
     targets = check_targets(out_dir, ctrl.model.name, plant, force)
     fmus = interfaces(ctrl, code, fmi, dr, plant)
-    if [f"{fmu.identifier}.fmu" for fmu in fmus] != [t.name for t in targets]:
-        raise InternalError(f"{ctrl.model.name}: the FMUs' identifiers do not name the files checked")
     archives = [build_fmu(ctrl, code, fmu)[1] for fmu in fmus]
     _write_all(Path(out_dir), list(zip(targets, archives)))
     return [ExportedFmu(t, fmu, len(data)) for t, fmu, data in zip(targets, fmus, archives)]

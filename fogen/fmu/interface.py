@@ -149,6 +149,11 @@ class _Numbering:
             self.variables[out.vr] = dataclasses.replace(out, depends=(start.vr,))
 
 
+def identifier(name: str, kind: str) -> str:
+    """The modelIdentifier (and the .fmu's stem) of an FMU of spec `name`: <name>, <name>_plant."""
+    return name if kind == "controller" else f"{name}_{kind}"
+
+
 def _need_step(m: Manifest) -> None:
     if m.h is None or not m.has("step"):
         raise FogenError(f"{m.name}: the spec gives no sampling period (integrator.h or simulation.h): "
@@ -200,7 +205,7 @@ def controller_interface(m: Manifest, sim: SimulationModel | None, fmi: int, dr_
                    + (", D^alpha r computed from the samples of r" if dr_on_target else "")
                    + (", runtime gains" if m.gains else "") + "). "
                    + ONE_STEP_CONVENTION.format(name=m.name, h=repr(m.h)))
-    return _interface(m, sim, fmi, "controller", m.name, vs.variables, description, dr_on_target, fingerprint)
+    return _interface(m, sim, fmi, "controller", vs.variables, description, dr_on_target, fingerprint)
 
 
 def plant_interface(m: Manifest, sim: SimulationModel | None, fmi: int, fingerprint: str) -> Interface:
@@ -224,17 +229,17 @@ def plant_interface(m: Manifest, sim: SimulationModel | None, fmi: int, fingerpr
         vs.add(s.name, "theta", "parameter", "fixed", s.meaning, start=float(sim.theta[s.index]), initial="exact")
     vs.computed_from(outs, starts)
     description = PLANT_CONVENTION.format(name=m.name, substeps=m.substeps, h=repr(m.h))
-    return _interface(m, sim, fmi, "plant", f"{m.name}_plant", vs.variables, description, False, fingerprint)
+    return _interface(m, sim, fmi, "plant", vs.variables, description, False, fingerprint)
 
 
-def _interface(m: Manifest, sim, fmi: int, kind: str, identifier: str, variables, description: str,
-               dr_on_target: bool, fingerprint: str) -> Interface:
+def _interface(m: Manifest, sim, fmi: int, kind: str, variables, description: str, dr_on_target: bool,
+               fingerprint: str) -> Interface:
     names = [v.name for v in variables]
     if len(set(names)) != len(names):
         raise InternalError(f"{m.name}: two FMU variables of the same name: "
                             f"{sorted({n for n in names if names.count(n) > 1})}")
     return Interface(
-        kind=kind, name=m.name, identifier=identifier, fmi=fmi, precision=m.precision, h=float(m.h),
+        kind=kind, name=m.name, identifier=identifier(m.name, kind), fmi=fmi, precision=m.precision, h=float(m.h),
         substeps=int(m.substeps), t_end=float(sim.t_end) if sim is not None else None,
         dr_on_target=dr_on_target, runtime_gains=bool(m.gains),
         token=token(m.build_hash, kind, fmi, dr_on_target, fingerprint), description=description,

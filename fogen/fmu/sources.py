@@ -145,8 +145,8 @@ def render(fmu: Interface, code: EmittedCode, disturbance: sp.Expr | None = None
     plant = fmu.kind == "plant"
     printer = CPrinter(m.precision, f"{name}_real")
     env = _env()
-    ctx = dict(fmu=fmu, name=name, NAME=name.upper(), id=ident, P=f"{ident}_fmu", U=f"{ident}_fmu".upper(), plant=plant,
-               sizes=m.sizes, status=m.status, h_literal=_c_double(fmu.h), zero=printer.literal(0.0),
+    ctx = dict(fmu=fmu, name=name, NAME=name.upper(), id=ident, P=f"{ident}_fmu", U=f"{ident}_fmu".upper(),
+               plant=plant, sizes=m.sizes, status=m.status, h_literal=_c_double(fmu.h), zero=printer.literal(0.0),
                half=printer.literal(0.5), kind=_kind,
                names=[f"{json.dumps(v.name)},   /* {v.vr} */" for v in fmu.variables],
                starts=[f"{_c_double(v.start or 0.0)},   /* {v.vr} {v.name} */" for v in fmu.variables])
