@@ -221,6 +221,33 @@ def test_closed_loop_of_the_two_fmus_matches_the_sampled_simulation(made, sample
     assert np.max(np.abs(u)) > 1.0                       # a loop that does something
 
 
+def test_closed_loop_with_the_actuator_limits(tmp_path):
+    """actuator u_max (in the controller's u) and rate_max (the plant FMU's actuator: |u_k - u_(k-1)|
+    <= rate_max h, as the sampled driver): the two FMUs give the x of `simulate --mode sampled`, and
+    the rate-limited controller u is the u the simulation held."""
+    from fogen.simulation.simulate import simulate
+
+    text = SPECS["paper"].read_text().replace("\nsimulation:\n", "\nactuator:\n  u_max: 2\n  rate_max: 50\n"
+                                              "simulation:\n", 1).replace("  t_end: 40 ", "  t_end: 8 ")
+    spec = tmp_path / "paper_second_order_sampled.yaml"
+    spec.write_text(text)
+    b = fogen.build(spec)
+    ref = simulate(b.derivation, b.code, mode="sampled", samples_only=True, progress=False)
+    ctrl_fmu, plant_fmu = export(b.derivation, b.code, tmp_path / "fmu", fmi=3, plant=True)
+    assert "rate_max = 50.0" in fmpy.read_model_description(str(plant_fmu.path)).description
+    ctrl, plant = Slave(ctrl_fmu.path), Slave(plant_fmu.path)
+    ctrl.start()
+    plant.start()
+    xs, us = closed_loop(ctrl, plant, ref.column("r"), ref.column("dr"))
+    np.testing.assert_allclose(xs, np.column_stack([ref.column("x1"), ref.column("x2")]), rtol=0, atol=1e-9)
+    step = 50 * ctrl.h
+    held = [us[0]]
+    for u in us[1:]:
+        held.append(min(max(u, held[-1] - step), held[-1] + step))
+    np.testing.assert_allclose(held, ref.column("u"), rtol=0, atol=1e-9)
+    assert np.max(np.abs(us)) == pytest.approx(2.0) and np.max(np.abs(np.array(held) - us)) > 0.1   # both bind
+
+
 @pytest.mark.parametrize("key", [("paper", 2, "double", ""), ("chua", 3, "float", ""), ("paper", 3, "double", "gains"),
                                  ("paper", 3, "double", "on-target")], ids=lambda k: "-".join(map(str, k)))
 def test_fmpy_rebuilds_from_sources_with_the_same_outputs(made, key, tmp_path, monkeypatch):

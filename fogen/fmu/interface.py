@@ -228,7 +228,10 @@ def plant_interface(m: Manifest, sim: SimulationModel | None, fmi: int, fingerpr
     for s in sorted(m.theta, key=lambda s: s.index):
         vs.add(s.name, "theta", "parameter", "fixed", s.meaning, start=float(sim.theta[s.index]), initial="exact")
     vs.computed_from(outs, starts)
-    description = PLANT_CONVENTION.format(name=m.name, substeps=m.substeps, h=repr(m.h))
+    rate = m.design.get("rate_max")
+    description = PLANT_CONVENTION.format(name=m.name, substeps=m.substeps, h=repr(m.h)) + (
+        f" The actuator's rate limit applies to u: |u_k - u_(k-1)| <= rate_max h, rate_max = {rate!r}."
+        if rate is not None else "")
     return _interface(m, sim, fmi, "plant", vs.variables, description, False, fingerprint)
 
 

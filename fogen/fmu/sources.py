@@ -26,7 +26,7 @@ from fogen.codegen.casadi_graph import compile_function
 from fogen.codegen.cprinter import CPrinter
 from fogen.codegen.emit import EmittedCode
 from fogen.codegen.ir import FunctionSpec, Port
-from fogen.codegen.signatures import wrap, wrap_c
+from fogen.codegen.signatures import TAKEN, wrap, wrap_c
 from fogen.core.errors import FogenError, InternalError
 from fogen.core.resources import templates_dir
 from fogen.core.symbols import TIME
@@ -148,6 +148,8 @@ def render(fmu: Interface, code: EmittedCode, disturbance: sp.Expr | None = None
     ctx = dict(fmu=fmu, name=name, NAME=name.upper(), id=ident, P=f"{ident}_fmu", U=f"{ident}_fmu".upper(),
                plant=plant, sizes=m.sizes, status=m.status, h_literal=_c_double(fmu.h), zero=printer.literal(0.0),
                half=printer.literal(0.5), kind=_kind,
+               taken=[code for label, code in sorted(m.status.items(), key=lambda item: item[1]) if label in TAKEN],
+               rate_max=None if m.design.get("rate_max") is None else printer.literal(float(m.design["rate_max"])),
                names=[f"{json.dumps(v.name)},   /* {v.vr} */" for v in fmu.variables],
                starts=[f"{_c_double(v.start or 0.0)},   /* {v.vr} {v.name} */" for v in fmu.variables])
     if fmu.runtime_gains:
