@@ -3,7 +3,7 @@ warm, an FMU of <= 100 kB).
 
     python benchmarks/bench_fmu.py [--runs 5]
 
-For each bundled sampled spec and FMI version, in one process:
+For paper_second_order_sampled and chua_hartley and each FMI version, in one process:
   build     fogen.build (derive + emit), warm: the baseline, measured in the same run
   fresh     the controller FMU with its binary compiled: build + the FMU's C and XML + gcc + zip
             (the sources salted with a comment, so the compile cache misses)

@@ -2,9 +2,9 @@
 through FMPy (validation, its own rebuild from sources/, FMU2Slave / FMU3Slave as the master),
 against `fogen simulate --mode sampled` and the Python API's Controller.
 
-The FMUs are exported once per module (the `made` fixture): both bundled sampled specs, FMI 2
-and 3, double and float, with their plant FMUs; a runtime-gain build (FMI 2 and 3) and an
-on-target D^alpha r build."""
+The FMUs are exported once per module (the `made` fixture): paper_second_order_sampled and
+chua_hartley, FMI 2 and 3, double and float, with their plant FMUs; a runtime-gain build (FMI 2
+and 3) and an on-target D^alpha r build."""
 
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ import fogen  # noqa: E402
 from fogen.cli import main as fogen_main  # noqa: E402
 from fogen.fmu.export import export, fingerprint  # noqa: E402
 from fogen.fmu.interface import token  # noqa: E402
+from fogen.fmu.package import platform_folder  # noqa: E402
 from fogen.fmu.sources import fmi_header_dir  # noqa: E402
 from fogen.simulation.simulate import read_csv  # noqa: E402
 from support.fmu import FMICallException, Slave, closed_loop, replay  # noqa: E402
@@ -81,7 +82,7 @@ def sampled_csv(tmp_path_factory):
     return runs
 
 
-def _columns(data, columns, *names):
+def _columns(data, *names):
     return np.column_stack([data[1][:, data[0].index(n)] for n in names]) if len(names) > 1 \
         else data[1][:, data[0].index(names[0])]
 
@@ -119,8 +120,7 @@ def test_model_description_states_the_contract(made, builds, key):
     assert set(outputs) == set(by["output"]) and all(u.dependencies == [] for u in outputs.values())
     with zipfile.ZipFile(fmu.path) as zf:
         names = set(zf.namelist())
-    platform = "linux64" if fmi == 2 else "x86_64-linux"
-    assert f"binaries/{platform}/{manifest.name}.so" in names
+    assert f"binaries/{platform_folder(fmi)}/{manifest.name}.so" in names     # linux64 / x86_64-linux here
     assert {f"sources/{manifest.name}.c", f"sources/{manifest.name}.h", f"sources/fmi{fmi}Functions.h"} <= names
     assert ("sources/buildDescription.xml" in names) == (fmi == 3)
 
@@ -189,8 +189,8 @@ def test_replay_of_the_sampled_csv(made, builds, sampled_csv, key):
     data = sampled_csv["on-target" if on_target else "exact"]
     manifest = builds[("paper", "double", False)].manifest
     est = [s.name for s in sorted(manifest.estimates, key=lambda s: s.index)]
-    x = _columns(data, None, "x1", "x2")
-    r, dr, u = (_columns(data, None, c) for c in ("r", "dr", "u"))
+    x = _columns(data, "x1", "x2")
+    r, dr, u = (_columns(data, c) for c in ("r", "dr", "u"))
     ctrl = Slave(made[key]["controller"].path)
     ctrl.start()
     assert ctrl.get("u") == [0.0]                       # before sample 0
@@ -198,7 +198,7 @@ def test_replay_of_the_sampled_csv(made, builds, sampled_csv, key):
     ctrl.close()
     assert len(got) == 4001
     np.testing.assert_allclose(got[:, 0], u, rtol=1e-12, atol=1e-12 * np.max(np.abs(u)))
-    expected = _columns(data, None, *est)
+    expected = _columns(data, *est)
     np.testing.assert_allclose(got[:, 1:], expected, rtol=1e-12, atol=1e-12 * np.max(np.abs(expected)))
 
 
@@ -208,15 +208,15 @@ def test_closed_loop_of_the_two_fmus_matches_the_sampled_simulation(made, sample
     the x and u of `fogen simulate --mode sampled`, to 1e-9."""
     fmus = made[("paper", fmi, "double", "")]
     data = sampled_csv["exact"]
-    r, dr, u = (_columns(data, None, c) for c in ("r", "dr", "u"))
+    r, dr, u = (_columns(data, c) for c in ("r", "dr", "u"))
     ctrl, plant = Slave(fmus["controller"].path, name="ctrl"), Slave(fmus["plant"].path, name="plant")
     ctrl.start()
     plant.start()
     xs, us = closed_loop(ctrl, plant, r, dr)
     for s in (ctrl, plant):
         s.close()
-    assert _columns(data, None, "t")[-1] == pytest.approx(40.0)
-    np.testing.assert_allclose(xs, _columns(data, None, "x1", "x2"), rtol=0, atol=1e-9)
+    assert _columns(data, "t")[-1] == pytest.approx(40.0)
+    np.testing.assert_allclose(xs, _columns(data, "x1", "x2"), rtol=0, atol=1e-9)
     np.testing.assert_allclose(us, u, rtol=0, atol=1e-9)
     assert np.max(np.abs(u)) > 1.0                       # a loop that does something
 
