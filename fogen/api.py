@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from fogen.core.errors import FogenError
+from fogen.core.errors import FogenError, echo
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -65,34 +65,45 @@ def load_spec(source: SpecLike) -> PlantSpec:
     if isinstance(source, Mapping):
         import yaml
 
-        text = yaml.safe_dump(_plain(source), sort_keys=False, allow_unicode=True)
+        text = yaml.safe_dump(_plain(source, "", ()), sort_keys=False, allow_unicode=True)
         return parse_spec(text, source="<dict>")
     if isinstance(source, (str, os.PathLike)):
         return read_file(source)
     raise TypeError(f"load_spec: expected a path, a dict or a PlantSpec, got {type(source).__name__}")
 
 
-def _plain(value: Any) -> Any:
-    """YAML-safe values: numpy scalars and arrays as Python ones, exact numbers as text."""
+def _plain(value: Any, path: str, inside: tuple[int, ...]) -> Any:
+    """YAML-safe values: numpy scalars and arrays as Python ones, exact numbers as text.
+    Anything else (a complex, an object, a dict holding itself) is a SpecError naming its key."""
     from fractions import Fraction
 
     import sympy as sp
 
+    from fogen.core.errors import SpecError
+
+    def at(key) -> str:
+        return f"{path}.{key}" if path and not isinstance(key, int) else f"{path}[{key}]" if path else str(key)
+
+    if isinstance(value, (Mapping, list, tuple, np.ndarray)):
+        if id(value) in inside:
+            raise SpecError("<dict>", path, "the value contains itself (a cycle): a spec is a tree of plain values")
+        inside = (*inside, id(value))
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, at(k), inside) for k, v in value.items()}
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return _plain(value.tolist(), path, inside)
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, at(k), inside) for k, v in enumerate(value)]
     if isinstance(value, np.generic):
-        return value.item()
+        value = value.item()
     if isinstance(value, (bool, int, float, str)) or value is None:
         return value
     if isinstance(value, (Fraction, sp.Rational)):
         return str(value)                    # "1/100": read exactly, as in a YAML string
-    if isinstance(value, sp.Basic):
+    if isinstance(value, sp.Basic) and not value.has(sp.I):
         return str(value)
-    return value
+    raise SpecError("<dict>", path, f"a value of type {type(value).__name__} ({echo(repr(value), 40)}) is not a spec "
+                                    "value: use numbers, strings, lists and dicts")
 
 
 # -- build -----------------------------------------------------------------------------

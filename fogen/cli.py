@@ -30,8 +30,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
-import stat
 import sys
 import tempfile
 import time
@@ -48,6 +46,7 @@ from fogen.core.errors import (
     echo,
     one_line,
 )
+from fogen.core.files import check_output_dir
 
 EXIT_CODES = f"""exit status:
   {EXIT_OK}  ok
@@ -126,36 +125,6 @@ def _precision_override(args) -> tuple[dict, dict]:
     if getattr(args, "precision", None):
         return {"precision": args.precision}, {"precision": "option --precision"}
     return {}, {}
-
-
-def check_output_dir(path: str | os.PathLike, option: str = "-o") -> Path:
-    """The output folder, checked before any work: an existing directory, or one
-    that can be created (its nearest existing ancestor is a directory in which a
-    folder can be made: probed by making and removing one). FogenError otherwise."""
-    out = Path(path)
-    shown = echo(os.fspath(out), 120)
-    if "\0" in os.fspath(out):
-        raise FogenError(f"{option} {shown}: a path cannot contain a NUL character")
-    probe = out
-    while True:
-        try:
-            st = os.stat(probe)
-            break
-        except (FileNotFoundError, NotADirectoryError):
-            if probe.parent == probe:
-                raise FogenError(f"{option} {shown}: no existing folder on this path") from None
-            probe = probe.parent
-        except OSError as exc:
-            raise FogenError(f"{option} {shown}: {echo(probe, 120)}: {exc.strerror or exc}") from None
-    if not stat.S_ISDIR(st.st_mode):
-        what = "is" if probe == out else "is on the path and"
-        raise FogenError(f"{option} {shown}: {echo(probe, 120)} {what} not a directory")
-    try:
-        os.rmdir(tempfile.mkdtemp(prefix=".fogen-probe-", dir=probe))
-    except OSError as exc:
-        raise FogenError(f"{option} {shown}: cannot create folders in {echo(probe, 120)}: "
-                         f"{exc.strerror or exc}") from None
-    return out
 
 
 def _derive(ui: _Ui, spec, model=None):
@@ -288,6 +257,7 @@ def cmd_verify(args, ui: _Ui) -> int:
 
 def cmd_simulate(args, ui: _Ui) -> int:
     from fogen.codegen.emit import emit
+    from fogen.frontend.schema import DEFAULT_SUBSTEPS, simulation_size_problem
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import plot, simulate, write_csv
 
@@ -302,6 +272,13 @@ def cmd_simulate(args, ui: _Ui) -> int:
     spec = simulation_overrides(_load(ui, args.spec)[0], t_end=args.t_end, h=args.step, robust=args.robust,
                                 extra=overrides, labels=labels)
     out_dir = check_output_dir(args.output if args.output else Path("out") / spec.name)
+    if args.mode == "sampled" and spec.simulation is not None:      # before any work: the sampled loop's size
+        h = spec.integrator.h if spec.integrator is not None else spec.simulation.h
+        problem = simulation_size_problem(spec.simulation.t_end, h, args.substeps or DEFAULT_SUBSTEPS,
+                                          args.log == "nodes")
+        if problem:
+            raise FogenError(f"{echo(args.spec, 120)}: --substeps {args.substeps or DEFAULT_SUBSTEPS}, "
+                             f"--log {args.log}: {problem}")
     ctrl = _derive(ui, spec)
     with ui.stage(f"emitting C ({spec.precision})"):
         code = emit(ctrl, spec.precision, substeps=args.substeps)

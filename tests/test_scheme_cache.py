@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from fogen.core.cache import CacheDirError, cache_dir, cache_root, write_atomic
+from fogen.core.cache import CacheDirError, cache_dir, cache_root
+from fogen.core.files import write_atomic
 from fogen.fractional import scheme_cache
 from fogen.fractional.fixed_memory import design_scheme, design_scheme_fresh
 from fogen.fractional.scheme_cache import (cached_scheme, entry_key, entry_path, load_entry,

@@ -145,11 +145,24 @@ def fogen_cli(*args, cwd):
                           text=True, env=env, timeout=600)
 
 
-@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="no /dev/zero")
-def test_endless_sweep_file_is_refused_after_a_bounded_read():
+def test_a_huge_sweep_file_is_refused_after_a_bounded_read(tmp_path):
     """A sweep file is read as specs are (fogen.frontend.spec.read_text_file): with a bound."""
+    huge = tmp_path / "huge.yaml"
+    with open(huge, "wb") as fh:
+        fh.truncate(1 << 30)                 # 1 GiB of NULs, sparse
     with pytest.raises(SpecError, match="sweep is too large"):
-        load_sweep("/dev/zero", SPEC)
+        load_sweep(huge, SPEC)
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.exists("/dev/zero"), reason="no FIFOs or /dev/zero")
+def test_sweep_file_that_is_a_fifo_or_a_device_is_refused_at_once(tmp_path):
+    """Issue 17 item 16: --over a FIFO blocked forever (the open waits for a writer); a
+    device never ends. Both are refused before they are read, as specs are."""
+    fifo = tmp_path / "sweep.fifo"
+    os.mkfifo(fifo)
+    for path, kind in ((fifo, "a FIFO"), ("/dev/zero", "a character device")):
+        with pytest.raises(SpecError, match=f"cannot read sweep file: it is {kind}"):
+            load_sweep(path, SPEC)
 
 
 def test_cli_bad_sweep_file_exit_2_nothing_written(tmp_path):
@@ -175,9 +188,13 @@ def test_cli_sweep_then_resume(tmp_path):
     assert f"wrote {out / 'results.csv'}" in first.stdout
     refused = fogen_cli("sweep", SPEC_PATH, "--over", sweep, "-o", out, cwd=tmp_path)
     assert refused.returncode == 2 and "--resume" in refused.stderr
+    results = os.stat(out / "results.parquet").st_ino
     resumed = fogen_cli("sweep", SPEC_PATH, "--over", sweep, "-o", out, "--workers", 1, "--resume", "--no-plots",
                         cwd=tmp_path)
     assert resumed.returncode == 0 and "(6 resumed, 0 run)" in resumed.stderr
+    # nothing left to run: it says so and rewrites nothing (an atomic rewrite would be a new inode)
+    assert "nothing left to run" in resumed.stderr and not resumed.stdout
+    assert os.stat(out / "results.parquet").st_ino == results
 
 
 # --- sampling ---------------------------------------------------------------------------

@@ -45,6 +45,7 @@ from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
 from fogen.core.errors import FogenError
 from fogen.core.precision import Precision
+from fogen.frontend.schema import DEFAULT_SUBSTEPS
 from fogen.fractional.c_render import TableSet, c_table, integrator_doc, render_core
 from fogen.fractional.differentiator import MODE_FLUSH, design_differentiator
 from fogen.fractional.fixed_memory import design_scheme
@@ -58,7 +59,7 @@ TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
 CMAKE_TEMPLATES = ("CMakeLists.txt.j2", "arm-none-eabi.cmake.j2")
 EXAMPLE_TEMPLATE = "main.c.j2"
 TOOLCHAIN_FILE = "arm-none-eabi.cmake"
-SUBSTEPS = 10                                  # default plant nodes per sample of the sampled driver
+SUBSTEPS = DEFAULT_SUBSTEPS                    # default plant nodes per sample of the sampled driver
 
 
 @dataclass(frozen=True)

@@ -8,16 +8,15 @@
 is mode 0700; an existing one is used only if it is a directory owned by the
 current user and not writable by group or others (a cache whose entries
 someone else can plant is refused: CacheDirError, exit 2, one line).
-Writers use `write_atomic` (a temporary name in the same folder, then
-os.replace), so a reader never sees half an entry and concurrent writers of
-the same entry are safe.
+Writers use `fogen.core.files.write_atomic` (a temporary name in the same
+folder, then os.replace), so a reader never sees half an entry and concurrent
+writers of the same entry are safe.
 """
 
 from __future__ import annotations
 
 import os
 import stat
-import tempfile
 from pathlib import Path
 
 from fogen.core.errors import FogenError, echo
@@ -87,24 +86,3 @@ def cache_dir(*parts: str, what: str = "the cache directory") -> Path:
 def require_private(path: Path, what: str) -> None:
     """Refuse (CacheDirError) a cache folder or entry someone else could have written."""
     _check(path, what)
-
-
-def replace_atomically(path: Path, write) -> None:
-    """write(tmp) to a temporary file beside `path`, then os.replace onto it: the file is
-    whole or absent (the temporary file is removed when write fails)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write `data` to `path` all at once (replace_atomically)."""
-    replace_atomically(path, lambda tmp: Path(tmp).write_bytes(data))

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fogen.core.errors import FogenError
+from fogen.core.files import create_new
 from fogen.core.resources import examples_dir
 
 
@@ -51,15 +52,9 @@ def copy_example(name: str, dest_dir: Path) -> Path:
     target = dest_dir / f"{stem}.yaml"
     text = known[stem].path.read_text(encoding="utf-8")
     try:
-        fh = open(target, "x", encoding="utf-8")               # exclusive create: no overwrite, even racing
+        create_new(target, text)               # no overwrite, even racing; whole or absent
     except FileExistsError:
         raise FogenError(f"{target} already exists: not overwritten (remove it or run elsewhere)") from None
     except OSError as exc:
-        raise FogenError(f"cannot write {target}: {exc.strerror}") from None
-    try:
-        with fh:
-            fh.write(text)
-    except OSError as exc:
-        target.unlink(missing_ok=True)                          # nothing half-written
-        raise FogenError(f"cannot write {target}: {exc.strerror}") from None
+        raise FogenError(f"cannot write {target}: {exc.strerror or exc}") from None
     return target

@@ -30,7 +30,8 @@ import mpmath
 import numpy as np
 
 from fogen import __version__
-from fogen.core.cache import cache_dir, write_atomic
+from fogen.core.cache import cache_dir
+from fogen.core.files import write_atomic
 from fogen.fractional.fixed_memory import FixedMemoryScheme, Startup, design_scheme_fresh
 
 FORMAT = 3                    # 2: deterministic design, P, Q, r_edge, G dropped; 3: entries {key, sha256, payload}
@@ -114,7 +115,7 @@ def load_json(path: Path, key: dict[str, Any]) -> Any | None:
 
 def store_json(path: Path, key: dict[str, Any], payload: Any) -> None:
     text = json.dumps({"key": key, "sha256": _checksum(payload), "payload": payload}, sort_keys=True)
-    write_atomic(path, text.encode())
+    write_atomic(path, text.encode(), mode=0o600)
 
 
 def json_entry_path(subdir: str, key: dict[str, Any]) -> Path:

@@ -185,7 +185,9 @@ DEFAULT_REGION_ESTIMATE = (sp.Integer(-2), sp.Integer(2))
 DEFAULT_REGION_D = sp.Integer(2)
 DEFAULT_HORIZON_STEPS = 10**6       # design horizon of the integrator tables, in steps, by default
 DEFAULT_INTEGRATOR_TOL = 1e-9
-MAX_SIMULATION_STEPS = 10**6        # t_end / h of one simulation run (the run keeps every node in memory)
+MAX_SIMULATION_STEPS = 10**6        # t_end / h of one simulation run, and the rows it logs (kept in memory)
+DEFAULT_SUBSTEPS = 10               # plant nodes per sample of the sampled closed loop (fogen simulate --substeps)
+MAX_PLANT_STEPS = MAX_SIMULATION_STEPS * DEFAULT_SUBSTEPS   # plant nodes of one sampled run
 
 # The integrator designs fogen can build (fogen.fractional: design_soe fits the kernel on
 # [K h, margin x horizon] with at most 80 exponential modes). Measured over alpha = 0.001..0.95
@@ -257,6 +259,26 @@ def leakage_problem(alpha, h, design: DesignSpec) -> tuple[str, str] | None:
                 f"the leakage by itself makes the estimates grow without bound (the loop diverges, or every "
                 f"step returns ERR_NONFINITE); at h = {_num(h)} {key} must be below {limit / (gain * ha):.4g} "
                 "(docs/method.md#leakage)")
+    return None
+
+
+def simulation_size_problem(t_end, h, substeps: int | None, every_node: bool = False) -> str | None:
+    """Why a run to t_end at sampling period h is too large, or None; checked before anything
+    is allocated. substeps: plant nodes per sample (the sampled loop; None: the joint loop,
+    one node per step): the plant nodes t_end / h x substeps are at most MAX_PLANT_STEPS
+    (their times and the disturbance are arrays of that length), the rows logged (the
+    samples, or with every_node each plant node) at most MAX_SIMULATION_STEPS."""
+    samples = math.floor(float(t_end) / float(h) * (1 + 1e-12))
+    nodes = samples * (substeps or 1)
+    if nodes > MAX_PLANT_STEPS:
+        return (f"t_end / h x substeps = {samples} x {substeps} = {float(nodes):.3g} plant steps; a sampled run "
+                f"takes at most {float(MAX_PLANT_STEPS):.0e} (they are kept in memory): lower substeps or "
+                "shorten t_end")
+    rows = nodes if every_node else samples
+    if rows > MAX_SIMULATION_STEPS:
+        return (f"{float(rows):.3g} rows to log (t_end / h x substeps = {samples} x {substeps}); a run logs at "
+                f"most {float(MAX_SIMULATION_STEPS):.0e} rows: log the samples only, lower substeps or shorten "
+                "t_end")
     return None
 
 

@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import os
 import re
+import stat
 from collections.abc import Mapping
 from typing import Any
 
@@ -62,11 +63,17 @@ def load_spec(path: str | os.PathLike[str]) -> PlantSpec:
 
 
 def read_text_file(source: str, what: str, max_chars: int = _MAX_SPEC_CHARS) -> str:
-    """The UTF-8 text of a file the user names (a spec, a sweep or space file), read with a
-    bound (/dev/zero is a file too): SpecError (one line) when it cannot be read, is larger
-    than 4 max_chars bytes or is not UTF-8. `what` names it in the messages."""
+    """The UTF-8 text of a file the user names (a spec, a sweep or space file): a regular file
+    (a FIFO would block the open or the read forever, a device such as /dev/zero never
+    ends), read with a bound. SpecError (one line) when it cannot be read, is not a regular
+    file, is larger than 4 max_chars bytes or is not UTF-8. `what` names it in the messages."""
     try:
-        with open(source, "rb") as fh:
+        # O_NONBLOCK: opening a FIFO without a writer returns at once, and fstat then refuses it
+        fd = os.open(source, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as fh:
+            kind = _file_kind(os.fstat(fh.fileno()).st_mode)
+            if kind:
+                raise SpecError(source, "", f"cannot read {what} file: it is {kind}, not a regular file")
             raw = fh.read(4 * max_chars + 1)
     except (OSError, ValueError) as exc:     # ValueError: a NUL in the path
         raise SpecError(source, "", f"cannot read {what} file: {getattr(exc, 'strerror', None) or exc}") from None
@@ -78,6 +85,15 @@ def read_text_file(source: str, what: str, max_chars: int = _MAX_SPEC_CHARS) -> 
         line = raw[: exc.start].count(b"\n") + 1
         message = f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})"
         raise SpecError(source, "", message, line) from None
+
+
+def _file_kind(mode: int) -> str | None:
+    """None for a regular file, else what it is."""
+    if stat.S_ISREG(mode):
+        return None
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+             (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+    return next((text for test, text in kinds if test(mode)), "not a regular file")
 
 
 def parse_spec(text: str, source: str = "<string>") -> PlantSpec:

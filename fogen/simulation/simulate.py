@@ -41,7 +41,9 @@ from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode, emit
 from fogen.design.model import SimulationModel
 from fogen.core.errors import FogenError
+from fogen.core.files import replace_together, save_figure
 from fogen.fractional.caputo import ReferenceSignal, reference_signal, signal_function
+from fogen.frontend.schema import simulation_size_problem
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
@@ -171,9 +173,13 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
     if code.manifest is None or code.manifest.h is None:
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
+    horizon = float(t_end if t_end is not None else m.simulation.t_end)
+    if mode == "sampled":                       # before anything is emitted or allocated
+        problem = simulation_size_problem(horizon, m.h, substeps or code.manifest.substeps, not samples_only)
+        if problem:
+            raise FogenError(f"{m.name}: {problem}")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
         code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
-    horizon = float(t_end if t_end is not None else m.simulation.t_end)
     g = gain_vector(code, gains)
     if solver != "pece":
         if g is not None:
@@ -498,17 +504,21 @@ def node_times(code: EmittedCode, t_end: float, lib=None) -> np.ndarray:
 
 
 def write_csv(result: SimulationResult, path: Path) -> Path:
-    """The CSV, and beside it `<csv>.json`: mode, h, substeps and the solver."""
+    """The CSV, and beside it `<csv>.json`: mode, h, substeps and the solver. Both are
+    replaced together (fogen.core.files): a failed write leaves the old pair as it was."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
+
+    def rows(fh):
         w = csv.writer(fh)
         w.writerow(result.columns)
         # the rows as csv.writer writes them (repr: the shortest round-trip text), a block at a time
-        rows = result.data.tolist()
-        for k in range(0, len(rows), 4096):
-            fh.write("".join(",".join(map(repr, row)) + w.dialect.lineterminator for row in rows[k:k + 4096]))
-    sidecar_path(path).write_text(json.dumps(result.sidecar(), indent=2, sort_keys=True) + "\n")
+        data = result.data.tolist()
+        for k in range(0, len(data), 4096):
+            fh.write("".join(",".join(map(repr, row)) + w.dialect.lineterminator for row in data[k:k + 4096]))
+
+    sidecar = json.dumps(result.sidecar(), indent=2, sort_keys=True) + "\n"
+    replace_together([(path, rows), (sidecar_path(path), lambda fh: fh.write(sidecar))], text=True)
     return path
 
 
@@ -529,9 +539,7 @@ def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fig in figures(result).items():
-        path = out_dir / f"{result.name}{suffix}_{name}.png"
-        fig.savefig(path, dpi=110)
-        paths.append(path)
+        paths.append(save_figure(fig, out_dir / f"{result.name}{suffix}_{name}.png", dpi=110))
     return paths
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fogen.core.files import write_atomic
 from fogen.study.figures import FIGURES, FigureOut, draw_figure, drawable
 from fogen.study.metrics import (
     ChaosCheck, chaos_check, chaos_metrics, deployable_rows, run_metrics, sampled_rows, sweep_rows,
@@ -178,11 +179,11 @@ def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
                         deployable=deployable_rows(metrics, runs), goals=goal_rows(metrics, d_max), kind=kind,
                         problems=problems)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "metrics.json").write_text(json.dumps(
+    write_atomic(out_dir / "metrics.json", json.dumps(
         {"quick": quick, "kind": kind, "thresholds": {k: v for k, (v, _) in THRESHOLDS.items()}, "metrics": metrics,
          "rho": rho, "claims": [dataclasses.asdict(c) for c in study.claims], "sampled": sampled,
          "deployable": study.deployable, "goals": study.goals}, indent=1, sort_keys=True,
         default=_json_default) + "\n")
     study.readme = out_dir / "README.md"
-    study.readme.write_text(render_readme(study))
+    write_atomic(study.readme, render_readme(study))
     return study

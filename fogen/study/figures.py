@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fogen.core.files import save_figure
 from fogen.simulation.metrics import last_quarter
 from fogen.study.metrics import separation, sweep_rows
 from fogen.study.rho import RHO_RUNS, rho_analysis
@@ -258,8 +259,8 @@ def draw_figure(fig_def: FigureDef, csv_paths: dict[str, Path], out_path: Path, 
                        140 if big else 100), fontsize=9)
     fig.tight_layout()
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=100, metadata={"Source": source, "Title": fig_def.caption,
-                                              "Software": "fogen paper (matplotlib)"})
+    save_figure(fig, out_path, dpi=100, metadata={"Source": source, "Title": fig_def.caption,
+                                                  "Software": "fogen paper (matplotlib)"})
     return FigureOut(fig_def, out_path, source)
 
 

@@ -5,16 +5,23 @@ from __future__ import annotations
 import sys
 
 from fogen.core.errors import FogenError
+from fogen.core.files import check_output_dir
 
-_EXTRA = "fogen sweep/tune need the `sweep` extra: pip install 'fogen[sweep]' (dask, distributed, optuna, pyarrow)"
+#: the `sweep` extra (pyproject.toml), as import names
+EXTRA_MODULES = ("dask", "distributed", "optuna", "pyarrow")
 
 
 def _require(*modules: str) -> None:
+    """The modules this command needs; when one is missing, name every missing module of
+    the extra (one pip install fixes them all)."""
     import importlib.util
 
-    missing = [m for m in modules if importlib.util.find_spec(m) is None]
-    if missing:
-        raise FogenError(f"{_EXTRA}; missing: {', '.join(missing)}")
+    def missing(names):
+        return [m for m in names if importlib.util.find_spec(m) is None]
+
+    if missing(modules):
+        raise FogenError(f"fogen sweep/tune need the `sweep` extra: pip install 'fogen[sweep]'; missing: "
+                         f"{', '.join(missing(EXTRA_MODULES))}")
 
 
 def _executor(args):
@@ -41,6 +48,7 @@ def cmd_sweep(args) -> int:
     from fogen.sweep.config import load_sweep
     from fogen.sweep.run import run_sweep
 
+    check_output_dir(args.output)
     spec = _spec(args.spec)
     config = load_sweep(args.over, spec)                  # bad input fails before any worker starts
     if args.chunk < 1:
@@ -62,6 +70,7 @@ def cmd_tune(args) -> int:
     from fogen.sweep.config import load_space
     from fogen.sweep.tune import run_tune
 
+    check_output_dir(args.output)
     spec = _spec(args.spec)
     space = load_space(args.space, spec)
     if args.trials < 1:

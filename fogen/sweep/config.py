@@ -87,6 +87,7 @@ SPACINGS = ("linear", "log")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 _MAX_CHARS = 1_000_000
 _MAX_GRID_NUM = 100_000
+_NORMAL_REACH = 9                     # a normal draw lies within 9 sd of the mean (its ppf of a double in (0, 1))
 
 _SWEEP_KEYS = ("sampling", "parameters")
 _SWEEP_OPTIONAL = ("N", "seed", "t_end", "metrics", "chatter", "mode")
@@ -247,6 +248,12 @@ class _ConfigReader(_Reader):
             self.fail(path, f"expected true or false, got {_describe(value)}")
         return value.text.lower() in ("true", "yes", "on", "y")
 
+    def span(self, value: float, path: str, what: str) -> None:
+        """A range whose width (or reach) overflows a double would sample inf."""
+        if not math.isfinite(value):
+            self.fail(path, f"{what} overflows a double (more than 1.8e308): the values drawn would be "
+                            "infinite; narrow the range")
+
     def quantity(self, name: str, path: str, spec: PlantSpec) -> Quantity:
         try:
             return parse_quantity(name, spec)
@@ -334,6 +341,7 @@ class _ConfigReader(_Reader):
         high = self.real(grid["high"], f"{path}.high")
         if not high >= low:
             self.fail(f"{path}.high", f"high = {high:g} is below low = {low:g}")
+        self.span(high - low, f"{path}.high", "high - low")
         num = self.integer(grid["num"], f"{path}.num", 1, "num")
         if num > _MAX_GRID_NUM:
             self.fail(f"{path}.num", f"num = {num} is too large (at most {_MAX_GRID_NUM})")
@@ -354,12 +362,14 @@ class _ConfigReader(_Reader):
                                                   "can be <= 0: use loguniform, or uniform with low > 0")
             mean = self.real(sec["mean"], f"{path}.mean")
             sd = float(self.positive(sec["sd"], f"{path}.sd", "sd"))
+            self.span(abs(mean) + _NORMAL_REACH * sd, f"{path}.sd", f"|mean| + {_NORMAL_REACH} sd")
             return Domain("normal", mean=mean, sd=sd)
         sec = self.mapping(value, path, ("distribution", "low", "high"), ())
         low = self.real(sec["low"], f"{path}.low")
         high = self.real(sec["high"], f"{path}.high")
         if not high > low:
             self.fail(f"{path}.high", f"high = {high:g} must be above low = {low:g}")
+        self.span(high - low, f"{path}.high", "high - low")
         if kind == "loguniform" and not low > 0:
             self.fail(f"{path}.low", f"loguniform needs low > 0, got {low:g}")
         self.checked(low, f"{path}.low", quantity, "low")

@@ -3,7 +3,7 @@
     InlineExecutor()                  this process, one case after the other (tests, debugging)
     PoolExecutor(workers)             concurrent.futures process pool (spawned processes)
     DaskExecutor.local(workers)       dask.distributed LocalCluster on 127.0.0.1, one thread
-                                      per worker process
+                                      per worker process, no dashboard
     DaskExecutor.connect(address)     an existing cluster (tcp://HOST:PORT); its workers need
                                       fogen[sweep] of the same version and a C compiler
 
@@ -22,13 +22,20 @@ import concurrent.futures as cf
 import logging
 import multiprocessing
 import os
+import re
 import uuid
 from typing import Iterator, Sequence
 
-from fogen.core.errors import FogenError
+from fogen.core.errors import FogenError, echo
 from fogen.sweep.cases import Case
 from fogen.sweep.evaluate import Row, run_cases
-from fogen.sweep.worker_init import one_thread_per_worker
+from fogen.sweep.worker_init import start_worker
+
+
+#: what the HTTP servers of a --dask-local cluster serve (distributed.http.*): a health check
+HTTP_ROUTES = ("distributed.http.health",)
+#: what --scheduler takes: tcp:// or tls://, a host name, IPv4 or [IPv6] address, a port
+SCHEDULER_ADDRESS = re.compile(r"(tcp|tls)://([A-Za-z0-9._-]+|\[[0-9A-Fa-f:.]+\]):[0-9]{1,5}")
 
 
 def chunks(evaluator, cases: Sequence[Case], chunk: int) -> list[list[Case]]:
@@ -73,7 +80,8 @@ class InlineExecutor(Executor):
 
 class PoolExecutor(Executor):
     """A pool of `workers` spawned processes (spawn: no state inherited from the parent),
-    each limited to one BLAS/OpenMP thread (fogen/sweep/worker_init.py)."""
+    each limited to one BLAS/OpenMP thread and ending when this process dies, however it
+    dies (fogen/sweep/worker_init.py)."""
 
     def __init__(self, workers: int):
         if workers < 1:
@@ -81,7 +89,7 @@ class PoolExecutor(Executor):
         self.workers = workers
         self.name = f"pool({workers})"
         self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                            initializer=one_thread_per_worker)
+                                            initializer=start_worker, initargs=(os.getpid(),))
 
     def imap(self, evaluator, cases, chunk=1):
         futures = [self._pool.submit(run_cases, evaluator, part) for part in chunks(evaluator, cases, chunk)]
@@ -115,22 +123,31 @@ class DaskExecutor(Executor):
         """A LocalCluster of `workers` processes with one thread each, on the loopback only."""
         if workers < 1:
             raise FogenError(f"--dask-local must be >= 1, got {workers}")
+        import dask
         from distributed import Client, LocalCluster
 
         try:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                   dashboard_address=None, silence_logs=logging.CRITICAL)
+            # no dashboard: dashboard_address=None would still serve the scheduler's info pages on
+            # :8787; its HTTP server goes to a free loopback port with the health check only
+            with dask.config.set({"distributed.scheduler.http.routes": list(HTTP_ROUTES),
+                                  "distributed.worker.http.routes": list(HTTP_ROUTES)}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+                                       silence_logs=logging.CRITICAL)
         except (OSError, RuntimeError, TimeoutError) as exc:
             raise FogenError(f"cannot start a Dask LocalCluster of {workers} workers: {exc}") from None
         return cls(Client(cluster), cluster, name=f"dask-local({workers})")
 
     @classmethod
     def connect(cls, address: str, timeout: float = 30.0) -> DaskExecutor:
+        if not SCHEDULER_ADDRESS.fullmatch(address):
+            raise FogenError(f"--scheduler {echo(address, 80)}: expected a scheduler address "
+                             "tcp://HOST:PORT (or tls://HOST:PORT)")
         from distributed import Client
 
         try:
             client = Client(address, timeout=timeout)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise FogenError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
         return cls(client, None, name=f"dask({address})")
 

@@ -17,6 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
+from fogen.core.files import save_figure
 from fogen.sweep.evaluate import STATUSES
 
 
@@ -41,11 +42,9 @@ def plot_sweep(records: Sequence[dict], values: Sequence[str], metrics: Sequence
     diverged = np.array([r.get("status") == "diverged" for r in records], dtype=bool)
 
     def save(fig, name):
-        path = out_dir / name
         fig.tight_layout()
-        fig.savefig(path, dpi=100)
+        written.append(save_figure(fig, out_dir / name, dpi=100))
         plt.close(fig)
-        written.append(path)
 
     cols = min(3, len(metrics))
     rows = math.ceil(len(metrics) / cols)

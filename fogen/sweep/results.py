@@ -7,9 +7,12 @@
     DIR/results.parquet      the sweep's rows in case order (column `index`), written at the end
     DIR/results.csv          the same, with --csv
 
-`--resume` reads the parts, skips the cases whose hash has a row, and refuses a folder
-whose context differs (other spec, t_end, metrics or fogen version). Without --resume a
-folder that already holds a sweep is refused, so nothing is overwritten by accident.
+`--resume` reads the parts, skips the cases whose hash has a row, runs again the cases
+whose row has status error (the cause, a missing compiler say, may have been fixed; the
+newer row wins), and refuses a folder whose context differs (other spec, t_end, metrics
+or fogen version). Without --resume a folder that already holds a sweep is refused, and
+so is, with or without it, an existing folder that is not empty and holds no sweep.json:
+nothing is overwritten by accident. A damaged sweep.json or part is refused (one line).
 """
 
 from __future__ import annotations
@@ -21,10 +24,10 @@ import time
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from fogen.core.cache import replace_atomically
-from fogen.core.errors import FogenError
+from fogen.core.files import replace_atomically, write_atomic
+from fogen.core.errors import FogenError, one_line
 from fogen.sweep.cases import Case
-from fogen.sweep.evaluate import Row
+from fogen.sweep.evaluate import STATUSES, Row
 
 MANIFEST = "sweep.json"
 ROWS = "rows"
@@ -39,12 +42,7 @@ def _pa():
 
 
 def write_json(path: Path, data: dict) -> None:
-    def write(tmp):
-        with open(tmp, "w") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True)
-            fh.write("\n")
-
-    replace_atomically(path, write)
+    write_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 def table_of(records: Sequence[dict], columns: Sequence[str]):
@@ -65,22 +63,31 @@ def table_of(records: Sequence[dict], columns: Sequence[str]):
 def write_parquet(path: Path, records: Sequence[dict], columns: Sequence[str]) -> None:
     _, pq = _pa()
     table = table_of(records, columns)
-    replace_atomically(path, lambda tmp: pq.write_table(table, tmp))
+    replace_atomically(path, lambda fh: pq.write_table(table, fh))
 
 
 def write_csv(path: Path, records: Sequence[dict], columns: Sequence[str]) -> None:
     """CSV with repr(float) numbers ('nan' for NaN), one line per row."""
     import csv
 
-    def write(tmp):
-        with open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(columns)
-            for r in records:
-                w.writerow([r.get(c) if c in TEXT_COLUMNS or c == "index" else _number(r.get(c))
-                            for c in columns])
+    def write(fh):
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for r in records:
+            w.writerow([r.get(c) if c in TEXT_COLUMNS or c == "index" else _number(r.get(c)) for c in columns])
 
-    replace_atomically(path, write)
+    replace_atomically(path, write, text=True)
+
+
+def result_columns(value_columns: Sequence[str], metric_columns: Sequence[str]) -> list[str]:
+    return ["index", "case_hash", "status", *value_columns, *metric_columns, "message", "seconds"]
+
+
+def _canonical(records: Sequence[dict]) -> str:
+    """Records as comparable text (NaN equal to NaN; text columns as written)."""
+    return json.dumps([{k: ("" if v is None else v) if k in TEXT_COLUMNS else
+                        (None if v is None or (isinstance(v, float) and math.isnan(v)) else v)
+                        for k, v in r.items()} for r in records], sort_keys=True)
 
 
 def _number(value) -> str:
@@ -111,41 +118,61 @@ class ResultStore:
                 raise FogenError(f"{self.dir} already holds a sweep ({MANIFEST}): pass --resume to continue it, "
                                  "or choose another -o")
             self._check(manifest)
-        elif self.rows_dir.exists() and any(self.rows_dir.glob("part-*.parquet")):
-            raise FogenError(f"{self.rows_dir} holds rows but {manifest} is missing: choose another -o")
+        elif self.dir.is_dir() and any(self.dir.iterdir()):
+            raise FogenError(f"{self.dir} is not empty and holds no {MANIFEST}: it is not a fogen sweep folder, "
+                             "and nothing in it is replaced (choose a new or empty -o)")
         try:
             self.rows_dir.mkdir(parents=True, exist_ok=True)
+            if not manifest.exists():
+                write_json(manifest, {"context": self.context, "sweep": describe or {}})
         except OSError as exc:
             raise FogenError(f"cannot create the results folder {self.rows_dir}: {exc.strerror or exc}") from None
-        if not manifest.exists():
-            write_json(manifest, {"context": self.context, "sweep": describe or {}})
         self.known: dict[str, dict] = self._read_parts()
+        #: cases whose row from an earlier run is an error: run again (their new row replaces it)
+        self.retry: set[str] = {h for h, record in self.known.items() if record.get("status") == "error"}
 
     def _check(self, manifest: Path) -> None:
         try:
             saved = json.loads(manifest.read_text())["context"]
+            if not isinstance(saved, dict):
+                raise TypeError(f"its context is a {type(saved).__name__}, not a mapping")
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise FogenError(f"{manifest}: not a fogen sweep manifest ({exc})") from None
-        for key in sorted(set(saved) | set(self.context)):
+        for key in sorted(set(saved) | set(self.context), key=str):
             if saved.get(key) != self.context.get(key):
                 raise FogenError(f"{manifest}: the rows there were made with {key} = {saved.get(key)!r}, this "
                                  f"sweep has {self.context.get(key)!r}: --resume needs the same spec and "
                                  "settings (choose another -o)")
 
     def _read_parts(self) -> dict[str, dict]:
+        """The rows of every part, by case hash: the first row that is not an error, else the
+        newest error row (parts sort by the time they were written)."""
+        pa, _ = _pa()
         known: dict[str, dict] = {}
         for part in sorted(self.rows_dir.glob("part-*.parquet")):
-            for record in read_records(part):
-                known.setdefault(record["case_hash"], record)
+            try:
+                records = read_records(part)
+            except (OSError, pa.ArrowException) as exc:
+                raise FogenError(f"{part}: not a readable Parquet part ({one_line(exc, 120)}): a damaged "
+                                 "sweep folder; remove the part to run its cases again") from None
+            for record in records:
+                if not isinstance(record.get("case_hash"), str) or record.get("status") not in STATUSES:
+                    raise FogenError(f"{part}: not a part of a fogen sweep (no case_hash and status columns): "
+                                     "remove it, or choose another -o")
+                old = known.get(record["case_hash"])
+                if old is None or old["status"] == "error":
+                    known[record["case_hash"]] = record
         return known
 
     def done(self, case: Case) -> bool:
-        return case.hash in self.known
+        return case.hash in self.known and case.hash not in self.retry
 
     def add(self, row: Row) -> bool:
-        """Record a row; False (and nothing recorded) if its case already has one."""
-        if row.case_hash in self.known:
+        """Record a row; False (and nothing recorded) if its case already has one (a row
+        of an earlier run with status error is replaced once)."""
+        if row.case_hash in self.known and row.case_hash not in self.retry:
             return False
+        self.retry.discard(row.case_hash)
         record = row.record()
         self.known[row.case_hash] = record
         self._buffer.append(record)
@@ -168,11 +195,25 @@ class ResultStore:
         """Write results.parquet (and results.csv): one row per case, in case order."""
         self.flush()
         records = self.records(cases)
-        columns = ["index", "case_hash", "status", *value_columns, *metric_columns, "message", "seconds"]
+        columns = result_columns(value_columns, metric_columns)
         write_parquet(self.dir / "results.parquet", records, columns)
         if csv:
             write_csv(self.dir / "results.csv", records, columns)
         return records
+
+    def written(self, cases: Sequence[Case], value_columns: Sequence[str], metric_columns: Sequence[str],
+                csv: bool = False) -> bool:
+        """True when results.parquet (and with csv, results.csv) already hold exactly what
+        finish() would write (a resumed sweep with nothing left to run)."""
+        self.flush()
+        columns = result_columns(value_columns, metric_columns)
+        expected = [{c: r.get(c) for c in columns} for r in self.records(cases)]
+        try:
+            saved = read_records(self.dir / "results.parquet")
+        except Exception:          # missing or unreadable: written again
+            return False
+        return (_canonical(saved) == _canonical(expected) and [list(r) for r in saved[:1]] == [columns]
+                and (not csv or (self.dir / "results.csv").is_file()))
 
     def records(self, cases: Iterable[Case]) -> list[dict]:
         out = []

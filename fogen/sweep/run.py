@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fogen.core.errors import FogenError
+from fogen.core.files import write_atomic
 from fogen.sweep.cases import Case
 from fogen.sweep.config import SweepConfig
 from fogen.sweep.evaluate import STATUSES, Evaluator
@@ -58,6 +59,14 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
     unique = distinct(cases)
     todo = [case for case in unique if not store.done(case)]
     resumed = len(unique) - len(todo)
+    retried = sum(case.hash in store.retry for case in todo)
+    values = list(config.sampling.names)
+    metrics = ev.metric_columns()
+    if not todo and store.written(cases, values, metrics, csv=csv) and (not plots or (out_dir / "summary.md").is_file()):
+        line = (f"fogen sweep: {len(cases)} cases ({resumed} resumed, 0 run): nothing left to run, the results in "
+                f"{out_dir} are up to date (nothing written)")
+        Progress(0, "fogen sweep", stream=stream, enabled=progress).close(line)
+        return SweepOutcome(out_dir, store.records(cases), values, metrics, resumed, 0, 0.0, line, [])
     bar = Progress(len(todo), "fogen sweep", stream=stream, enabled=progress)
     counts = dict.fromkeys(STATUSES, 0)
     done = 0
@@ -74,8 +83,6 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
     missing = [case for case in todo if not store.done(case)]
     if missing:
         raise FogenError(f"internal: {len(missing)} cases came back without a row (first {missing[0]!r})")
-    values = list(config.sampling.names)
-    metrics = ev.metric_columns()
     records = store.finish(cases, values, metrics, csv=csv)
     written = [out_dir / "results.parquet"] + ([out_dir / "results.csv"] if csv else [])
     statuses = [r["status"] for r in records]
@@ -88,11 +95,12 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
 
         axes = [(p.name, p.domain.values) for p in config.sampling.grid_axes]
         written += plot_sweep(records, values, metrics, out_dir / "plots", axes)
-        (out_dir / "summary.md").write_text(summary_markdown(records, values, metrics,
-                                                             f"Sweep of {Path(ev.source).name}", notes))
+        write_atomic(out_dir / "summary.md", summary_markdown(records, values, metrics,
+                                                              f"Sweep of {Path(ev.source).name}", notes))
         written.append(out_dir / "summary.md")
     seconds = bar.elapsed()
-    line = (f"fogen sweep: {len(cases)} cases ({resumed} resumed, {len(todo)} run) on {executor.name} in "
+    again = f", {retried} of them again after an error" if retried else ""
+    line = (f"fogen sweep: {len(cases)} cases ({resumed} resumed, {len(todo)} run{again}) on {executor.name} in "
             f"{seconds:.1f} s: {', '.join(f'{statuses.count(s)} {s}' for s in STATUSES)} "
             f"-> {out_dir / 'results.parquet'}")
     bar.close(line)

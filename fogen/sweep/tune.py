@@ -32,7 +32,9 @@ a broken compiler) fails (TuneFailed, exit 1) with trials.csv and without best.y
 
 Outputs: DIR/best.yaml (the spec with the best trial's values, named `<name>_tuned` so that its
 build does not replace the original's; `fogen build` takes it), DIR/trials.csv, DIR/history.png
-and DIR/importances.png (optuna's matplotlib plots).
+and DIR/importances.png (optuna's matplotlib plots), and DIR/tune.json, which marks the
+folder as this study's: a folder that is not (another spec's study, a foreign study.db,
+anything else) is refused (fogen/sweep/tune_folder.py).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from pathlib import Path
 
 import yaml
 
-from fogen.core.cache import replace_atomically
+from fogen.core.files import make_output_dir, replace_atomically, save_figure, write_atomic
 from fogen.core.errors import EXIT_VERIFY_FAILED, FogenError
 from fogen.frontend.spec import PlantSpec, parse_spec
 from fogen.sweep.cases import Case
@@ -57,6 +59,7 @@ from fogen.sweep.executors import Executor
 from fogen.sweep.progress import Progress
 from fogen.sweep.quantities import spec_value
 from fogen.sweep.run import distinct
+from fogen.sweep.tune_folder import claim as claim_tune_folder
 
 TUNE_METRICS = ("z1_last_quarter", "tv_u_rate", "sup_u", "diverged_at")
 _DIGITS = 6
@@ -141,13 +144,13 @@ def run_tune(spec: str | os.PathLike[str], space: SpaceConfig, trials: int, out_
 
     if trials < 1:
         raise FogenError(f"--trials must be >= 1, got {trials}")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     ev = Evaluator(spec, t_end=space.t_end, metrics=TUNE_METRICS, mode=space.mode)
     samples = space.robustness.cases() if space.robustness is not None else [{}]
     fingerprint = _space_fingerprint(space, ev, samples)
-    storage = f"sqlite:///{(out_dir / 'study.db').resolve()}"
     name = f"fogen-tune-{ev.spec().name}"
+    out_dir = make_output_dir(out_dir)
+    claim_tune_folder(out_dir, name, fingerprint)              # a foreign folder or study.db: refused
+    storage = f"sqlite:///{(out_dir / 'study.db').resolve()}"
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=name, storage=storage, direction="minimize", load_if_exists=True)
     saved = study.user_attrs.get("fogen_space")
@@ -244,7 +247,7 @@ def write_best_spec(ev: Evaluator, values: dict[str, float], path: Path, note: s
               f"# Tuned values: {', '.join(f'{k} = {v!r}' for k, v in sorted(values.items()))}.\n")
     text = header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
     parse_spec(text, source=str(path))                  # fails loudly rather than write a bad spec
-    replace_atomically(path, lambda tmp: Path(tmp).write_text(text))
+    write_atomic(path, text)
     return path
 
 
@@ -253,16 +256,15 @@ def write_trials_csv(study, space: SpaceConfig, path: Path) -> Path:
 
     names = [p.name for p in space.search]
 
-    def write(tmp):
-        with open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["trial", "state", "objective", "diverged_samples", *names])
-            for t in study.trials:
-                values = t.user_attrs.get("values", {})
-                w.writerow([t.number, t.state.name, "" if t.value is None else repr(t.value),
-                            t.user_attrs.get("diverged", ""), *(repr(values[n]) if n in values else "" for n in names)])
+    def write(fh):
+        w = csv.writer(fh)
+        w.writerow(["trial", "state", "objective", "diverged_samples", *names])
+        for t in study.trials:
+            values = t.user_attrs.get("values", {})
+            w.writerow([t.number, t.state.name, "" if t.value is None else repr(t.value),
+                        t.user_attrs.get("diverged", ""), *(repr(values[n]) if n in values else "" for n in names)])
 
-    replace_atomically(path, write)
+    replace_atomically(path, write, text=True)
     return path
 
 
@@ -281,7 +283,7 @@ def plot_study(study, out_dir: Path) -> list[Path]:
         warnings.simplefilter("ignore")          # optuna marks its matplotlib plots experimental
         ax = ovm.plot_optimization_history(study)
         ax.figure.tight_layout()
-        ax.figure.savefig(out_dir / "history.png", dpi=100)
+        save_figure(ax.figure, out_dir / "history.png", dpi=100)
         plt.close(ax.figure)
         written.append(out_dir / "history.png")
         try:
@@ -289,7 +291,7 @@ def plot_study(study, out_dir: Path) -> list[Path]:
         except (ValueError, RuntimeError, ImportError, ZeroDivisionError):
             return written                       # too few trials, or no spread to attribute
         ax.figure.tight_layout()
-        ax.figure.savefig(out_dir / "importances.png", dpi=100)
+        save_figure(ax.figure, out_dir / "importances.png", dpi=100)
         plt.close(ax.figure)
         written.append(out_dir / "importances.png")
     return written
