@@ -2,7 +2,8 @@
 
 The C templates and the example specs stay at the top of the repository
 (templates/, examples/) and ship inside the package as fogen/templates and
-fogen/examples; fogen.core.resources finds them in either place.
+fogen/examples; fogen.core.resources finds them in either place. fogen/py.typed
+marks the package as typed (PEP 561).
 """
 
 from setuptools import find_packages, setup
@@ -12,5 +13,5 @@ DATA = {"fogen.templates": "templates", "fogen.examples": "examples"}
 setup(
     packages=find_packages(include=["fogen", "fogen.*"]) + sorted(DATA),
     package_dir=DATA,
-    package_data={"fogen.templates": ["*.j2"], "fogen.examples": ["*.yaml"]},
+    package_data={"fogen": ["py.typed"], "fogen.templates": ["*.j2"], "fogen.examples": ["*.yaml"]},
 )

@@ -4,6 +4,7 @@ strict-feedback systems (Li, Wen, Zou), generated as C from a YAML spec.
 Python API (fogen/api.py; stable names):
 
     load_spec(path | dict) -> PlantSpec
+    example_path(name) -> Path                            (a bundled example, from any folder)
     build(spec, out=None, precision=None) -> Build        (.controller() -> Controller)
     simulate(spec, t_end=None, ...) -> Result             (.t, .x, .u, .z, .estimates, .to_pandas(), .plot())
 
@@ -23,7 +24,7 @@ target.py (Cortex-M4 under QEMU), paper.py (the paper's study), show.py.
 __version__ = "0.1.0"
 
 #: the API, imported on first use (`import fogen` stays cheap: the CLI needs only the version)
-_API = ("load_spec", "build", "simulate", "Build", "Controller", "ControllerStepError", "Result")
+_API = ("load_spec", "build", "simulate", "example_path", "Build", "Controller", "ControllerStepError", "Result")
 __all__ = ["__version__", *_API, "FogenError", "SpecError"]
 
 

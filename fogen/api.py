@@ -1,6 +1,7 @@
 """fogen's Python API (stable names, re-exported by `fogen`).
 
-    spec = fogen.load_spec("plant.yaml")            # or a dict with the same keys
+    spec = fogen.load_spec("plant.yaml")            # or a dict with the same keys, or
+                                                    # fogen.example_path("paper_second_order")
     b = fogen.build(spec, out="generated/plant")    # derive + emit (+ write)
     ctrl = b.controller()                           # the emitted C, compiled and bound
     u = ctrl.step(t, x, r, dr)                      # one sample of <name>_step
@@ -25,6 +26,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 
 from fogen.core.errors import FogenError, echo
+from fogen.core.examples import example_path  # noqa: F401  (re-exported: fogen.example_path)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -130,6 +132,12 @@ class Build:
         """The emitted `<name>_step` compiled for this host and bound from the manifest."""
         return Controller(self, est0=est0, raise_on_error=raise_on_error)
 
+    def __repr__(self) -> str:
+        where = f"{len(self.written)} files written to {self.out_dir}" if self.written else \
+            f"up to date in {self.out_dir}" if self.out_dir is not None else "not written"
+        return (f"<fogen.Build {self.name}: n = {self.spec.n}, {self.code.precision}, build "
+                f"{self.code.build_hash[:12]}, {len(self.code.files)} files, {where}>")
+
 
 def build(spec: SpecLike, out: str | os.PathLike[str] | None = None, precision: str | None = None,
           history: str | None = None, runtime_gains: bool = False) -> Build:
@@ -163,6 +171,12 @@ def _library(code: EmittedCode) -> Library:
     from fogen.toolchain.cbuild import compile_shared, load
 
     return bind(load(compile_shared(code.files, code.manifest.files["source"])), code.manifest)
+
+
+def _scalar_groups(manifest: Manifest) -> set[str]:
+    """The groups that are one estimate by nature (D: its slot name is not indexed)."""
+    names = {slot.name for slot in manifest.estimates}
+    return {key for key, idx in _estimate_groups(manifest).items() if len(idx) == 1 and key in names}
 
 
 def _estimate_groups(manifest: Manifest) -> dict[str, list[int]]:
@@ -216,8 +230,14 @@ class Controller:
         self._accessor = next((a for a in ESTIMATE_ACCESSORS if manifest.has(a)), None)
         self._groups = _estimate_groups(manifest)
         self._lock = threading.RLock()         # one call at a time on the struct and the buffers
+        self._scalars = _scalar_groups(manifest)
         self.status = "OK"
         self.reset(est0)
+
+    def __repr__(self) -> str:
+        gains = f", {len(self.gain_names)} runtime gains" if self.manifest.gains else ""
+        return (f"<fogen.Controller {self.name}: n = {self.n}, {self.n_est} estimates, h = {self.h:g}, "
+                f"{self.manifest.precision}{gains}, status {self.status}>")
 
     @property
     def n(self) -> int:
@@ -332,11 +352,13 @@ class Controller:
             ctypes.memmove(self._struct, snapshot, len(self._struct))
 
     @property
-    def estimates(self) -> dict[str, np.ndarray]:
+    def estimates(self) -> dict[str, np.ndarray | float]:
         """The estimates at the last accepted sample, by group of the manifest's layout:
-        theta_v1, theta_v2, ..., rho (n - 1 values), D."""
+        theta_v1, theta_v2, ... (q_i values each), rho (n - 1 values), D (a float). The same
+        shapes as Result.estimates without its leading axis of nodes."""
         flat = self.estimate_vector()
-        return {key: flat[idx].copy() for key, idx in self._groups.items()}
+        return {key: float(flat[idx[0]]) if key in self._scalars else flat[idx].copy()
+                for key, idx in self._groups.items()}
 
     def estimate_vector(self) -> np.ndarray:
         """All NEST estimates in the manifest's layout (through the C accessor)."""
@@ -423,9 +445,12 @@ class Result:
 
     @property
     def estimates(self) -> dict[str, np.ndarray]:
-        """theta_v1, ..., rho, D: arrays of shape (nodes, size of the group)"""
+        """theta_v1, ..., rho: arrays of shape (nodes, size of the group); D: shape (nodes,).
+        The shapes of Controller.estimates with a leading axis of nodes."""
         est = self.est
-        return {key: est[:, idx] for key, idx in _estimate_groups(self.build.manifest).items()}
+        scalars = _scalar_groups(self.build.manifest)
+        return {key: est[:, idx[0]] if key in scalars else est[:, idx]
+                for key, idx in _estimate_groups(self.build.manifest).items()}
 
     @property
     def stopped(self) -> str | None:
@@ -448,12 +473,18 @@ class Result:
     def summary(self) -> str:
         return self.raw.summary()
 
+    def __repr__(self) -> str:
+        t = self.t
+        end = f"stopped at t = {t[-1]:.6g}" if self.stopped else self.status
+        return (f"<fogen.Result {self.name}: {self.raw.mode}, {len(t)} rows, t = {t[0]:g}..{t[-1]:.6g}, "
+                f"{len(self.columns)} columns, {end}>")
+
     def to_pandas(self):
-        """The run as a pandas DataFrame (the CSV's columns; needs pandas)."""
+        """The run as a pandas DataFrame (the CSV's columns; needs pandas: the `pandas` extra)."""
         try:
             import pandas as pd
         except ImportError:
-            raise ImportError("Result.to_pandas needs pandas (pip install pandas)") from None
+            raise ImportError("Result.to_pandas needs pandas: pip install 'fogen[pandas]'") from None
         return pd.DataFrame(self.data, columns=self.columns)
 
     def plot(self) -> dict[str, Figure]:

@@ -346,15 +346,18 @@ def cmd_tune(args, ui: _Ui) -> int:
 
 
 def cmd_examples(args, ui: _Ui) -> int:
-    from fogen.core.examples import copy_example, examples
+    from fogen.core.examples import FILE_KINDS, copy_example, examples, find_example
 
     if args.name is None:
         listed = examples()
         width = max(len(e.name) for e in listed)
+        kinds = max(len(k.name) for k in FILE_KINDS)
         for e in listed:
-            print(f"{e.name:<{width}}  {e.description}")
+            print(f"{e.name:<{width}}  {e.kind.name:<{kinds}}  {e.description}")
         return 0
-    print(f"wrote {copy_example(args.name, Path.cwd())}")
+    kind = find_example(args.name).kind
+    path = copy_example(args.name, Path.cwd())
+    print(f"wrote {path} (a {kind.name}: {kind.use.replace('FILE', path.name)})")
     return 0
 
 
@@ -469,8 +472,8 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--latex", action="store_true", help="print as a LaTeX align* block")
     s.set_defaults(func=cmd_show)
 
-    e = sub.add_parser("examples", parents=[common], help="list the bundled example specs, or copy one to the "
-                       "current folder", **kw)
+    e = sub.add_parser("examples", parents=[common], help="list the bundled examples (specs, sweep configs, "
+                       "tuning spaces), or copy one to the current folder", **kw)
     e.add_argument("name", nargs="?", help="example to copy as NAME.yaml (never overwrites)")
     e.set_defaults(func=cmd_examples)
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import shutil
 import sys
 from pathlib import Path
 
@@ -26,9 +25,10 @@ def second():
 
 
 def test_exports():
-    for name in ("load_spec", "build", "simulate", "Build", "Controller", "ControllerStepError", "Result",
-                 "FogenError", "SpecError", "__version__"):
+    for name in ("load_spec", "build", "simulate", "example_path", "Build", "Controller", "ControllerStepError",
+                 "Result", "FogenError", "SpecError", "__version__"):
         assert hasattr(fogen, name)
+    assert fogen.example_path("paper_second_order") == SECOND
     with pytest.raises(AttributeError):
         fogen.no_such_name  # noqa: B018
 
@@ -230,7 +230,29 @@ def test_estimates_through_the_accessor_or_not_implemented(second):
         return
     got = ctrl.estimates
     assert list(got) == ["theta_v1", "theta_v2", "rho", "D"]
-    assert np.array_equal(np.concatenate(list(got.values())), est0)
+    assert np.array_equal(np.hstack(list(got.values())), est0)
+    assert type(got["D"]) is float and got["D"] == est0[-1]            # one estimate: a Python float
+    assert got["theta_v2"].shape == (2,) and got["rho"].shape == (1,)   # a group: an array, even of one
+
+
+def test_result_estimates_are_the_controllers_shapes_with_a_node_axis(second):
+    res = fogen.simulate(SECOND, t_end=0.2)
+    ctrl = second.controller()
+    for key, value in ctrl.estimates.items():
+        assert res.estimates[key].shape == (len(res.t), *np.shape(value)), key
+    assert np.array_equal(res.estimates["D"], res.column("D"))
+
+
+def test_one_line_reprs(second, tmp_path):
+    ctrl = second.controller()
+    res = fogen.simulate(SECOND, t_end=0.2)
+    written = fogen.build(SECOND, out=tmp_path / "out")
+    for obj, words in ((second, ["fogen.Build paper_second_order", "n = 2", "double", "not written"]),
+                       (written, ["files written to", str(tmp_path / "out")]),
+                       (ctrl, ["fogen.Controller paper_second_order", "5 estimates", "h = 0.01", "status OK"]),
+                       (res, ["fogen.Result paper_second_order", "sampled", f"{len(res.t)} rows", "ok"])):
+        text = repr(obj)
+        assert "\n" not in text and len(text) < 200 and all(w in text for w in words), text
 
 
 @pytest.mark.parametrize("spec", ["paper_second_order", "chua_hartley", "fourth_order_vector"])
@@ -298,7 +320,7 @@ def test_readme_example_runs(tmp_path):
     text = (ROOT / "README.md").read_text()
     block = re.search(r"## Python API.*?```python\n(.*?)```", text, re.S)
     assert block, "README has a Python API example"
-    shutil.copytree(EXAMPLES, tmp_path / "examples")
+    assert not (tmp_path / "examples").exists()             # from any folder (issue 17)
     proc = run([sys.executable, "-c", block.group(1)], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "api" / "states.png").is_file()

@@ -196,6 +196,22 @@ def test_cortex_m4_library_and_example_on_qemu(folders, tmp_path, precision):
     assert target == pytest.approx(check_example_output(host.stdout), rel=1e-4, abs=1e-4)
 
 
+def test_float_example_needs_no_double_helper_on_the_cortex_m4(folders, tmp_path):
+    """Issue 17: the float build's example did its arithmetic (and printf's promotion) in
+    double, soft-float __aeabi_d* calls on the Cortex-M4F. Now only the double build's
+    example refers to them (which shows the check finds them)."""
+    require_toolchain()
+    from fogen.toolchain.target import compile_object, undefined_double_helpers
+
+    helpers = {}
+    for precision, folder in folders.items():
+        obj = compile_object(folder / f"main_{NAME}.c", tmp_path / f"main-{precision}.o", include_dirs=[folder],
+                             extra_cflags=strict_flags())
+        helpers[precision] = undefined_double_helpers(obj)
+    assert helpers["float"] == []
+    assert {"__aeabi_dmul", "__aeabi_dadd"} <= set(helpers["double"]), helpers["double"]
+
+
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_example_for_other_plants(controller_of, tmp_path, precision):
     """The example is generic in the plant: order 1, every deployable modification

@@ -77,6 +77,7 @@ def test_wheel_holds_package_templates_examples(dist):
     examples = {f"fogen/examples/{p.name}" for p in (ROOT / "examples").glob("*.yaml")}
     assert templates and templates <= names
     assert examples and examples <= names
+    assert "fogen/py.typed" in names                          # PEP 561: the package is typed
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
     assert not any(n.startswith(("tests/", "generated/", "templates/", "examples/")) for n in names)
 
@@ -135,6 +136,18 @@ def test_installed_wheel_works_from_an_empty_folder(installed, tmp_path):
 
     again = run([fogen, "examples", "paper_second_order"], cwd=work, env=env)
     assert again.returncode == 2 and again.stderr.count("\n") == 1 and "already exists" in again.stderr
+
+
+def test_readme_python_example_runs_from_an_empty_folder_on_the_wheel(installed, tmp_path):
+    """Issue 17: the README's example read examples/ relative to the checkout."""
+    import re
+
+    block = re.search(r"## Python API.*?```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    work = tmp_path / "empty"
+    work.mkdir()
+    proc = run([installed / "bin" / "python", "-c", block.group(1)], cwd=work, env=clean_env())
+    assert proc.returncode == 0, proc.stderr
+    assert (work / "out" / "api" / "states.png").is_file()
 
 
 def test_editable_checkout_finds_the_top_level_folders():

@@ -171,7 +171,7 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
         step=step, prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, history=history,
         model=m, version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
         functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
-        literal=printer.literal, design=_design_macros(m, printer), status=list(status.items()),
+        literal=printer.literal, libm=printer.libm, design=_design_macros(m, printer), status=list(status.items()),
         gains=_gain_context(m, printer) if m.gains else None,
         make=_make_flags(), ref=ref, cmake=_cmake_flags(), toolchain_file=TOOLCHAIN_FILE,
         proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},

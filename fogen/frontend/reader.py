@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 import sympy as sp
 
 from fogen.core.errors import SpecError
+from fogen.core.examples import not_a
 from fogen.core.precision import Precision
 from fogen.core.symbols import TIME, states
 from fogen.frontend.domain import first_domain_problem, sampled_range
@@ -229,6 +230,9 @@ class _Reader:
     # -- sections --
 
     def plant(self, data: Any, digest: str) -> PlantSpec:
+        other = not_a("spec", data)               # a sweep config or tuning space given as the spec
+        if other:
+            self.fail("", other)
         top = self.mapping(data, "", _TOP_KEYS, _TOP_OPTIONAL)
         name = self.c_name(top["name"])
         alpha = self.number(top["alpha"], "alpha")

@@ -75,6 +75,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fogen.core.errors import SpecError
+from fogen.core.examples import not_a
 from fogen.frontend.spec import PlantSpec, _Reader, read_text_file
 from fogen.frontend.yaml_tree import Scalar, Tree, compose
 from fogen.sweep.quantities import Quantity, QuantityError, parse_quantity
@@ -248,6 +249,12 @@ class _ConfigReader(_Reader):
             self.fail(path, f"expected true or false, got {_describe(value)}")
         return value.text.lower() in ("true", "yes", "on", "y")
 
+    def kind(self, data: Any, expected: str) -> None:
+        """A file of another kind (a spec given as --over, say) is named as such."""
+        other = not_a(expected, data)
+        if other:
+            self.fail("", other)
+
     def span(self, value: float, path: str, what: str) -> None:
         """A range whose width (or reach) overflows a double would sample inf."""
         if not math.isfinite(value):
@@ -268,6 +275,7 @@ class _ConfigReader(_Reader):
     # -- SWEEP.yaml --
 
     def sweep(self, data: Any, spec: PlantSpec) -> SweepConfig:
+        self.kind(data, "sweep config")
         top = self.mapping(data, "", _SWEEP_KEYS, _SWEEP_OPTIONAL)
         t_end = self.t_end(top, spec)
         sampling = self.sampling(top, "", spec, t_end)
@@ -405,6 +413,7 @@ class _ConfigReader(_Reader):
     # -- SPACE.yaml --
 
     def space(self, data: Any, spec: PlantSpec) -> SpaceConfig:
+        self.kind(data, "tuning space")
         top = self.mapping(data, "", _SPACE_KEYS, _SPACE_OPTIONAL)
         t_end = self.t_end(top, spec)
         raw = top["search"]
