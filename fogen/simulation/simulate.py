@@ -14,7 +14,7 @@ Two drivers, both in the emitted C (left out of firmware by <NAME>_NO_SIM):
 
 Python supplies r, D^alpha r and d at the node times the C reports (`sim_times`,
 `smp_times`), reads the state back and writes the CSV, its sidecar JSON and the
-plots. D^alpha r (option dr): "exact", the closed form or the numerical quadrature of
+plots (fogen/simulation/outputs.py). D^alpha r (option dr): "exact", the closed form or the numerical quadrature of
 fogen.fractional.caputo at each node; "on-target" (sampled mode), what firmware computes
 from the samples of r alone: `<name>_ref_step`, the fixed-memory L1 differentiator
 (`<name>_smp_run_ref`; docs/differentiator.md), D^alpha r(0) = 0, the value of the last
@@ -24,13 +24,10 @@ is printed from.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -41,9 +38,9 @@ from fogen.design.derive import Controller
 from fogen.codegen.emit import EmittedCode, emit
 from fogen.design.model import SimulationModel
 from fogen.core.errors import FogenError
-from fogen.core.files import replace_together, save_figure
 from fogen.fractional.caputo import ReferenceSignal, reference_signal, signal_function
 from fogen.frontend.schema import simulation_size_problem
+from fogen.simulation.outputs import plot, read_csv, sidecar_path, write_csv  # noqa: F401  (re-exported)
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
@@ -501,46 +498,6 @@ def node_times(code: EmittedCode, t_end: float, lib=None) -> np.ndarray:
     lib.sim_times(n, t)
     t = t.astype(np.float64)
     return t[t <= t_end * (1 + 1e-12)]
-
-
-def write_csv(result: SimulationResult, path: Path) -> Path:
-    """The CSV, and beside it `<csv>.json`: mode, h, substeps and the solver. Both are
-    replaced together (fogen.core.files): a failed write leaves the old pair as it was."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    def rows(fh):
-        w = csv.writer(fh)
-        w.writerow(result.columns)
-        # the rows as csv.writer writes them (repr: the shortest round-trip text), a block at a time
-        data = result.data.tolist()
-        for k in range(0, len(data), 4096):
-            fh.write("".join(",".join(map(repr, row)) + w.dialect.lineterminator for row in data[k:k + 4096]))
-
-    sidecar = json.dumps(result.sidecar(), indent=2, sort_keys=True) + "\n"
-    replace_together([(path, rows), (sidecar_path(path), lambda fh: fh.write(sidecar))], text=True)
-    return path
-
-
-def sidecar_path(csv_path: Path) -> Path:
-    return Path(f"{csv_path}.json")
-
-
-def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    return rows[0], np.array([[float(v) for v in r] for r in rows[1:]])
-
-
-def plot(result: SimulationResult, out_dir: Path, suffix: str = "") -> list[Path]:
-    """PNG plots: states and reference; z_i; u; estimates (figures: fogen.simulation.figures)."""
-    from fogen.simulation.figures import figures
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, fig in figures(result).items():
-        paths.append(save_figure(fig, out_dir / f"{result.name}{suffix}_{name}.png", dpi=110))
-    return paths
 
 
 def _below_g_min(code: EmittedCode, x) -> np.ndarray:

@@ -210,16 +210,16 @@ def load_space(path: str | os.PathLike[str], spec: PlantSpec) -> SpaceConfig:
 
 
 def parse_sweep(text: str, spec: PlantSpec, source: str = "<string>") -> SweepConfig:
-    reader, data = _open(text, source, "sampling, parameters")
+    reader, data = _open(text, source, "sampling, parameters", "sweep config")
     return reader.sweep(data, spec)
 
 
 def parse_space(text: str, spec: PlantSpec, source: str = "<string>") -> SpaceConfig:
-    reader, data = _open(text, source, "search")
+    reader, data = _open(text, source, "search", "tuning space")
     return reader.space(data, spec)
 
 
-def _open(text: str, source: str, keys: str) -> tuple[_ConfigReader, Any]:
+def _open(text: str, source: str, keys: str, kind: str) -> tuple[_ConfigReader, Any]:
     if len(text) > _MAX_CHARS:
         raise SpecError(source, "", f"file is too large ({len(text)} characters; at most {_MAX_CHARS})")
     root = compose(text, source)
@@ -227,6 +227,8 @@ def _open(text: str, source: str, keys: str) -> tuple[_ConfigReader, Any]:
         raise SpecError(source, "", f"file is empty: expected a mapping with keys {keys}", 1)
     tree = Tree(source)
     data = tree.plain(root, "", 0)
+    if not_a(kind, data):                 # a file of another kind (a spec given as --over)
+        raise SpecError(source, "", not_a(kind, data), root.start_mark.line + 1)
     return _ConfigReader(source, tree.lines, root.start_mark.line + 1), data
 
 
@@ -249,17 +251,9 @@ class _ConfigReader(_Reader):
             self.fail(path, f"expected true or false, got {_describe(value)}")
         return value.text.lower() in ("true", "yes", "on", "y")
 
-    def kind(self, data: Any, expected: str) -> None:
-        """A file of another kind (a spec given as --over, say) is named as such."""
-        other = not_a(expected, data)
-        if other:
-            self.fail("", other)
-
     def span(self, value: float, path: str, what: str) -> None:
-        """A range whose width (or reach) overflows a double would sample inf."""
-        if not math.isfinite(value):
-            self.fail(path, f"{what} overflows a double (more than 1.8e308): the values drawn would be "
-                            "infinite; narrow the range")
+        if not math.isfinite(value):      # the width (or reach) of a range: its draws would be inf
+            self.fail(path, f"{what} overflows a double (more than 1.8e308): narrow the range")
 
     def quantity(self, name: str, path: str, spec: PlantSpec) -> Quantity:
         try:
@@ -275,7 +269,6 @@ class _ConfigReader(_Reader):
     # -- SWEEP.yaml --
 
     def sweep(self, data: Any, spec: PlantSpec) -> SweepConfig:
-        self.kind(data, "sweep config")
         top = self.mapping(data, "", _SWEEP_KEYS, _SWEEP_OPTIONAL)
         t_end = self.t_end(top, spec)
         sampling = self.sampling(top, "", spec, t_end)
@@ -413,7 +406,6 @@ class _ConfigReader(_Reader):
     # -- SPACE.yaml --
 
     def space(self, data: Any, spec: PlantSpec) -> SpaceConfig:
-        self.kind(data, "tuning space")
         top = self.mapping(data, "", _SPACE_KEYS, _SPACE_OPTIONAL)
         t_end = self.t_end(top, spec)
         raw = top["search"]
