@@ -208,9 +208,10 @@ class ResultStore:
         self.flush()
         columns = result_columns(value_columns, metric_columns)
         expected = [{c: r.get(c) for c in columns} for r in self.records(cases)]
+        pa, _ = _pa()
         try:
             saved = read_records(self.dir / "results.parquet")
-        except Exception:          # missing or unreadable: written again
+        except (OSError, pa.ArrowException):          # missing or unreadable: written again
             return False
         return (_canonical(saved) == _canonical(expected) and [list(r) for r in saved[:1]] == [columns]
                 and (not csv or (self.dir / "results.csv").is_file()))

@@ -62,7 +62,8 @@ def run_sweep(spec: str | os.PathLike[str], config: SweepConfig, out_dir: str | 
     retried = sum(case.hash in store.retry for case in todo)
     values = list(config.sampling.names)
     metrics = ev.metric_columns()
-    if not todo and store.written(cases, values, metrics, csv=csv) and (not plots or (out_dir / "summary.md").is_file()):
+    if not todo and store.written(cases, values, metrics, csv=csv) and \
+            (not plots or (out_dir / "summary.md").is_file()):
         line = (f"fogen sweep: {len(cases)} cases ({resumed} resumed, 0 run): nothing left to run, the results in "
                 f"{out_dir} are up to date (nothing written)")
         Progress(0, "fogen sweep", stream=stream, enabled=progress).close(line)
