@@ -1,6 +1,7 @@
 """fogen's Python API (stable names, re-exported by `fogen`).
 
-    spec = fogen.load_spec("plant.yaml")            # or a dict with the same keys
+    spec = fogen.load_spec("plant.yaml")            # or a dict with the same keys, or
+                                                    # fogen.example_path("paper_second_order")
     b = fogen.build(spec, out="generated/plant")    # derive + emit (+ write)
     ctrl = b.controller()                           # the emitted C, compiled and bound
     u = ctrl.step(t, x, r, dr)                      # one sample of <name>_step
@@ -25,7 +26,8 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from fogen.core.errors import FogenError
+from fogen.core.errors import FogenError, echo
+from fogen.core.examples import example_path  # noqa: F401  (re-exported: fogen.example_path)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -67,34 +69,45 @@ def load_spec(source: SpecLike) -> PlantSpec:
     if isinstance(source, Mapping):
         import yaml
 
-        text = yaml.safe_dump(_plain(source), sort_keys=False, allow_unicode=True)
+        text = yaml.safe_dump(_plain(source, "", ()), sort_keys=False, allow_unicode=True)
         return parse_spec(text, source="<dict>")
     if isinstance(source, (str, os.PathLike)):
         return read_file(source)
     raise TypeError(f"load_spec: expected a path, a dict or a PlantSpec, got {type(source).__name__}")
 
 
-def _plain(value: Any) -> Any:
-    """YAML-safe values: numpy scalars and arrays as Python ones, exact numbers as text."""
+def _plain(value: Any, path: str, inside: tuple[int, ...]) -> Any:
+    """YAML-safe values: numpy scalars and arrays as Python ones, exact numbers as text.
+    Anything else (a complex, an object, a dict holding itself) is a SpecError naming its key."""
     from fractions import Fraction
 
     import sympy as sp
 
+    from fogen.core.errors import SpecError
+
+    def at(key) -> str:
+        return f"{path}.{key}" if path and not isinstance(key, int) else f"{path}[{key}]" if path else str(key)
+
+    if isinstance(value, (Mapping, list, tuple, np.ndarray)):
+        if id(value) in inside:
+            raise SpecError("<dict>", path, "the value contains itself (a cycle): a spec is a tree of plain values")
+        inside = (*inside, id(value))
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, at(k), inside) for k, v in value.items()}
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return _plain(value.tolist(), path, inside)
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, at(k), inside) for k, v in enumerate(value)]
     if isinstance(value, np.generic):
-        return value.item()
+        value = value.item()
     if isinstance(value, (bool, int, float, str)) or value is None:
         return value
     if isinstance(value, (Fraction, sp.Rational)):
         return str(value)                    # "1/100": read exactly, as in a YAML string
-    if isinstance(value, sp.Basic):
+    if isinstance(value, sp.Basic) and not value.has(sp.I):
         return str(value)
-    return value
+    raise SpecError("<dict>", path, f"a value of type {type(value).__name__} ({echo(repr(value), 40)}) is not a spec "
+                                    "value: use numbers, strings, lists and dicts")
 
 
 # -- build -----------------------------------------------------------------------------
@@ -120,6 +133,12 @@ class Build:
     def controller(self, est0=None, raise_on_error: bool = True) -> Controller:
         """The emitted `<name>_step` compiled for this host and bound from the manifest."""
         return Controller(self, est0=est0, raise_on_error=raise_on_error)
+
+    def __repr__(self) -> str:
+        where = f"{len(self.written)} files written to {self.out_dir}" if self.written else \
+            f"up to date in {self.out_dir}" if self.out_dir is not None else "not written"
+        return (f"<fogen.Build {self.name}: n = {self.spec.n}, {self.code.precision}, build "
+                f"{self.code.build_hash[:12]}, {len(self.code.files)} files, {where}>")
 
 
 def _with_runtime_gains(spec: PlantSpec, runtime_gains: bool) -> PlantSpec:
@@ -178,6 +197,12 @@ def _library(code: EmittedCode) -> Library:
     return bind(load(compile_shared(code.files, code.manifest.files["source"])), code.manifest)
 
 
+def _scalar_groups(manifest: Manifest) -> set[str]:
+    """The groups that are one estimate by nature (D: its slot name is not indexed)."""
+    names = {slot.name for slot in manifest.estimates}
+    return {key for key, idx in _estimate_groups(manifest).items() if len(idx) == 1 and key in names}
+
+
 def _estimate_groups(manifest: Manifest) -> dict[str, list[int]]:
     """theta_v1_1, theta_v1_2 -> theta_v1; rho1, rho2 -> rho; D -> D (indices in layout order)."""
     groups: dict[str, list[int]] = {}
@@ -229,8 +254,14 @@ class Controller:
         self._accessor = next((a for a in ESTIMATE_ACCESSORS if manifest.has(a)), None)
         self._groups = _estimate_groups(manifest)
         self._lock = threading.RLock()         # one call at a time on the struct and the buffers
+        self._scalars = _scalar_groups(manifest)
         self.status = "OK"
         self.reset(est0)
+
+    def __repr__(self) -> str:
+        gains = f", {len(self.gain_names)} runtime gains" if self.manifest.gains else ""
+        return (f"<fogen.Controller {self.name}: n = {self.n}, {self.n_est} estimates, h = {self.h:g}, "
+                f"{self.manifest.precision}{gains}, status {self.status}>")
 
     @property
     def n(self) -> int:
@@ -345,11 +376,13 @@ class Controller:
             ctypes.memmove(self._struct, snapshot, len(self._struct))
 
     @property
-    def estimates(self) -> dict[str, np.ndarray]:
+    def estimates(self) -> dict[str, np.ndarray | float]:
         """The estimates at the last accepted sample, by group of the manifest's layout:
-        theta_v1, theta_v2, ..., rho (n - 1 values), D."""
+        theta_v1, theta_v2, ... (q_i values each), rho (n - 1 values), D (a float). The same
+        shapes as Result.estimates without its leading axis of nodes."""
         flat = self.estimate_vector()
-        return {key: flat[idx].copy() for key, idx in self._groups.items()}
+        return {key: float(flat[idx[0]]) if key in self._scalars else flat[idx].copy()
+                for key, idx in self._groups.items()}
 
     def estimate_vector(self) -> np.ndarray:
         """All NEST estimates in the manifest's layout (through the C accessor)."""
@@ -436,9 +469,12 @@ class Result:
 
     @property
     def estimates(self) -> dict[str, np.ndarray]:
-        """theta_v1, ..., rho, D: arrays of shape (nodes, size of the group)"""
+        """theta_v1, ..., rho: arrays of shape (nodes, size of the group); D: shape (nodes,).
+        The shapes of Controller.estimates with a leading axis of nodes."""
         est = self.est
-        return {key: est[:, idx] for key, idx in _estimate_groups(self.build.manifest).items()}
+        scalars = _scalar_groups(self.build.manifest)
+        return {key: est[:, idx[0]] if key in scalars else est[:, idx]
+                for key, idx in _estimate_groups(self.build.manifest).items()}
 
     @property
     def stopped(self) -> str | None:
@@ -461,12 +497,18 @@ class Result:
     def summary(self) -> str:
         return self.raw.summary()
 
+    def __repr__(self) -> str:
+        t = self.t
+        end = f"stopped at t = {t[-1]:.6g}" if self.stopped else self.status
+        return (f"<fogen.Result {self.name}: {self.raw.mode}, {len(t)} rows, t = {t[0]:g}..{t[-1]:.6g}, "
+                f"{len(self.columns)} columns, {end}>")
+
     def to_pandas(self):
-        """The run as a pandas DataFrame (the CSV's columns; needs pandas)."""
+        """The run as a pandas DataFrame (the CSV's columns; needs pandas: the `pandas` extra)."""
         try:
             import pandas as pd
         except ImportError:
-            raise ImportError("Result.to_pandas needs pandas (pip install pandas)") from None
+            raise ImportError("Result.to_pandas needs pandas: pip install 'fogen[pandas]'") from None
         return pd.DataFrame(self.data, columns=self.columns)
 
     def plot(self) -> dict[str, Figure]:

@@ -75,6 +75,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from fogen.core.errors import SpecError
+from fogen.core.examples import not_a
 from fogen.frontend.spec import PlantSpec, _Reader, read_text_file
 from fogen.frontend.yaml_tree import Scalar, Tree, compose
 from fogen.sweep.quantities import Quantity, QuantityError, parse_quantity
@@ -87,6 +88,7 @@ SPACINGS = ("linear", "log")
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 _MAX_CHARS = 1_000_000
 _MAX_GRID_NUM = 100_000
+_NORMAL_REACH = 9                     # a normal draw lies within 9 sd of the mean (its ppf of a double in (0, 1))
 
 _SWEEP_KEYS = ("sampling", "parameters")
 _SWEEP_OPTIONAL = ("N", "seed", "t_end", "metrics", "chatter", "mode")
@@ -208,16 +210,16 @@ def load_space(path: str | os.PathLike[str], spec: PlantSpec) -> SpaceConfig:
 
 
 def parse_sweep(text: str, spec: PlantSpec, source: str = "<string>") -> SweepConfig:
-    reader, data = _open(text, source, "sampling, parameters")
+    reader, data = _open(text, source, "sampling, parameters", "sweep config")
     return reader.sweep(data, spec)
 
 
 def parse_space(text: str, spec: PlantSpec, source: str = "<string>") -> SpaceConfig:
-    reader, data = _open(text, source, "search")
+    reader, data = _open(text, source, "search", "tuning space")
     return reader.space(data, spec)
 
 
-def _open(text: str, source: str, keys: str) -> tuple[_ConfigReader, Any]:
+def _open(text: str, source: str, keys: str, kind: str) -> tuple[_ConfigReader, Any]:
     if len(text) > _MAX_CHARS:
         raise SpecError(source, "", f"file is too large ({len(text)} characters; at most {_MAX_CHARS})")
     root = compose(text, source)
@@ -225,6 +227,8 @@ def _open(text: str, source: str, keys: str) -> tuple[_ConfigReader, Any]:
         raise SpecError(source, "", f"file is empty: expected a mapping with keys {keys}", 1)
     tree = Tree(source)
     data = tree.plain(root, "", 0)
+    if not_a(kind, data):                 # a file of another kind (a spec given as --over)
+        raise SpecError(source, "", not_a(kind, data), root.start_mark.line + 1)
     return _ConfigReader(source, tree.lines, root.start_mark.line + 1), data
 
 
@@ -246,6 +250,10 @@ class _ConfigReader(_Reader):
         if not isinstance(value, Scalar) or value.kind != "bool":
             self.fail(path, f"expected true or false, got {_describe(value)}")
         return value.text.lower() in ("true", "yes", "on", "y")
+
+    def span(self, value: float, path: str, what: str) -> None:
+        if not math.isfinite(value):      # the width (or reach) of a range: its draws would be inf
+            self.fail(path, f"{what} overflows a double (more than 1.8e308): narrow the range")
 
     def quantity(self, name: str, path: str, spec: PlantSpec) -> Quantity:
         try:
@@ -334,6 +342,7 @@ class _ConfigReader(_Reader):
         high = self.real(grid["high"], f"{path}.high")
         if not high >= low:
             self.fail(f"{path}.high", f"high = {high:g} is below low = {low:g}")
+        self.span(high - low, f"{path}.high", "high - low")
         num = self.integer(grid["num"], f"{path}.num", 1, "num")
         if num > _MAX_GRID_NUM:
             self.fail(f"{path}.num", f"num = {num} is too large (at most {_MAX_GRID_NUM})")
@@ -354,12 +363,14 @@ class _ConfigReader(_Reader):
                                                   "can be <= 0: use loguniform, or uniform with low > 0")
             mean = self.real(sec["mean"], f"{path}.mean")
             sd = float(self.positive(sec["sd"], f"{path}.sd", "sd"))
+            self.span(abs(mean) + _NORMAL_REACH * sd, f"{path}.sd", f"|mean| + {_NORMAL_REACH} sd")
             return Domain("normal", mean=mean, sd=sd)
         sec = self.mapping(value, path, ("distribution", "low", "high"), ())
         low = self.real(sec["low"], f"{path}.low")
         high = self.real(sec["high"], f"{path}.high")
         if not high > low:
             self.fail(f"{path}.high", f"high = {high:g} must be above low = {low:g}")
+        self.span(high - low, f"{path}.high", "high - low")
         if kind == "loguniform" and not low > 0:
             self.fail(f"{path}.low", f"loguniform needs low > 0, got {low:g}")
         self.checked(low, f"{path}.low", quantity, "low")
