@@ -47,3 +47,22 @@ def test_needed_is_topological():
     dag.define("unused", sp.cos(x))
     c = dag.define("c", a * b)
     assert dag.needed([c]) == [a, b, c]
+
+
+def test_a_mixed_partial_is_one_intermediate_in_either_order():
+    dag = ExprDAG(frozenset([x, y, w]))
+    a = dag.define("a", sp.sin(x * y) * sp.exp(w) + x**3 * y**2)
+    first = dag.diff(dag.diff(dag.diff(a, x), y), w)
+    for order in ((y, x, w), (w, y, x), (x, w, y), (y, w, x), (w, x, y)):
+        e = a
+        for var in order:
+            e = dag.diff(e, var)
+        assert e == first
+    assert dag.diff(dag.diff(a, y), x) == dag.diff(dag.diff(a, x), y)
+    # a and one partial per nonempty subset of {x, y, w}, not one per order of differentiation
+    assert len(dag.defs) == 1 + 7
+    ref = sp.diff(dag.expand(a), x, y, w)
+    got = dag.expand(first)
+    for _ in range(3):
+        pt = {s: random.uniform(0.2, 2.0) for s in (x, y, w)}
+        assert abs(float(got.subs(pt)) - float(ref.subs(pt))) <= 1e-12 * max(1.0, abs(float(ref.subs(pt))))

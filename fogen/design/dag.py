@@ -10,8 +10,12 @@ Total derivatives are taken through the chain rule
     d w / d b = sum_s (partial def(w) / partial s) * (d s / d b),
 
 each one memoised as a new intermediate, and skipped when b is not among
-the base variables w depends on. The result stays a DAG whose size grows
-polynomially with n; CasADi receives it as a graph (see emit.py).
+the base variables w depends on. Partials commute, so a mixed partial is one
+intermediate whatever the order it is asked for in (d(dw/da)/db is the
+d(dw/db)/da computed first). alpha_{n-1} still holds partials of alpha_1 of
+order n - 2 in every mix of the variables, so the DAG grows about 4x per
+order (docs/benchmarks.md, codegen), far slower than the trees; CasADi
+receives it as a graph (see emit.py).
 """
 
 from __future__ import annotations
@@ -29,7 +33,10 @@ class ExprDAG:
     defs: dict[sp.Symbol, sp.Expr] = field(default_factory=dict)   # insertion order = topological order
     deps: dict[sp.Symbol, frozenset[sp.Symbol]] = field(default_factory=dict)
     labels: dict[sp.Symbol, Label] = field(default_factory=dict)   # what each symbol is (base and defined)
-    _derivs: dict[tuple[sp.Symbol, sp.Symbol], sp.Expr] = field(default_factory=dict)
+    # partials keyed by (root intermediate, the sorted names of the variables): mixed partials
+    # commute, so d(dw/da)/db and d(dw/db)/da are one intermediate (the first one asked for)
+    _derivs: dict[tuple[sp.Symbol, tuple[str, ...]], sp.Expr] = field(default_factory=dict)
+    _partial_of: dict[sp.Symbol, tuple[sp.Symbol, tuple[str, ...]]] = field(default_factory=dict)
     _dep_cache: dict[sp.Expr, frozenset[sp.Symbol]] = field(default_factory=dict)
 
     def define(self, name: str, expr: sp.Expr, label: Label | None = None) -> sp.Expr:
@@ -115,11 +122,16 @@ class ExprDAG:
             return sp.Integer(1) if s == var else sp.Integer(0)
         if var not in self.deps[s]:
             return sp.Integer(0)
-        key = (s, var)
-        if key not in self._derivs:
-            label = self.label(s).partial(self.label(var))
-            self._derivs[key] = self.define(f"d{s.name}__d{var.name}", self._diff(self.defs[s], var), label)
-        return self._derivs[key]
+        root, wrt = self._partial_of.get(s, (s, ()))
+        key = (root, tuple(sorted((*wrt, var.name))))
+        hit = self._derivs.get(key)
+        if hit is None:
+            name = f"d{s.name}__d{var.name}"
+            hit = self.define(name, self._diff(self.defs[s], var), self.label(s).partial(self.label(var)))
+            if hit.is_Symbol and hit.name == name:      # a new intermediate (not a number or an alias)
+                self._partial_of[hit] = key
+            self._derivs[key] = hit
+        return hit
 
     def expand(self, expr: sp.Expr) -> sp.Expr:
         """Substitute every intermediate: the tree form (only for small checks)."""
