@@ -66,3 +66,32 @@ def test_a_mixed_partial_is_one_intermediate_in_either_order():
     for _ in range(3):
         pt = {s: random.uniform(0.2, 2.0) for s in (x, y, w)}
         assert abs(float(got.subs(pt)) - float(ref.subs(pt))) <= 1e-12 * max(1.0, abs(float(ref.subs(pt))))
+
+
+_SYMS = sp.symbols("a b c d e", real=True) + sp.symbols("p q")   # two assumption sets: sympy orders both
+_RATIONALS = (sp.Integer(1), sp.Integer(-1), sp.Integer(2), sp.Rational(-3, 7), sp.Integer(0))
+
+
+def _random_monomial(rng):
+    syms = rng.sample(_SYMS, rng.randint(1, 3))
+    return sp.Mul(rng.choice(_RATIONALS[:4]), *syms)
+
+
+def test_the_product_rule_fast_paths_build_what_sympy_builds():
+    """_monomial and _sum skip sympy's general flatten: the expressions must be sympy's own
+    (same args in the same order: equal srepr), including the cases they hand back to sympy."""
+    from fogen.design.dag import _monomial, _monomial_factors, _sum
+    rng = random.Random(7)
+    for _ in range(400):
+        e = _random_monomial(rng)
+        factors = _monomial_factors(e)
+        if factors is None or not e.is_Mul:
+            continue
+        for k in range(len(e.args)):
+            df = rng.choice([*_RATIONALS[:4], *(s for s in _SYMS if s not in factors)])
+            got = _monomial(e.args, k, df)
+            assert sp.srepr(got) == sp.srepr(sp.Mul(*e.args[:k], df, *e.args[k + 1:]))
+        terms = [_random_monomial(rng) for _ in range(rng.randint(0, 5))]
+        terms += rng.sample([*_RATIONALS, sp.sin(_SYMS[0]), _SYMS[1] ** 2], rng.randint(0, 2))
+        rng.shuffle(terms)
+        assert sp.srepr(_sum(terms)) == sp.srepr(sp.Add(*terms))

@@ -23,6 +23,9 @@ from fogen.codegen.ir import FunctionSpec, GraphFunction, Instruction
 
 
 
+_HALF = sp.Rational(1, 2)
+
+
 class SympyToCasadi:
     """Convert sympy expressions over a DAG into SX, sharing every node.
 
@@ -96,7 +99,7 @@ class SympyToCasadi:
         coeff, factors = e.as_coeff_mul()
         num, den = [], []
         for f in factors:
-            if f.is_Pow and f.exp.is_Number and f.exp < 0:
+            if f.is_Pow and f.exp.is_Number and f.exp.is_negative:
                 den.append(self._pow(f.base, -f.exp))
             else:
                 num.append(self(f))
@@ -108,7 +111,7 @@ class SympyToCasadi:
         acc = self._product(num) if num else self._const(1)
         if den:
             acc = self._apply(operator.truediv, acc, self._product(den))
-        return self._apply(operator.neg, acc) if coeff < 0 else acc
+        return self._apply(operator.neg, acc) if coeff.is_negative else acc
 
     def _pow(self, base: sp.Expr, p: sp.Expr):
         b = self(base)
@@ -117,13 +120,13 @@ class SympyToCasadi:
             if k < 0:
                 return self._apply(operator.truediv, self._const(1), self._int_power(b, -k))
             return self._int_power(b, k)
-        if p == sp.Rational(1, 2):
+        if p == _HALF:
             return self._apply(ca.sqrt, b)
-        if p == sp.Rational(-1, 2):
+        if p == -_HALF:
             return self._apply(operator.truediv, self._const(1), self._apply(ca.sqrt, b))
-        if p == sp.Rational(3, 2):
+        if p == 3 * _HALF:
             return self._apply(operator.mul, b, self._apply(ca.sqrt, b))
-        if p == sp.Rational(-3, 2):
+        if p == -3 * _HALF:
             return self._apply(operator.truediv, self._const(1),
                                self._apply(operator.mul, b, self._apply(ca.sqrt, b)))
         return self._apply(ca.power, b, self(p))
@@ -176,9 +179,10 @@ class BatchedSympyToCasadi(SympyToCasadi):
         return self._consts[v]
 
     def _apply(self, fn, *operands: int) -> int:
-        slot = len(self._slots)
+        level = self._level
+        slot = len(level)
         self._slots.append(None)
-        self._level.append(1 + max(self._level[o] for o in operands))
+        level.append(1 + max([level[o] for o in operands]))
         self._requests.append((slot, fn, operands))
         return slot
 

@@ -16,6 +16,7 @@ carries its name as a comment (/* z2 */, /* dalpha1/dx1 */).
 
 from __future__ import annotations
 
+import heapq
 import math
 import struct
 from dataclasses import dataclass
@@ -167,16 +168,22 @@ class CPrinter:
                 for v in s[2]:
                     last_use[v] = p
         crossing = sorted((v for v in last_use if last_use[v] > part_of[v]), key=lambda v: int(v[1:]))
+        # each value takes the lowest slot free by its part (part_of grows along `crossing`):
+        # loads happen at a part's start, stores at its end
         slot: dict[str, int] = {}
-        free_after: list[int] = []          # slot -> last part that reads it
+        n_slots = 0
+        busy: list[tuple[int, int]] = []    # (last part that reads the slot, slot)
+        free: list[int] = []
+        stored: dict[int, list[str]] = {}   # part -> the values it stores
         for v in crossing:
-            for s_id, until in enumerate(free_after):
-                if until <= part_of[v]:      # loads happen at a part's start, stores at its end
-                    slot[v], free_after[s_id] = s_id, last_use[v]
-                    break
+            while busy and busy[0][0] <= part_of[v]:
+                heapq.heappush(free, heapq.heappop(busy)[1])
+            if free:
+                slot[v] = heapq.heappop(free)
             else:
-                slot[v] = len(free_after)
-                free_after.append(last_use[v])
+                slot[v], n_slots = n_slots, n_slots + 1
+            heapq.heappush(busy, (last_use[v], slot[v]))
+            stored.setdefault(part_of[v], []).append(v)
 
         parts = []
         for p, start in enumerate(cuts):
@@ -185,12 +192,12 @@ class CPrinter:
             needed = sorted({v for s in chunk for v in s[2] if v not in defined}, key=lambda v: int(v[1:]))
             lines = [f"const {self.real} {v} = work[{slot[v]}];  /* from part {part_of[v] + 1} */" for v in needed]
             lines += [s[0] for s in chunk]
-            stores = [v for v in crossing if part_of[v] == p]
+            stores = stored.get(p, [])
             lines += [f"work[{slot[v]}] = {v};  /* to part {last_use[v] + 1} */" for v in stores]
             parts.append(CodePart(tuple(lines), tuple(sorted({k for s in chunk for k in s[3]})),
                                   tuple(sorted({s[4] for s in chunk if s[4] is not None})),
                                   bool(needed or stores)))
-        return FunctionBody(tuple(parts), len(free_after))
+        return FunctionBody(tuple(parts), n_slots)
 
     def _expression(self, op, i, opnd, one: str, zero: str) -> str:
         if op in _BINARY:

@@ -23,8 +23,60 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import sympy as sp
+from sympy import S
+from sympy.core.add import _addsort
+from sympy.core.mul import _mulsort
 
 from fogen.design.vocabulary import Label
+
+
+# Fast paths for the product rule's monomials and their sums: the very expressions sp.Mul and
+# sp.Add return (sympy's canonical order, from its own sort keys), without their general flatten.
+
+def _monomial_factors(e: sp.Expr) -> frozenset | None:
+    """The symbols of a product of distinct symbols (times a rational first), else None."""
+    args = e.args if e.is_Mul else (e,)
+    syms = args[1:] if args[0].is_Rational else args
+    if not all(a.is_Symbol for a in syms):
+        return None
+    out = frozenset(syms)
+    return out if len(out) == len(syms) else None
+
+
+def _sum(terms: list[sp.Expr]) -> sp.Expr:
+    """sp.Add(*terms); directly when the terms are rationals and monomials of distinct symbol sets."""
+    coeff = S.Zero
+    seen: set[frozenset] = set()
+    out = []
+    for t in terms:
+        if t.is_Rational:
+            coeff += t
+            continue
+        key = _monomial_factors(t) if (t.is_Symbol or t.is_Mul) else None
+        if key is None or key in seen:
+            return sp.Add(*terms)
+        seen.add(key)
+        out.append(t)
+    _addsort(out)
+    if coeff is not S.Zero:
+        out.insert(0, coeff)
+    return sp.Add._from_args(out)
+
+
+def _monomial(args: tuple, k: int, df: sp.Expr) -> sp.Expr:
+    """sp.Mul(*args[:k], df, *args[k+1:]) for the canonical args of a product of distinct
+    symbols (times a rational first) and a rational or new symbol df, without sympy's
+    general flatten: the same expression (sympy's own factor order)."""
+    coeff = args[0] if (args[0].is_Rational and k != 0) else S.One
+    syms = [a for j, a in enumerate(args) if j != k and a.is_Symbol]
+    if df.is_Rational:
+        coeff = coeff * df
+    else:
+        syms.append(df)
+        _mulsort(syms)
+    if coeff == 1:
+        return syms[0] if len(syms) == 1 else (sp.Mul._from_args(syms) if syms else coeff)
+    return sp.Mul._from_args([coeff, *syms]) if syms else coeff
 
 
 @dataclass
@@ -38,6 +90,7 @@ class ExprDAG:
     _derivs: dict[tuple[sp.Symbol, tuple[str, ...]], sp.Expr] = field(default_factory=dict)
     _partial_of: dict[sp.Symbol, tuple[sp.Symbol, tuple[str, ...]]] = field(default_factory=dict)
     _dep_cache: dict[sp.Expr, frozenset[sp.Symbol]] = field(default_factory=dict)
+    _uses_cache: dict[sp.Symbol, tuple[sp.Symbol, ...]] = field(default_factory=dict)
 
     def define(self, name: str, expr: sp.Expr, label: Label | None = None) -> sp.Expr:
         """Name `expr`; trivial expressions (numbers, single symbols) stay as they are.
@@ -76,15 +129,20 @@ class ExprDAG:
         if e.is_Atom or var not in self._sub_deps(e):
             return sp.Integer(0)
         if e.is_Add:
-            return sp.Add(*[self._diff(a, var) for a in e.args])
+            return _sum([self._diff(a, var) for a in e.args])
         if e.is_Mul:
             args = e.args
+            factors = _monomial_factors(e)
             terms = []
             for k, f in enumerate(args):
                 df = self._diff(f, var)
-                if df != 0:
+                if df is S.Zero or (df.is_Number and df == 0):
+                    continue
+                if factors is not None and (df.is_Rational or (df.is_Symbol and df not in factors)):
+                    terms.append(_monomial(args, k, df))
+                else:
                     terms.append(sp.Mul(*args[:k], df, *args[k + 1:]))
-            return sp.Add(*terms)
+            return _sum(terms)
         if e.is_Pow:
             b, p = e.args
             db = self._diff(b, var)
@@ -149,5 +207,12 @@ class ExprDAG:
             if s in seen:
                 continue
             seen.add(s)
-            todo.extend(t for t in self.defs[s].free_symbols if t in self.defs and t not in seen)
+            todo.extend(t for t in self._uses(s) if t not in seen)
         return [s for s in self.defs if s in seen]
+
+    def _uses(self, s: sp.Symbol) -> tuple[sp.Symbol, ...]:
+        """The intermediates the definition of `s` refers to (memoised: a definition never changes)."""
+        hit = self._uses_cache.get(s)
+        if hit is None:
+            hit = self._uses_cache[s] = tuple(t for t in self.defs[s].free_symbols if t in self.defs)
+        return hit
