@@ -1,102 +1,164 @@
-"""Code generation cost and size for strict-feedback chains of order n = 2..7.
+"""Code generation cost and size for strict-feedback chains of order n, this tree against a baseline.
 
-For each n: wall time of derive (sympy), emit (CasADi graph + C printer,
-integrator design), gcc -O2 of the whole emitted file (expression functions,
-integrator, step and simulation driver), and operation counts of the controller's two
-run-time function (control_law: u and every adaptive law):
+For each n (specs: tests/support/helpers.py:chain_spec) and each of two generators, this
+tree and an older revision of it (--baseline, exported with `git archive`), measured in
+the same run, each (generator, n) in its own process after a warm-up build of a chain2:
 
-  tree   the formulas written out without any sharing (what printing the
-         expanded sympy expressions would cost)
-  graph  the derivation's DAG as handed to CasADi
-  fogen  what fogen emits (casadi.cse of the graph)
-  ca-cse CasADi's own cse() applied to the *tree* (no sharing from fogen's
-         derivation), where the tree is small enough to build (n <= 5)
+  derive  s   sympy derivation (fogen.design.derive)
+  emit    s   CasADi graphs, C printer, templates (fogen.codegen.emit)
+  gcc     s   the host build verify and simulate run: fogen.toolchain.cbuild.compile_shared
+              (its flags and optimisation level) of the whole emitted file, cold cache
+  ops         operations of the controller's run-time function control_law (u and every
+              adaptive law) as emitted
 
-Run: python benchmarks/bench_codegen.py [--max-n 7]
+and, for this tree only:
+
+  tree        the same formulas written out without any sharing (the expanded sympy trees)
+  ca-cse      CasADi's own cse() applied to the tree (no sharing from fogen's derivation),
+              where building the tree finishes within --timeout (n <= --tree-max-n)
+
+A (generator, n) that exceeds --timeout is shown as "> timeout" and the larger n of that
+generator are skipped. Times are wall clock on a shared machine: the ratio columns compare
+the two generators measured one after the other in this run.
+
+Run: python benchmarks/bench_codegen.py [--max-n 8] [--baseline REV] [--tree-max-n 5] [--timeout S]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
+BASELINE = "3f9313b"          # the generator before issue 21 item 4 ("Codegen for large n")
+
+# One measurement in a fresh process, importing fogen from the tree given as argv[1].
+MEASURE = r"""
+import json, os, resource, shutil, sys, tempfile, time
+root, n = sys.argv[1], int(sys.argv[2])
+sys.path[:0] = [root, os.path.join(root, "tests")]
+os.environ["FOGEN_CACHE"] = tempfile.mkdtemp(prefix="bench-codegen-")     # cold compile cache
+from support.helpers import chain_spec
+from fogen.design.model import build_model
+from fogen.design.derive import derive
+from fogen.codegen.emit import emit
+from fogen.toolchain.cbuild import compile_shared
+compile_shared(emit(derive(build_model(chain_spec(2, name="warmup")))).files, "warmup.c")   # warm-up
+def cpu():
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
+t0, c0 = time.perf_counter(), cpu()
+ctrl = derive(build_model(chain_spec(n)))
+t1 = time.perf_counter()
+code = emit(ctrl)
+t2 = time.perf_counter()
+compile_shared(code.files, f"chain{n}.c")
+t3, c3 = time.perf_counter(), cpu()
+law = next(f for f in code.functions if f.name == "control_law")
+print(json.dumps(dict(derive=t1 - t0, emit=t2 - t1, gcc=t3 - t2, cpu=c3 - c0, ops=law.ops, tree=law.ops_tree)))
+shutil.rmtree(os.environ["FOGEN_CACHE"])
+"""
+
+# CasADi's cse() of the expanded tree of control_law (this tree only).
+TREE_CSE = r"""
+import json, sys
+root, n = sys.argv[1], int(sys.argv[2])
+sys.path[:0] = [root, root + "/tests"]
 import casadi as ca
 import sympy as sp
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from fogen.codegen.casadi_graph import SympyToCasadi, count_ops  # noqa: E402
-from fogen.toolchain.cbuild import find_cc  # noqa: E402
-from fogen.design.derive import derive  # noqa: E402
-from fogen.codegen.emit import emit  # noqa: E402
-from fogen.design.model import build_model  # noqa: E402
-from fogen.frontend.spec import DesignSpec, IntegratorSpec, PlantSpec  # noqa: E402
-from fogen.core.symbols import states  # noqa: E402
+from support.helpers import chain_spec
+from fogen.codegen.casadi_graph import SympyToCasadi, count_ops
+from fogen.design.derive import derive
+from fogen.design.model import build_model
 
 
-def chain(n: int) -> PlantSpec:
-    x = states(n)
-    phi = tuple((sp.sin(x[i]) + x[i] ** 2 * x[0] / (1 + x[i] ** 2),) for i in range(n))
-    q = list(range(1, n + 1))
-    return PlantSpec(
-        name=f"chain{n}", alpha=sp.Rational(9, 10), phi=phi, g=sp.Integer(1),
-        design=DesignSpec(c=(sp.Integer(2),) * n, Gamma=tuple(sp.ImmutableMatrix(sp.eye(k)) for k in q),
-                          lam=(sp.Integer(1),) * (n - 1), eta=sp.Integer(1), a=sp.Integer(1)),
-        integrator=IntegratorSpec(sp.Rational(1, 100), sp.Integer(10**4), sp.Rational(1, 10**9)),
-        spec_hash="bench")
-
-
-class _Unshared(SympyToCasadi):
-    """Tree conversion: a fresh SX node for every occurrence (no memo)."""
-
+class Unshared(SympyToCasadi):
+    # tree conversion: a fresh SX node for every occurrence (no memo)
     def __call__(self, e):
         e = sp.sympify(e)
-        if e in self.leaves:
-            return self.leaves[e]
-        return self._node(e)
+        return self.memo[e] if e in self.memo else self._node(e)
 
 
-def casadi_cse_of_tree(ctrl, exprs) -> int:
-    base = sorted(ctrl.dag.base, key=sp.default_sort_key)
-    sym = ca.SX.sym("b", len(base))
-    leaves = {b: sym[k] for k, b in enumerate(base)}
-    conv = _Unshared(ctrl.dag, leaves, "double")
-    conv.leaves = leaves
-    trees = [ctrl.dag.expand(e) for e in exprs]
-    out = ca.vertcat(*[conv(t) for t in trees])
-    return count_ops(ca.Function("f", [sym], ca.cse([out])))
+ctrl = derive(build_model(chain_spec(n)))
+base = sorted(ctrl.dag.base, key=sp.default_sort_key)
+sym = ca.SX.sym("b", len(base))
+conv = Unshared(ctrl.dag, {b: sym[k] for k, b in enumerate(base)}, "double")
+out = ca.vertcat(*[conv(ctrl.dag.expand(e)) for e in (ctrl.u, *ctrl.adaptive_law)])
+print(json.dumps(dict(ca_cse=count_ops(ca.Function("f", [sym], ca.cse([out]))))))
+"""
+
+
+def run(script: str, tree: Path, n: int, timeout: float) -> dict | None:
+    """The JSON a measurement prints, or None when it took longer than `timeout`."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", script, str(tree), str(n)], capture_output=True, text=True,
+                              timeout=timeout, cwd=tree)
+    except subprocess.TimeoutExpired:
+        return None
+    if proc.returncode != 0:
+        raise SystemExit(f"measurement failed ({tree}, n = {n}):\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def export(rev: str, into: Path) -> Path:
+    """The tree of git revision `rev` of this repository, written into `into`."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def series(script: str, tree: Path, ns, timeout: float, label: str) -> dict[int, dict | None]:
+    """One measurement per n, up to the first that does not finish in `timeout`."""
+    out: dict[int, dict | None] = {}
+    for n in ns:
+        print(f"[codegen] {label} n = {n}", file=sys.stderr, flush=True)
+        out[n] = run(script, tree, n, timeout)
+        if out[n] is None:
+            break
+    return out
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--max-n", type=int, default=7)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-n", type=int, default=8)
+    ap.add_argument("--baseline", default=BASELINE, help="git revision of the generator to compare with")
     ap.add_argument("--tree-max-n", type=int, default=5, help="largest n for the ca-cse-of-tree column")
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds per (generator, n) measurement")
     args = ap.parse_args()
-    print(f"{'n':>2} {'derive s':>9} {'emit s':>7} {'gcc s':>6} {'total s':>8} "
-          f"{'tree ops':>12} {'graph ops':>10} {'fogen ops':>10} {'ca-cse ops':>10} {'fogen/ca-cse':>12}")
-    for n in range(2, args.max_n + 1):
-        t0 = time.perf_counter()
-        ctrl = derive(build_model(chain(n)))
-        t1 = time.perf_counter()
-        code = emit(ctrl)
-        t2 = time.perf_counter()
-        with tempfile.TemporaryDirectory() as tmp:
-            for name, text in code.files.items():
-                (Path(tmp) / name).write_text(text)
-            subprocess.run([find_cc(), "-std=c99", "-O2", "-c", f"chain{n}.c"], cwd=tmp, check=True)
-        t3 = time.perf_counter()
-        fns = [f for f in code.functions if f.name == "control_law"]
-        tree = sum(f.ops_tree for f in fns)
-        graph = sum(f.ops_graph for f in fns)
-        ours = sum(f.ops for f in fns)
-        ref = casadi_cse_of_tree(ctrl, [ctrl.u, *ctrl.adaptive_law]) if n <= args.tree_max_n else None
-        ratio = f"{ours / ref:12.3f}" if ref else f"{'-':>12}"
-        print(f"{n:>2} {t1 - t0:9.2f} {t2 - t1:7.2f} {t3 - t2:6.2f} {t3 - t0:8.2f} "
-              f"{tree:>12} {graph:>10} {ours:>10} {ref if ref else '-':>10} {ratio}", flush=True)
+    ns = range(2, args.max_n + 1)
+    with tempfile.TemporaryDirectory(prefix="bench-codegen-") as tmp:
+        old = series(MEASURE, export(args.baseline, Path(tmp)), ns, args.timeout, args.baseline)
+        new = series(MEASURE, ROOT, ns, args.timeout, "this tree")
+        cse = series(TREE_CSE, ROOT, range(2, min(args.max_n, args.tree_max_n) + 1), args.timeout, "ca-cse")
+
+    def cell(d, key: str, fmt: str = ".2f") -> str:
+        """A value of a measurement; '> timeout' when it did not finish, '-' when it was skipped."""
+        if d:
+            return format(d[key], fmt)
+        return f"> {args.timeout:.0f}" if d is None else "-"
+
+    for d in (*old.values(), *new.values()):
+        if d:
+            d["total"] = d["derive"] + d["emit"] + d["gcc"]
+    print(f"Wall seconds (and CPU seconds of the whole measurement, gcc included) and operation counts of "
+          f"control_law, before (`{args.baseline}`) and after (this tree); '> {args.timeout:.0f}': the "
+          f"measurement did not finish in that time.\n")
+    print("| n | derive s before | after | emit s before | after | gcc s before | after | total s before | after "
+          "| cpu s before | after | speed-up | tree ops | ops before | after | ca-cse ops | after / ca-cse |")
+    print("|" + "---|" * 17)
+    for n in ns:
+        o, w = old.get(n, False), new.get(n, False)
+        ref = cse.get(n, False)
+        speed = f"{o['total'] / w['total']:.1f}x" if (o and w) else "-"
+        ratio = f"{w['ops'] / ref['ca_cse']:.3f}" if (w and ref) else "-"
+        cols = [cell(d, k) for k in ("derive", "emit", "gcc", "total", "cpu") for d in (o, w)]
+        print(f"| {n} | " + " | ".join(cols) + f" | {speed} | {cell(w, 'tree', 'd')} | {cell(o, 'ops', 'd')} "
+              f"| {cell(w, 'ops', 'd')} | {cell(ref, 'ca_cse', 'd')} | {ratio} |", flush=True)
 
 
 if __name__ == "__main__":

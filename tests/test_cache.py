@@ -134,3 +134,21 @@ def test_the_cli_reports_an_unsafe_cache_in_one_line(cache, capsys):
     code = main(["verify", str(EXAMPLES / "paper_second_order.yaml"), "--points", "1", "-q"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "refusing to use the" in err[0] and "FOGEN_CACHE" in err[0]
+
+
+def test_a_long_source_is_built_at_the_lower_host_optimisation(cache, monkeypatch):
+    """compile_shared takes fogen.toolchain.compilers.host_opt of the source: -O2, -O1 beyond LARGE_SOURCE."""
+    from fogen.toolchain.compilers import HOST_OPT, HOST_OPT_LARGE, LARGE_SOURCE
+    commands = []
+    real_run = cbuild.subprocess.run
+
+    def spy(cmd, **kw):
+        commands.append(cmd)
+        return real_run(cmd, **kw)
+
+    monkeypatch.setattr(cbuild.subprocess, "run", spy)
+    long_source = {"probe.c": SOURCE["probe.c"] + "/*" + " " * LARGE_SOURCE + "*/\n"}
+    assert load(compile_shared(long_source, "probe.c")).probe_twice is not None
+    compile_shared(SOURCE, "probe.c")
+    assert [HOST_OPT_LARGE in c for c in commands] == [True, False]
+    assert [HOST_OPT in c for c in commands] == [False, True]

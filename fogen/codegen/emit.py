@@ -14,6 +14,7 @@ writes nothing (acados-style skip; fogen.codegen.output).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,7 +78,9 @@ def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunctio
     return tuple(compile_function(ctrl.dag, fs, precision) for fs in function_table(ctrl))
 
 
+@functools.lru_cache(maxsize=1)
 def _template_env() -> jinja2.Environment:
+    """One environment per process: it compiles each template once (jinja reloads a changed file)."""
     return jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)), keep_trailing_newline=True,
         undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,

@@ -1,7 +1,8 @@
 """Compile emitted C on the host and load it with ctypes.
 
 Used by `fogen verify`, `fogen simulate` and the tests. The flags are the
-strict set the emitted code promises to pass without warnings.
+strict set the emitted code promises to pass without warnings, at the
+optimisation level of fogen.toolchain.compilers.host_opt.
 
 The compile cache is private: $FOGEN_CACHE, else $XDG_CACHE_HOME/fogen, else
 ~/.cache/fogen, created 0700; a cache folder (or entry) not owned by the user
@@ -27,7 +28,7 @@ from fogen.core.cache import CacheDirError, require_private
 from fogen.core.cache import cache_dir as _cache_dir
 from fogen.core.errors import InternalError, echo
 
-from fogen.toolchain.compilers import STRICT_FLAGS, host_cc as find_cc  # noqa: F401  (re-exported)
+from fogen.toolchain.compilers import STRICT_FLAGS, host_opt, host_cc as find_cc  # noqa: F401  (re-exported)
 
 LIBRARY = "lib.so"
 DIGEST = LIBRARY + ".sha256"
@@ -69,10 +70,12 @@ def _entry_valid(entry: Path) -> bool:
         return False
 
 
-def compile_shared(files: dict[str, str], main_source: str, opt: str = "-O2") -> Path:
-    """Compile `main_source` (a key of files) to a shared library, cached by content.
+def compile_shared(files: dict[str, str], main_source: str, opt: str | None = None) -> Path:
+    """Compile `main_source` (a key of files) to a shared library, cached by content;
+    `opt` defaults to fogen.toolchain.compilers.host_opt of the source.
     Returns the path of the library (its digest verified)."""
     cc = find_cc()
+    opt = opt or host_opt(files[main_source])
     cmd = [cc, *STRICT_FLAGS, opt, "-fPIC", "-shared", main_source, "-o", LIBRARY, "-lm"]
     key = hashlib.sha256(repr((sorted(files.items()), main_source, cmd)).encode()).hexdigest()[:32]
     cache = cache_dir()

@@ -21,6 +21,18 @@ C_WARNINGS = ("-Wmissing-prototypes", "-Wstrict-prototypes")      # C only
 CXX_WARNINGS = ("-Wmissing-declarations",)                         # C++ only
 #: C99 with the strict warning set: what fogen compiles its own builds with.
 STRICT_FLAGS = ("-std=c99", *WARNINGS, *C_WARNINGS)
+#: The optimisation of fogen's own host builds (verify, simulate: fogen.toolchain.cbuild), and of a
+#: source longer than LARGE_SOURCE characters (a chain of order >= 7): gcc's time grows with the
+#: length of the expression functions; -O1 takes about 0.7x the time of -O2 there and its code
+#: runs as fast (benchmarks/bench_codegen.py). The emitted Makefile and the firmware flags keep theirs.
+HOST_OPT = "-O2"
+HOST_OPT_LARGE = "-O1"
+LARGE_SOURCE = 500_000
+
+
+def host_opt(source: str) -> str:
+    """The optimisation level fogen builds `source` (C text) with on the host."""
+    return HOST_OPT_LARGE if len(source) > LARGE_SOURCE else HOST_OPT
 
 CROSS_PREFIX = "arm-none-eabi-"
 CROSS_CC = CROSS_PREFIX + "gcc"
