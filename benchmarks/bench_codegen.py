@@ -18,8 +18,13 @@ and, for this tree only:
               where building the tree finishes within --timeout (n <= --tree-max-n)
 
 A (generator, n) that exceeds --timeout is shown as "> timeout" and the larger n of that
-generator are skipped. Times are wall clock on a shared machine: the ratio columns compare
-the two generators measured one after the other in this run.
+generator are skipped. Times are wall clock on a shared machine (cpu: the CPU seconds of
+the three stages, gcc's included, less sensitive to the load); the speed-up compares the two
+generators measured one after the other in this run.
+
+For the chains whose emitted C fogen builds below -O2 (fogen.toolchain.compilers.host_opt),
+a second table: gcc's CPU seconds and ns per <name>_step (bench_emitted's step timer) at
+-O2, -O1 and -Og, the cost of the lower level on the host.
 
 Run: python benchmarks/bench_codegen.py [--max-n 8] [--baseline REV] [--tree-max-n 5] [--timeout S]
 """
@@ -29,17 +34,25 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]
+
+from bench_emitted import STEP_TIMER, min_ns  # noqa: E402
+from fogen.toolchain.compilers import (  # noqa: E402
+    HOST_OPT, HOST_OPT_LARGE, LARGE_SOURCE, STRICT_FLAGS, host_cc, host_opt)
+
 BASELINE = "3f9313b"          # the generator before issue 21 item 4 ("Codegen for large n")
+HOST_LEVELS = ("-O2", "-O1", "-Og")   # the host-cost table: gcc time and step time of each
 
 # One measurement in a fresh process, importing fogen from the tree given as argv[1].
 MEASURE = r"""
-import json, os, resource, shutil, sys, tempfile, time
+import dataclasses, json, os, resource, shutil, sys, tempfile, time
 root, n = sys.argv[1], int(sys.argv[2])
 sys.path[:0] = [root, os.path.join(root, "tests")]
 os.environ["FOGEN_CACHE"] = tempfile.mkdtemp(prefix="bench-codegen-")     # cold compile cache
@@ -48,7 +61,8 @@ from fogen.design.model import build_model
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.toolchain.cbuild import compile_shared
-compile_shared(emit(derive(build_model(chain_spec(2, name="warmup")))).files, "warmup.c")   # warm-up
+warm = dataclasses.replace(chain_spec(2), name="warmup")          # caches, templates, imports
+compile_shared(emit(derive(build_model(warm))).files, "warmup.c")
 def cpu():
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
     return time.process_time() + kids.ru_utime + kids.ru_stime
@@ -62,6 +76,11 @@ t3, c3 = time.perf_counter(), cpu()
 law = next(f for f in code.functions if f.name == "control_law")
 print(json.dumps(dict(derive=t1 - t0, emit=t2 - t1, gcc=t3 - t2, cpu=c3 - c0, ops=law.ops, tree=law.ops_tree)))
 shutil.rmtree(os.environ["FOGEN_CACHE"])
+if len(sys.argv) > 3:                   # keep the emitted files (the host-cost table)
+    os.makedirs(sys.argv[3], exist_ok=True)
+    for name, text in code.files.items():
+        with open(os.path.join(sys.argv[3], name), "w") as fh:
+            fh.write(text)
 """
 
 # CasADi's cse() of the expanded tree of control_law (this tree only).
@@ -93,11 +112,11 @@ print(json.dumps(dict(ca_cse=count_ops(ca.Function("f", [sym], ca.cse([out])))))
 """
 
 
-def run(script: str, tree: Path, n: int, timeout: float) -> dict | None:
+def run(script: str, tree: Path, n: int, timeout: float, *extra: str) -> dict | None:
     """The JSON a measurement prints, or None when it took longer than `timeout`."""
     try:
-        proc = subprocess.run([sys.executable, "-c", script, str(tree), str(n)], capture_output=True, text=True,
-                              timeout=timeout, cwd=tree)
+        proc = subprocess.run([sys.executable, "-c", script, str(tree), str(n), *extra], capture_output=True,
+                              text=True, timeout=timeout, cwd=tree)
     except subprocess.TimeoutExpired:
         return None
     if proc.returncode != 0:
@@ -108,19 +127,40 @@ def run(script: str, tree: Path, n: int, timeout: float) -> dict | None:
 def export(rev: str, into: Path) -> Path:
     """The tree of git revision `rev` of this repository, written into `into`."""
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+    into.mkdir(parents=True, exist_ok=True)
     subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
     return into
 
 
-def series(script: str, tree: Path, ns, timeout: float, label: str) -> dict[int, dict | None]:
-    """One measurement per n, up to the first that does not finish in `timeout`."""
+def series(script: str, tree: Path, ns, timeout: float, label: str, keep: Path | None = None
+           ) -> dict[int, dict | None]:
+    """One measurement per n, up to the first that does not finish in `timeout`; with `keep`,
+    the emitted files of chain n go to keep/chain<n>."""
     out: dict[int, dict | None] = {}
     for n in ns:
         print(f"[codegen] {label} n = {n}", file=sys.stderr, flush=True)
-        out[n] = run(script, tree, n, timeout)
+        out[n] = run(script, tree, n, timeout, *([str(keep / f"chain{n}")] if keep else []))
         if out[n] is None:
             break
     return out
+
+
+def host_cost(folder: Path, name: str, opts=HOST_LEVELS) -> dict[str, tuple[float, float]]:
+    """opt -> (CPU seconds of gcc building the emitted C with the strict flags, ns per <name>_step of
+    that build: bench_emitted's timer, NO_SIM, the minimum over alternating runs)."""
+    (folder / "timer.c").write_text(STEP_TIMER.format(name=name, NAME=name.upper()))
+    seconds, exes = {}, {}
+    for opt in opts:
+        obj, exes[opt] = folder / f"{name}{opt}.o", folder / f"timer{opt}"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([host_cc(), *STRICT_FLAGS, opt, f"-D{name.upper()}_NO_SIM", "-c", str(folder / f"{name}.c"),
+                        "-o", str(obj)], check=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        seconds[opt] = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        subprocess.run([host_cc(), "-std=c99", "-O2", f"-D{name.upper()}_NO_SIM", f"-I{folder}", str(folder / "timer.c"),
+                        str(obj), "-o", str(exes[opt]), "-lm"], check=True)
+    ns = min_ns(exes, 2000, 5, 3)
+    return {opt: (seconds[opt], ns[opt]) for opt in opts}
 
 
 def main() -> None:
@@ -132,10 +172,16 @@ def main() -> None:
     args = ap.parse_args()
     ns = range(2, args.max_n + 1)
     with tempfile.TemporaryDirectory(prefix="bench-codegen-") as tmp:
-        old = series(MEASURE, export(args.baseline, Path(tmp)), ns, args.timeout, args.baseline)
-        new = series(MEASURE, ROOT, ns, args.timeout, "this tree")
+        old = series(MEASURE, export(args.baseline, Path(tmp) / "baseline"), ns, args.timeout, args.baseline)
+        new = series(MEASURE, ROOT, ns, args.timeout, "this tree", keep=Path(tmp) / "emitted")
         cse = series(TREE_CSE, ROOT, range(2, min(args.max_n, args.tree_max_n) + 1), args.timeout, "ca-cse")
+        print_stages(old, new, cse, ns, args)
+        emitted = {n: Path(tmp) / "emitted" / f"chain{n}" for n, d in new.items() if d}
+        large = [n for n, d in emitted.items() if host_opt((d / f"chain{n}.c").read_text()) != HOST_OPT]
+        print_host_cost({n: host_cost(emitted[n], f"chain{n}") for n in large})
 
+
+def print_stages(old: dict, new: dict, cse: dict, ns, args) -> None:
     def cell(d, key: str, fmt: str = ".2f") -> str:
         """A value of a measurement; '> timeout' when it did not finish, '-' when it was skipped."""
         if d:
@@ -159,6 +205,22 @@ def main() -> None:
         cols = [cell(d, k) for k in ("derive", "emit", "gcc", "total", "cpu") for d in (o, w)]
         print(f"| {n} | " + " | ".join(cols) + f" | {speed} | {cell(w, 'tree', 'd')} | {cell(o, 'ops', 'd')} "
               f"| {cell(w, 'ops', 'd')} | {cell(ref, 'ca_cse', 'd')} | {ratio} |", flush=True)
+
+
+def print_host_cost(cost: dict) -> None:
+    if not cost:
+        return
+    print(f"\nThe host build of the larger chains (this tree): fogen builds a source over "
+          f"{LARGE_SOURCE} characters at {HOST_OPT_LARGE} instead of {HOST_OPT} "
+          f"(fogen.toolchain.compilers.host_opt). CPU seconds of gcc (the emitted C, strict flags) "
+          f"and ns per `<name>_step` (NO_SIM, min over alternating runs) at each level; the firmware "
+          f"build (-Os, the emitted Makefile) is not affected.\n")
+    print("| n | " + " | ".join(f"gcc s {o}" for o in HOST_LEVELS) + " | "
+          + " | ".join(f"ns/step {o}" for o in HOST_LEVELS) + " |")
+    print("|" + "---|" * (1 + 2 * len(HOST_LEVELS)))
+    for n, c in cost.items():
+        print(f"| {n} | " + " | ".join(f"{c[o][0]:.2f}" for o in HOST_LEVELS) + " | "
+              + " | ".join(f"{c[o][1]:.0f}" for o in HOST_LEVELS) + " |", flush=True)
 
 
 if __name__ == "__main__":

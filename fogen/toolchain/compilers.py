@@ -23,10 +23,11 @@ CXX_WARNINGS = ("-Wmissing-declarations",)                         # C++ only
 STRICT_FLAGS = ("-std=c99", *WARNINGS, *C_WARNINGS)
 #: The optimisation of fogen's own host builds (verify, simulate: fogen.toolchain.cbuild), and of a
 #: source longer than LARGE_SOURCE characters (a chain of order >= 7): gcc's time grows with the
-#: length of the expression functions; -O1 takes about 0.7x the time of -O2 there and its code
-#: runs as fast (benchmarks/bench_codegen.py). The emitted Makefile and the firmware flags keep theirs.
+#: length of the expression functions; -Og takes about half the time of -O2 there, and the step,
+#: which the expression functions dominate, runs within ~10 % as fast (benchmarks/bench_codegen.py,
+#: docs/benchmarks.md). The emitted Makefile and the firmware flags keep theirs.
 HOST_OPT = "-O2"
-HOST_OPT_LARGE = "-O1"
+HOST_OPT_LARGE = "-Og"
 LARGE_SOURCE = 500_000
 
 
