@@ -137,7 +137,8 @@ def test_the_cli_reports_an_unsafe_cache_in_one_line(cache, capsys):
 
 
 def test_a_long_source_is_built_at_the_lower_host_optimisation(cache, monkeypatch):
-    """compile_shared takes fogen.toolchain.compilers.host_opt of the source: HOST_OPT, HOST_OPT_LARGE beyond LARGE_SOURCE."""
+    """compile_shared takes fogen.toolchain.compilers.host_opt of the source: HOST_OPT, and
+    HOST_OPT_LARGE beyond LARGE_SOURCE characters."""
     from fogen.toolchain.compilers import HOST_OPT, HOST_OPT_LARGE, LARGE_SOURCE
     commands = []
     real_run = cbuild.subprocess.run
