@@ -157,8 +157,8 @@ def host_cost(folder: Path, name: str, opts=HOST_LEVELS) -> dict[str, tuple[floa
                         "-o", str(obj)], check=True)
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         seconds[opt] = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
-        subprocess.run([host_cc(), "-std=c99", "-O2", f"-D{name.upper()}_NO_SIM", f"-I{folder}", str(folder / "timer.c"),
-                        str(obj), "-o", str(exes[opt]), "-lm"], check=True)
+        subprocess.run([host_cc(), "-std=c99", "-O2", f"-D{name.upper()}_NO_SIM", f"-I{folder}",
+                        str(folder / "timer.c"), str(obj), "-o", str(exes[opt]), "-lm"], check=True)
     ns = min_ns(exes, 2000, 5, 3)
     return {opt: (seconds[opt], ns[opt]) for opt in opts}
 

@@ -40,7 +40,8 @@ class Bench:
 
 BENCHES = (
     Bench("codegen", "bench_codegen.py", (), ("--max-n", "5"),
-          "derive + emit + gcc of strict-feedback chains of order n; operation counts against CasADi's cse"),
+          "derive + emit + host build of strict-feedback chains of order n, this tree against the generator "
+          "before issue 21 item 4; operation counts against CasADi's cse"),
     Bench("integrator", "bench_integrator.py", ("--nmax", "1000000"), ("--nmax", "100000"),
           "the fixed-memory integrator on D^a y = -y against Mittag-Leffler, the full-memory reference "
           "and the ABM (memory, error, ns per step)"),
