@@ -434,6 +434,17 @@ class Result:
     def notes(self) -> list[str]:
         return list(self.raw.notes)
 
+    @property
+    def warnings(self) -> list:
+        """What the run should tell its reader (RunWarning: kind, message, value, threshold, first_t):
+        chattering, estimate_bound, diverged, out_of_region, saturated (as the CLI's)."""
+        return list(self.raw.warnings)
+
+    @property
+    def noise(self) -> np.ndarray | None:
+        """The measurement noise each sample's step saw added to x (samples x n), None without noise."""
+        return self.raw.noise
+
     def summary(self) -> str:
         return self.raw.summary()
 
@@ -454,20 +465,25 @@ class Result:
 
 def simulate(spec: SpecLike, t_end: float | None = None, *, h: float | None = None, robust: str | None = None,
              uncontrolled: bool = False, precision: str | None = None, progress: bool = False,
-             mode: str = "sampled", substeps: int | None = None, log: str = "samples", **options: Any) -> Result:
+             mode: str = "sampled", substeps: int | None = None, log: str = "samples", noise=None,
+             noise_seed: int | None = None, **options: Any) -> Result:
     """The spec's closed loop (its `simulation` section) through the emitted C, as
     `fogen simulate` runs it: t_end, h and robust override the spec (validated as YAML
     values are), the controller is built for that simulation. mode "sampled" (default,
     as the CLI): the shipped step with u held and the plant on h/substeps; "joint": plant
     and controller integrated together. log (sampled mode, as the CLI's --log): "samples"
-    (default) keeps the rows at t = k h, "nodes" every plant node. Extra keyword options go
-    to fogen.simulation.simulate.simulate."""
+    (default) keeps the rows at t = k h, "nodes" every plant node. noise (as the CLI's --noise):
+    simulation.noise.std, a number for every state or one per state, or a dict of the keys of
+    simulation.noise (std, seed, quantum); noise_seed: simulation.noise.seed; validated as YAML
+    values are, and the design rules that read the noise see them (docs/method.md#measurement-noise).
+    Extra keyword options go to fogen.simulation.simulate.simulate."""
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.simulate import simulate as run
 
     if log not in ("samples", "nodes"):
         raise FogenError(f"unknown log {log!r} (samples or nodes)")
-    spec = simulation_overrides(load_spec(spec), t_end=t_end, h=h, robust=robust)
+    noise = noise.tolist() if hasattr(noise, "tolist") else noise        # a numpy array or scalar
+    spec = simulation_overrides(load_spec(spec), t_end=t_end, h=h, robust=robust, noise=noise, noise_seed=noise_seed)
     b = build(spec, precision=precision)
     raw = run(b.derivation, b.code, uncontrolled=uncontrolled, progress=progress, mode=mode, substeps=substeps,
               samples_only=mode == "sampled" and log == "samples", **options)

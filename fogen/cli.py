@@ -6,7 +6,7 @@
     fogen show SPEC [--latex]
     fogen simulate SPEC [-o DIR] [--mode sampled|joint] [--solver pece|implicit|implicit-trapezoid]
                    [--substeps M] [--log samples|nodes] [--dr exact|on-target] [--uncontrolled]
-                   [--t-end T] [--step H]
+                   [--t-end T] [--step H] [--noise STD] [--noise-seed S]
                    [--robust sg|sign|atan10]
                    [--precision double|float] [--no-plots]
     fogen paper [-o DIR] [--quick] [--deployable]
@@ -289,6 +289,7 @@ def cmd_verify(args, ui: _Ui) -> int:
 def cmd_simulate(args, ui: _Ui) -> int:
     from fogen.codegen.emit import emit
     from fogen.frontend.spec import simulation_overrides
+    from fogen.simulation.sensor import check_mode as check_noise_mode
     from fogen.simulation.simulate import plot, simulate, write_csv
 
     if args.dr == "on-target" and args.mode != "sampled":
@@ -297,10 +298,13 @@ def cmd_simulate(args, ui: _Ui) -> int:
         raise FogenError(f"option --solver {args.solver} integrates the continuous-time loop: give --mode joint")
     overrides, labels = _precision_override(args)
     labels.update({"simulation.t_end": "option --t-end", "simulation.h": "option --step",
-                   "design.robust": "option --robust"})
+                   "design.robust": "option --robust", "simulation.noise.std": "option --noise",
+                   "simulation.noise.seed": "option --noise-seed"})
     # the options go through the spec's own validation (same checks and messages as YAML values)
     spec = simulation_overrides(_load(ui, args.spec)[0], t_end=args.t_end, h=args.step, robust=args.robust,
-                                extra=overrides, labels=labels)
+                                noise=args.noise, noise_seed=args.noise_seed, extra=overrides, labels=labels)
+    line = spec.lines.get("simulation.noise")
+    check_noise_mode(spec.simulation.noise, args.mode, args.solver, f"{spec.source}:{line}" if line else spec.source)
     out_dir = check_output_dir(args.output if args.output else Path("out") / spec.name)
     ctrl = _derive(ui, spec)
     with ui.stage(f"emitting C ({spec.precision})"):
@@ -318,6 +322,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
         ui.note(note)
     for path in plots:
         ui.result(f"wrote {path}")
+    for warning in result.warnings:
+        ui.warn(warning.message)
     ui.result(result.summary())
     import numpy as np
 
@@ -328,7 +334,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,
         dr_method=result.dr_method, precision=spec.precision, mode=result.mode, substeps=result.substeps,
-        solver=result.solver, solver_id=result.solver_id, logged=result.logged)
+        solver=result.solver, solver_id=result.solver_id, logged=result.logged, noise=result.sensor,
+        run_warnings=[w.record() for w in result.warnings])
     return EXIT_OK if result.outcome == "ok" else EXIT_DIVERGED
 
 
@@ -475,6 +482,9 @@ def make_parser() -> argparse.ArgumentParser:
     m.add_argument("--log", choices=("samples", "nodes"), default="samples",
                    help="sampled mode: the CSV rows at the samples t = k h (default; u is held between them) "
                         "or at every plant node (h / substeps; ten times the rows)")
+    m.add_argument("--noise", metavar="STD", help="white measurement noise of this std on every x_i, as the "
+                   "step sees it (sets simulation.noise.std; 0: none; sampled mode; docs/method.md#measurement-noise)")
+    m.add_argument("--noise-seed", metavar="S", help="the noise's seed (sets simulation.noise.seed, default 0)")
     m.add_argument("--dr", choices=("exact", "on-target"), default="exact",
                    help="D^alpha r: exact (closed form or quadrature, default) or on-target (sampled mode: "
                         "<name>_ref_step from the samples of r, as firmware computes it)")

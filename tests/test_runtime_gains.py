@@ -63,8 +63,9 @@ def sampled():
 
 @pytest.fixture(scope="module")
 def chain3():
-    """n = 3 (Gamma_3 is 3 x 3) with every modification: eps_inf, D_max and the three sigmas are gains."""
-    spec = runtime(with_modifications(chain_spec(3), name="rgchain", **ALL_MODIFICATIONS))
+    """n = 3 (Gamma_3 is 3 x 3) with every modification: eps_inf, D_max, the three sigmas and the width
+    of the dead zone (as dead_zone: auto sets it) are gains."""
+    spec = runtime(with_modifications(chain_spec(3), name="rgchain", **ALL_MODIFICATIONS, dead_zone_width=R(1, 20)))
     ctrl = derive(build_model(spec))
     return spec, ctrl, emit(ctrl)
 
@@ -100,7 +101,7 @@ def test_manifest_defaults_are_gains_default(sampled, chain3):
         assert [s.index for s in code.manifest.gains] == list(range(code.sizes["NGAINS"]))
         assert code.manifest.status["ERR_GAINS"] == 6
     names = [g.name for g in chain3[1].model.gains]
-    assert names[-5:] == ["eps_inf", "D_max", "sigma_theta", "sigma_rho", "sigma_D"]
+    assert names[-6:] == ["eps_inf", "D_max", "sigma_theta", "sigma_rho", "sigma_D", "dead_zone"]
 
 
 def test_gains_live_in_the_gain_fields_and_constant_removes_them(chain3):

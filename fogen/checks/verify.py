@@ -297,6 +297,7 @@ class _Modifications:
         self.eps_min = _value(m.eps_min, gains)
         self.D_max = None if m.D_max is None else _value(m.D_max, gains)
         self.sigma = tuple(_value(s, gains) for s in (m.sigma_theta, m.sigma_rho, m.sigma_D))
+        self.dead_zone = None if m.dead_zone_width is None else _value(m.dead_zone_width, gains)
 
     def eps(self, t: float, D_hat: float) -> float:
         if self.m.boundary_layer == "adaptive":
@@ -307,8 +308,9 @@ class _Modifications:
         return D_hat if self.D_max is None else min(max(D_hat, 0.0), self.D_max)
 
     def drive(self, z_n: float, eps: float) -> float:
-        """e_n: z_n, or z_Delta = z_n - sat_eps(z_n) with the dead zone."""
-        return z_n - min(max(z_n, -eps), eps) if self.m.dead_zone else z_n
+        """e_n: z_n, or z_Delta = z_n - sat_w(z_n) with the dead zone (w = eps, or its own width)."""
+        w = eps if self.dead_zone is None else self.dead_zone
+        return z_n - min(max(z_n, -w), w) if self.m.dead_zone else z_n
 
     def weight(self, z_i: float) -> float:
         return 1.0 if self.m.leakage_kind == "sigma" else abs(z_i)

@@ -256,6 +256,8 @@ def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str
             ("EPS_MIN", lit(float(m.eps_min)), "eps floor (0: the paper)")]
     if m.D_max is not None:
         out.append(("D_MAX", lit(float(m.D_max)), "D_hat is kept in [0, D_MAX] (projection through its history)"))
+    if m.dead_zone_width is not None:
+        out.append(("DEAD_ZONE", lit(float(m.dead_zone_width)), "the z_n-driven laws stop for |z_n| <= DEAD_ZONE"))
     return out
 
 
@@ -372,7 +374,8 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
     # D_MAX of the history clamp: the macro, or with runtime gains the controller's current value
     d_max_gain = f"{P}_GAIN_D_MAX" if m.gains and m.D_max is not None else None
     return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
-                g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), substeps=substeps,
+                g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), floor=printer.libm("floor"),
+                substeps=substeps,
                 sub_max=sub_max, classical=scheme.classical,
                 finite=_finite_test(precision),
                 d_max=None if m.D_max is None else printer.literal(float(m.numeric(m.D_max))),

@@ -204,6 +204,11 @@ def reference_signatures() -> tuple[CSignature, ...]:
     )
 
 
+#: The sampled drivers' measurement noise (docs/method.md#measurement-noise): drawn by the caller.
+_NOISE = CParam("noise", "real", size="*", doc="noise[NX k + i] is added to x_i as the step of the sample ending "
+                "interval k sees it (never to the plant); NULL: no noise")
+
+
 def reference_simulation_signatures() -> tuple[CSignature, ...]:
     """The sampled simulation with D^alpha r from <name>_ref_step (left out by <NAME>_NO_SIM)."""
     return (
@@ -213,7 +218,8 @@ def reference_simulation_signatures() -> tuple[CSignature, ...]:
             CParam("n", "i32", doc="how many"),
             CParam("rdr", "real", "inout", size="*", doc="rdr[2k] = r at the end of interval k (in); "
                    "rdr[2k+1] receives ref_step(ref, rdr[2k]) (out)"),
-            CParam("dist", "real", size="*"), CParam("log", "real", "out", size="*"), CParam("bound", "real")),
+            CParam("dist", "real", size="*"), _NOISE, CParam("log", "real", "out", size="*"),
+            CParam("bound", "real")),
             "smp_run with dr = ref_step(ref, r) at each sample instead of an input. Returns the plant "
             "nodes done.", "simulation"),
     )
@@ -247,15 +253,19 @@ def simulation_signatures(gains: bool = False) -> tuple[CSignature, ...]:
         CSignature("sim_read", "void", (s_in, CParam("out", "real", "out", size="SIM_LOG")),
                    "out = [u, x, est] at the last node.", "simulation"),
         CSignature("smp_size", "u32", (), "sizeof(<name>_smp).", "simulation"),
-        CSignature("smp_init", "status", (p, *start),
-                   "Sample 0: <name>_step at t = 0 on x0, u held from there.", "simulation"),
+        CSignature("smp_init", "status", (p, *start[:7],
+                                          CParam("noise0", "real", size="*", doc="NX values added to x0 as the "
+                                                 "step of sample 0 sees it; NULL: no noise"),
+                                          CParam("quantum", "real", doc="the measurement quantiser's step (0: "
+                                                 "none), applied after the noise"), *start[7:]),
+                   "Sample 0: <name>_step at t = 0 on x0 (as measured), u held from there.", "simulation"),
         CSignature("smp_times", "void", (n, CParam("t", "real", "out", size="*")),
                    "t[k] = time of plant node k (t[0] = 0, k H / SUBSTEPS).", "simulation"),
         CSignature("smp_run", "i32", (p, n, CParam("ref", "real", size="*"), CParam("dist", "real", size="*"),
-                                      CParam("log", "real", "out", size="*"), CParam("bound", "real")),
+                                      _NOISE, CParam("log", "real", "out", size="*"), CParam("bound", "real")),
                    "n samples: ref[2k..2k+1] = r, dr at the end of interval k; dist[SUBSTEPS k + j] = d at "
-                   "its plant node j + 1; log receives smp_read after each plant node. Returns the plant "
-                   "nodes done.", "simulation"),
+                   "its plant node j + 1; the step of that sample sees x + noise[NX k ..] (quantised); log "
+                   "receives smp_read after each plant node. Returns the plant nodes done.", "simulation"),
         CSignature("smp_read", "void", (p_in, CParam("out", "real", "out", size="SMP_LOG")),
                    "out = [t, u, x, est, status] at the last plant node.", "simulation"),
     )

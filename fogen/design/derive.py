@@ -157,7 +157,8 @@ def derive(model: PlantModel) -> Controller:
             drive[i] = zbar
             core = core + m.c[n - 1] * (z[n - 1] - zbar) - m.aux_gain * m.chi
         if i == n and m.dead_zone:
-            drive[i] = named("z_dz", dead_zone_error(drive[n], eps), "dead_zone", r"z_{\Delta}", n)
+            width = eps if m.dead_zone_width is None else m.dead_zone_width
+            drive[i] = named("z_dz", dead_zone_error(drive[n], width), "dead_zone", r"z_{\Delta}", n)
         law_i = m.Gamma[i - 1] * phi_v[i - 1] * drive[i]
         if m.sigma_theta > 0:
             law_i = m.Gamma[i - 1] * (phi_v[i - 1] * drive[i] + sp.ImmutableMatrix([leak(m.sigma_theta, i, s) for s in th]))

@@ -35,6 +35,7 @@ from fogen.frontend.schema import (
     DEFAULT_REGION_ESTIMATE,
     DEFAULT_REGION_R,
     DEFAULT_REGION_X,
+    NoiseSpec,
     RegionSpec,
 )
 from fogen.frontend.spec import PlantSpec
@@ -75,6 +76,7 @@ class SimulationModel:
     d: sp.Expr                                 # disturbance d(t)
     t_end: sp.Rational
     h: sp.Rational                             # integration step of a joint simulation
+    noise: NoiseSpec | None = None             # the sensor: noise and quantiser on what the step sees
 
 
 @dataclass(frozen=True)
@@ -136,7 +138,8 @@ class PlantModel:
     sigma_rho: sp.Rational = sp.Integer(0)
     sigma_D: sp.Rational = sp.Integer(0)
     leakage_kind: str = "sigma"                # sigma: w = 1; e: w = |z_i| (the law's own error)
-    dead_zone: bool = False                    # z_n-driven laws use z_Delta = z_n - sat_eps(z_n)
+    dead_zone: bool = False                    # z_n-driven laws use z_Delta = z_n - sat_w(z_n), w = eps or:
+    dead_zone_width: sp.Rational | None = None  # the zone's fixed half-width w (dead_zone: auto, from the noise)
     # runtime gains (docs/method.md#runtime-gains): () for a constant-gain build
     gains: tuple[Gain, ...] = ()
     region: OperatingRegion | None = None      # what the design is checked for (build_model always sets it)
@@ -259,7 +262,7 @@ def build_model(spec: PlantSpec) -> PlantModel:
         preset=design.preset, boundary_layer=design.boundary_layer, D_max=design.D_max,
         sigma_theta=design.leakage.sigma_theta, sigma_rho=design.leakage.sigma_rho,
         sigma_D=design.leakage.sigma_D, leakage_kind=design.leakage.kind, dead_zone=design.dead_zone,
-        region=_region(spec, est),
+        dead_zone_width=design.dead_zone_width, region=_region(spec, est),
         u_max=actuator.u_max if actuator is not None else None,
         rate_max=actuator.rate_max if actuator is not None else None,
         saturation=design.saturation,
@@ -290,14 +293,15 @@ def _region(spec: PlantSpec, est: list[Slot]) -> OperatingRegion:
 CHI_BOX = (-1.0, 1.0)    # where verify draws the auxiliary state chi (it is not part of the spec's region)
 
 #: The PlantModel fields with_runtime_gains turns into gain symbols (and constant() back).
-GAIN_FIELDS = ("c", "Gamma", "lam", "eta", "a", "eps_min", "D_max", "sigma_theta", "sigma_rho", "sigma_D")
+GAIN_FIELDS = ("c", "Gamma", "lam", "eta", "a", "eps_min", "D_max", "sigma_theta", "sigma_rho", "sigma_D",
+               "dead_zone_width")
 
 
 def with_runtime_gains(m: PlantModel) -> PlantModel:
     """The model with its gains as symbols (the spec's values as defaults), in the layout of
     <name>_gains: c_1..c_n, Gamma_1..Gamma_n (each q_i x q_i, row-major), lambda_1..lambda_{n-1},
-    eta, a, then eps_inf (a boundary layer or eps floor), D_max, sigma_theta, sigma_rho, sigma_D
-    (those in force)."""
+    eta, a, then eps_inf (a boundary layer or eps floor), D_max, sigma_theta, sigma_rho, sigma_D,
+    dead_zone (the width of dead_zone: auto) (those in force)."""
     if m.gains:
         return m
     gains: list[Gain] = []
@@ -338,8 +342,10 @@ def with_runtime_gains(m: PlantModel) -> PlantModel:
         sigma[key] = (gain(f"sigma_{key}", value, f"sigma_{key} > 0: leakage rate",
                            latex=rf"\sigma_{{\{key}}}" if key != "D" else r"\sigma_{D}")
                       if value > 0 and used else value)
+    width = gain("dead_zone", m.dead_zone_width, "dead_zone > 0: the half-width of the dead zone on z_n",
+                 latex=r"\delta") if m.dead_zone_width is not None else None
     fields = dict(c=c, Gamma=tuple(Gamma), lam=lam, eta=eta, a=a, eps_min=eps_min, D_max=D_max,
-                  sigma_theta=sigma["theta"], sigma_rho=sigma["rho"], sigma_D=sigma["D"])
+                  sigma_theta=sigma["theta"], sigma_rho=sigma["rho"], sigma_D=sigma["D"], dead_zone_width=width)
     return dataclasses.replace(m, gains=tuple(gains), **fields)
 
 
@@ -353,7 +359,7 @@ def _simulation(spec: PlantSpec) -> SimulationModel | None:
         est0=(*(v for vec in init.theta_v for v in vec), *init.rho, init.D,
               *((sp.Integer(0),) if spec.design.saturation == "auxiliary" else ())),
         theta=tuple(v for vec in sim.theta for v in vec),
-        r=sim.r, d=sim.d, t_end=sim.t_end, h=sim.h)
+        r=sim.r, d=sim.d, t_end=sim.t_end, h=sim.h, noise=sim.noise)
 
 
 def _integrator_fields(spec: PlantSpec) -> dict:

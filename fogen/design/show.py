@@ -52,7 +52,9 @@ def modification_lines(m: PlantModel) -> list[str]:
         kind = "sigma-modification (w = 1)" if m.leakage_kind == "sigma" else "e-modification (w = |z_i|)"
         out.append(f"# leakage {kind}: " + ", ".join(f"sigma_{k} = {float(v):g}" for k, v in sigmas))
     if m.dead_zone:
-        out.append("# dead zone: the z_n-driven laws use z_dz = z_n - min(max(z_n, -eps), eps)")
+        w = "eps" if m.dead_zone_width is None else f"{float(m.dead_zone_width):g}"
+        out.append(f"# dead zone: the z_n-driven laws use z_dz = z_n - min(max(z_n, -{w}), {w})"
+                   + (" (auto: from the measurement noise)" if m.dead_zone_width is not None else ""))
     return out
 
 

@@ -21,6 +21,7 @@ from fogen.core.symbols import TIME, states
 from fogen.frontend.domain import first_domain_problem, sampled_range
 from fogen.frontend.expr import ExprError, UnknownNameError, constant_out_of_range, parse_expression, parse_number
 from fogen.frontend.gain_check import g_findings
+from fogen.frontend.noise import noise_dead_zone, noise_slope, noise_std, read_noise
 from fogen.frontend.schema import (
     AUTO_LAYER_DIGITS,
     CHAIN_RULES,
@@ -61,6 +62,7 @@ from fogen.frontend.schema import (
     _num,
     integrator_design_problem,
     leakage_problem,
+    round_up,
 )
 from fogen.frontend.yaml_tree import TAG, Scalar, shorten
 
@@ -244,7 +246,7 @@ class _Reader:
         design = self.design(top["design"], n, q, actuator)
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
         integrator = self.integrator(top.get("integrator"), simulation, alpha)
-        design = self.boundary_layer(design, alpha, integrator)
+        design = self.boundary_layer(noise_dead_zone(self, design, simulation), alpha, integrator, simulation)
         problem = leakage_problem(alpha, integrator.h if integrator else None, design)
         if problem is not None:
             self.fail(*problem)
@@ -479,8 +481,9 @@ class _Reader:
                 if number <= 0:
                     self.fail("design.boundary_layer", f"the boundary layer eps_inf must be > 0, got {layer.text}")
                 out.update(boundary_layer="fixed", eps_min=number)
-        dead_zone = self.flag(design, "dead_zone", "design.dead_zone")
-        if dead_zone and out["boundary_layer"] is None and eps_min <= 0:
+        auto = isinstance(design.get("dead_zone"), Scalar) and design["dead_zone"].text.strip() == "auto"
+        dead_zone = "auto" if auto else self.flag(design, "dead_zone", "design.dead_zone")   # auto: resolved later
+        if dead_zone is True and out["boundary_layer"] is None and eps_min <= 0:
             self.fail("design.dead_zone", "the dead zone |z_n| <= eps needs a boundary layer "
                                           "(design.boundary_layer or preset: sampled): without one eps(t) -> 0")
         out.update(dead_zone=dead_zone, leakage=self.leakage(design.get("leakage")))
@@ -530,9 +533,10 @@ class _Reader:
         return LeakageSpec(**sigmas, kind=kind)
 
     def boundary_layer(self, design: DesignSpec, alpha: sp.Rational,
-                       integrator: IntegratorSpec | None) -> DesignSpec:
+                       integrator: IntegratorSpec | None, simulation: SimulationSpec | None = None) -> DesignSpec:
         """Resolve boundary_layer: auto | adaptive, eps_inf = D_max h^a / (mu lambda* - k0 h^a), rounded up
-        (docs/method.md#boundary-layer); the sampling period h is the integrator's."""
+        (docs/method.md#boundary-layer); the sampling period h is the integrator's. With measurement
+        noise (simulation.noise.std), at least the noise-aware layer (fogen.frontend.noise.noise_slope)."""
         rule = design.boundary_layer
         if rule not in LAYER_RULES:
             return design
@@ -546,7 +550,10 @@ class _Reader:
             eps_inf = auto_boundary_layer(float(alpha), float(integrator.h), float(design.D_max), k0)
         except ValueError as exc:
             self.fail("design.boundary_layer", f"boundary_layer: {rule} at h = {integrator.h}: {exc}")
-        return dataclasses.replace(design, eps_min=_round_up(eps_inf, AUTO_LAYER_DIGITS))
+        std = noise_std(simulation)
+        if std is not None:
+            eps_inf = max(eps_inf, float(design.D_max) / noise_slope(design.c, std, float(design.D_max)))
+        return dataclasses.replace(design, eps_min=round_up(eps_inf, AUTO_LAYER_DIGITS))
 
     def gamma(self, value: Any, index: int, q: int) -> sp.ImmutableMatrix:
         """Gamma_i as a scalar (s*I), q_i diagonal entries, or a symmetric PD q_i x q_i matrix."""
@@ -600,6 +607,7 @@ class _Reader:
             t_end=t_end,
             h=h,
             initial_estimates=self.initial_estimates(sim.get("initial_estimates", {}), q),
+            noise=read_noise(self, sim["noise"], n) if "noise" in sim else None,
         )
 
     def signal(self, sim: dict[str, Any], key: str, n: int) -> sp.Expr:
@@ -671,13 +679,6 @@ def _indexed(symbol: str, count: int) -> str:
     if count == 0:
         return f"no {symbol} when n = 1"
     return f"{symbol}_1" if count == 1 else f"{symbol}_1..{symbol}_{count}"
-
-
-def _round_up(value: float, digits: int) -> sp.Rational:
-    """The smallest decimal with `digits` significant digits that is >= value (value > 0)."""
-    exponent = sp.floor(sp.log(sp.Rational(repr(value)), 10))
-    scale = sp.Integer(10) ** (digits - 1 - exponent)
-    return sp.ceiling(sp.Rational(repr(value)) * scale) / scale
 
 
 def _first_nonpositive_minor(matrix: sp.ImmutableMatrix) -> int | None:

@@ -60,6 +60,7 @@ class DesignSpec:
     D_max: sp.Rational | None = None           # projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)
     leakage: LeakageSpec = LeakageSpec()       # docs/method.md#leakage
     dead_zone: bool = False                    # z_n-driven laws use z_Delta (docs/method.md#dead-zone)
+    dead_zone_width: sp.Rational | None = None  # the zone |z_n| <= width (dead_zone: auto, from the noise); None: eps
     # the gains as run-time inputs of the emitted C (a <name>_gains struct; docs/method.md#runtime-gains);
     # the values above are their defaults
     runtime_gains: bool = False
@@ -85,6 +86,21 @@ class InitialEstimates:
 
 
 @dataclass(frozen=True)
+class NoiseSpec:
+    """The sensor of a simulation (YAML key `simulation.noise`; docs/method.md#measurement-noise):
+    white Gaussian noise of std[i] on the measured x_i at every sample, then an optional
+    quantiser of step `quantum`. What the controller's step sees, never the plant."""
+
+    std: tuple[sp.Rational, ...]                # one per state, >= 0
+    seed: int = 0                               # of the noise generator (same seed: same noise)
+    quantum: sp.Rational | None = None          # quantiser step > 0; None: no quantiser
+
+    @property
+    def active(self) -> bool:
+        return any(s > 0 for s in self.std) or self.quantum is not None
+
+
+@dataclass(frozen=True)
 class SimulationSpec:
     theta: tuple[tuple[sp.Rational, ...], ...]  # true theta_i, p_i values each
     d: sp.Expr                                  # disturbance d(t): may use t and U
@@ -93,6 +109,7 @@ class SimulationSpec:
     t_end: sp.Rational
     h: sp.Rational
     initial_estimates: InitialEstimates         # defaults to zeros
+    noise: NoiseSpec | None = None              # measurement noise and quantiser; None: a perfect sensor
 
 
 @dataclass(frozen=True)
@@ -172,7 +189,8 @@ _DESIGN_OPTIONAL = ("lambda", "eps_min", "robust", "chain_rule",
 _LEAKAGE_OPTIONAL = ("sigma_theta", "sigma_rho", "sigma_D", "kind")
 AUTO_LAYER_DIGITS = 3               # eps_inf of boundary_layer: auto, rounded up to this many digits
 _SIM_KEYS = ("theta", "x0", "t_end", "h")
-_SIM_OPTIONAL = ("d", "r", "initial_estimates")
+_SIM_OPTIONAL = ("d", "r", "initial_estimates", "noise")
+_NOISE_OPTIONAL = ("std", "seed", "quantum")
 _INIT_OPTIONAL = ("theta_v", "rho", "D")
 _INTEGRATOR_OPTIONAL = ("h", "horizon", "tol")
 _REGION_OPTIONAL = ("x", "r", "estimates", "guard")
@@ -258,6 +276,13 @@ def leakage_problem(alpha, h, design: DesignSpec) -> tuple[str, str] | None:
                 f"step returns ERR_NONFINITE); at h = {_num(h)} {key} must be below {limit / (gain * ha):.4g} "
                 "(docs/method.md#leakage)")
     return None
+
+
+def round_up(value: float, digits: int) -> sp.Rational:
+    """The smallest decimal with `digits` significant digits that is >= value (value > 0)."""
+    exponent = sp.floor(sp.log(sp.Rational(repr(value)), 10))
+    scale = sp.Integer(10) ** (digits - 1 - exponent)
+    return sp.ceiling(sp.Rational(repr(value)) * scale) / scale
 
 
 def max_horizon_steps(tol: float) -> float:

@@ -119,13 +119,16 @@ def with_overrides(spec: PlantSpec, overrides: Mapping[str, Any], origin: str = 
     return _validate(data, spec.source, lines, 1, overridden)
 
 
-def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | None = None,
-                         extra: Mapping[str, Any] | None = None,
+def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | None = None, noise=None,
+                         noise_seed=None, extra: Mapping[str, Any] | None = None,
                          labels: Mapping[str, str] | None = None) -> PlantSpec:
     """The spec a joint closed-loop simulation runs: the given simulation overrides,
     and the controller's integrator built for the simulation step (its tables are
     designed for one h) with a design horizon covering t_end. The one rule for the
-    CLI and the study. labels: how messages name each override's origin (with_overrides)."""
+    CLI and the study. noise: simulation.noise.std (a number for every state, or a list),
+    or a mapping of simulation.noise's keys; noise_seed: simulation.noise.seed. The design
+    rules that read the noise (docs/method.md#measurement-noise) see the new value.
+    labels: how messages name each override's origin (with_overrides)."""
     if spec.simulation is None:
         raise SpecError(spec.source, "simulation", "no `simulation` section: a simulation needs theta, x0, t_end and h",
                         spec.lines.get("name"))
@@ -139,6 +142,12 @@ def simulation_overrides(spec: PlantSpec, *, t_end=None, h=None, robust: str | N
             overrides["integrator.h"] = h
     if robust is not None:
         overrides["design.robust"] = robust
+    if isinstance(noise, Mapping):
+        overrides.update({f"simulation.noise.{key}": value for key, value in noise.items()})
+    elif noise is not None:
+        overrides["simulation.noise.std"] = noise
+    if noise_seed is not None:
+        overrides["simulation.noise.seed"] = noise_seed
     staged = with_overrides(spec, overrides, "option", labels) if overrides else spec
     sim = staged.simulation
     # the horizon is in seconds: what the spec gives (or its default), at least t_end

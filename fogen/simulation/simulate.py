@@ -42,6 +42,8 @@ from fogen.codegen.emit import EmittedCode, emit
 from fogen.design.model import SimulationModel
 from fogen.core.errors import FogenError
 from fogen.fractional.caputo import ReferenceSignal, reference_signal, signal_function
+from fogen.simulation import sensor
+from fogen.simulation.diagnostics import run_warnings
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
@@ -74,6 +76,9 @@ class SimulationResult:
     logged: str = "nodes"          # rows: "nodes" (every integration node) | "samples" (sampled mode: t = k h)
     status: np.ndarray | None = None   # sampled: status of the last sample, per row
     step_errors: dict[str, tuple[int, float]] = field(default_factory=dict)   # ERR_* -> (samples, first t)
+    noise: np.ndarray | None = None    # sampled: the measurement noise of each sample (samples x n), if any
+    sensor: dict | None = None         # the noise's std, seed and quantum (fogen.simulation.sensor.describe)
+    warnings: list = field(default_factory=list)   # RunWarning (fogen.simulation.diagnostics)
 
     @property
     def outcome(self) -> str:
@@ -97,7 +102,8 @@ class SimulationResult:
         msg = (f"{self.name} ({self.mode}): t_end = {self.t[-1]:.6g}, final |z1| = {abs(z1[-1]):.3e}, "
                f"sup |u| = {np.max(np.abs(u)):.4g}, wall time {self.wall_time:.2f} s")
         msg += f" -- STOPPED: {self.stopped}" if self.stopped else ""
-        return msg + (f" -- STEP ERRORS: {self.step_error_text()}" if self.step_errors else "")
+        msg += f" -- STEP ERRORS: {self.step_error_text()}" if self.step_errors else ""
+        return msg + (" -- WARNINGS: " + "; ".join(w.message for w in self.warnings) if self.warnings else "")
 
     def sidecar(self) -> dict:
         """What the CSV's companion <csv>.json records about the run."""
@@ -107,7 +113,8 @@ class SimulationResult:
                 "rows": int(len(self.data)), "t_end": float(self.t[-1]) if len(self.data) else 0.0,
                 "stopped": self.stopped, "status": self.outcome,
                 "step_errors": {k: {"samples": c, "first_t": t} for k, (c, t) in self.step_errors.items()},
-                "dr_method": self.dr_method, "columns": self.columns}
+                "dr_method": self.dr_method, "columns": self.columns, "noise": self.sensor,
+                "warnings": [w.record() for w in self.warnings]}
 
 
 class _Progress:
@@ -169,6 +176,7 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
     m = ctrl.model
     if m.simulation is None:
         raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
+    sensor.check_mode(m.simulation.noise, mode, solver, m.name)
     if code.manifest is None or code.manifest.h is None:
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
@@ -179,11 +187,14 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         if g is not None:
             raise FogenError(f"{m.name}: solver {solver!r} runs on constant-gain builds only (this build has "
                              "runtime gains)")
-        return _run_joint_implicit(ctrl, code, horizon, uncontrolled, solver)
-    if mode == "sampled":
-        return _run_sampled(ctrl, code, horizon, uncontrolled, progress, g, samples_only,
-                            on_target=dr == "on-target")
-    return _run_joint(ctrl, code, horizon, uncontrolled, progress, g)
+        res = _run_joint_implicit(ctrl, code, horizon, uncontrolled, solver)
+    elif mode == "sampled":
+        res = _run_sampled(ctrl, code, horizon, uncontrolled, progress, g, samples_only,
+                           on_target=dr == "on-target")
+    else:
+        res = _run_joint(ctrl, code, horizon, uncontrolled, progress, g)
+    res.warnings = run_warnings(res, m, code.manifest, g)
+    return res
 
 
 def gain_vector(code: EmittedCode, gains=None) -> np.ndarray | None:
@@ -354,8 +365,10 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
         ref_state = lib.struct("ref")
         lib.ref_init(ref_state, float(refs[0, 0]))
         refs[:, 1] = 0.0        # D^alpha r(0) = 0 on the target; the rest is written by smp_run_ref
+    noise = sensor.measurement_noise(m.simulation, n_samples + 1, n, dtype)    # row k: sample k (what step sees)
     status = lib.smp_init(smp, x0, est0, theta, float(refs[0, 0]), float(refs[0, 1]), float(dists[0]),
-                          0 if uncontrolled else 1, *_gain_args(lib, gains))
+                          0 if uncontrolled else 1, None if noise is None else noise[0],
+                          sensor.quantum(m.simulation), *_gain_args(lib, gains))
     if status != 0:
         raise FogenError(f"{m.name}_smp_init failed with status {_status_name(code, status)}")
     width = code.sizes["SMP_LOG"]
@@ -372,11 +385,12 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     while done_s < n_samples:
         want = min(chunk, n_samples - done_s)
         target = buf if samples_only else log[done:]
+        later = None if noise is None else noise[done_s + 1:]
         if on_target:
-            got = int(lib.smp_run_ref(smp, ref_state, want, refs[done_s + 1:], dists[done_s * S + 1:], target,
-                                      DIVERGENCE_BOUND))
+            got = int(lib.smp_run_ref(smp, ref_state, want, refs[done_s + 1:], dists[done_s * S + 1:], later,
+                                      target, DIVERGENCE_BOUND))
         else:
-            got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], target,
+            got = int(lib.smp_run(smp, want, refs[done_s + 1:], dists[done_s * S + 1:], later, target,
                                   DIVERGENCE_BOUND))
         if samples_only:
             idx = list(range(S - 1, got, S))
@@ -412,6 +426,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
                   f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes", gains)
     res.status = log[:, -1].astype(int)
     res.logged = "samples" if samples_only else "nodes"
+    res.noise, res.sensor = None if noise is None else noise.astype(np.float64), sensor.describe(m.simulation)
     if on_target:
         res.dr_method = (f"D^alpha r: on-target, {m.name}_ref_step from the samples of r (fixed-memory L1, "
                          f"window {code.manifest.sizes['REF_WINDOW']}, {code.manifest.sizes['REF_MODES']} modes), "

@@ -8,6 +8,9 @@ Names (0-based indices, as in the spec's YAML lists):
     est0.rho[i]          simulation.initial_estimates.rho[i]  rho_hat_{i+1}(0)
     est0.D               simulation.initial_estimates.D       D_hat(0)
     d_scale              d(t) -> d_scale * d(t)               (any real; 1 = the spec's d)
+    noise_std            simulation.noise.std                 the measurement noise's std on every x_i, >= 0
+                                                              (sampled mode; the noise-aware design rules
+                                                              follow it: docs/method.md#measurement-noise)
     c[i]                 design.c[i]                          c_{i+1} > 0
     Gamma[i]             design.Gamma[i]                      Gamma_{i+1} = value * I (q_{i+1} x q_{i+1}) > 0
     lambda[i]            design.lambda[i]                     lambda_{i+1} > 0
@@ -16,7 +19,7 @@ Names (0-based indices, as in the spec's YAML lists):
                                                               boundary layer's eps_inf follows it
     h                    simulation.h and integrator.h        the step / sampling period > 0
 
-The first six are run-time inputs of the emitted simulation driver, the gains (c,
+The first seven are run-time inputs of the emitted simulation driver, the gains (c,
 Gamma, lambda, eta, a, D_max) run-time inputs of a runtime-gain build
 (docs/method.md#runtime-gains): only h is compiled in, so each distinct h is one
 controller build per worker (see fogen/sweep/evaluate.py).
@@ -33,10 +36,10 @@ import sympy as sp
 from fogen.frontend.spec import PlantSpec, simulation_overrides
 
 _INDEXED = re.compile(r"(theta|est0\.theta_v)\[(\d+)\]\[(\d+)\]|(x0|est0\.rho|c|Gamma|lambda)\[(\d+)\]"
-                      r"|(est0\.D|d_scale|eta|a|D_max|h)")
+                      r"|(est0\.D|d_scale|noise_std|eta|a|D_max|h)")
 DESIGN_KINDS = frozenset({"c", "Gamma", "lambda", "eta", "a", "D_max", "h"})
 POSITIVE_KINDS = DESIGN_KINDS
-NAMES_HELP = ("theta[i][k], x0[i], est0.theta_v[i][k], est0.rho[i], est0.D, d_scale, "
+NAMES_HELP = ("theta[i][k], x0[i], est0.theta_v[i][k], est0.rho[i], est0.D, d_scale, noise_std, "
               "c[i], Gamma[i], lambda[i], eta, a, D_max, h")
 
 
@@ -146,6 +149,8 @@ def apply_values(spec: PlantSpec, values: Mapping[str, float], t_end: float | No
         elif kind == "d_scale":
             d_text = spec.tree["simulation"]["d"].text if "d" in spec.tree["simulation"] else "0"
             overrides["simulation.d"] = f"({exact})*({d_text})"
+        elif kind == "noise_std":
+            overrides["simulation.noise.std"] = exact
         elif kind in ("c", "lambda", "Gamma"):
             overrides[f"design.{kind}[{index[0]}]"] = exact
         elif kind in ("eta", "a", "D_max"):
