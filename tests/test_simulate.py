@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from support.helpers import EXAMPLES
+from support.zoh_twin import reference, zoh_loop
 from fogen.codegen.binding import bind
 from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import derive
@@ -152,44 +153,19 @@ def test_sampled_equals_python_zoh_twin(example):
     of u at a sample node) with f from the CasADi graph, the controller by <name>_step."""
     spec, ctrl, code = _setup(example, 1.0)
     m = ctrl.model
-    S, h = code.manifest.substeps, m.h
     res = simulate(ctrl, code, t_end=1.0, progress=False, mode="sampled")
     assert res.stopped is None
     lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
     c = lib.struct("ctrl")
-    sim = m.simulation                                 # the model's layouts (theta, est0 flat)
-    ref, dist = reference_signal(sim.r, m.alpha), signal_function(sim.d)
-    theta = np.array([float(v) for v in sim.theta])
-    plant = next(f.function for f in code.functions if f.name == "plant_rhs")
+    ref = reference(ctrl)
 
-    def f(t, x, u):
-        return np.array(plant(t, x, u, theta, dist(np.array([t]))[0])).ravel()
-
-    def step(t, x):
+    def step(k, t, x):
         out = lib.as_array([0.0])
-        st = lib.step(c, t, lib.as_array(x), float(ref.value(np.array([t]))[0]),
-                      float(ref.caputo(np.array([t]))[0]), out)
-        assert st == 0
+        assert lib.step(c, t, lib.as_array(x), *ref(t), out) == 0
         return float(out[0])
 
-    x = np.array([float(v) for v in sim.x0])
-    assert lib.init(c, h, lib.as_array([float(v) for v in sim.est0])) == 0
-    u = step(0.0, x)
-    scheme = design_scheme(m.alpha, h / S, m.horizon, m.tol, graded_startup=False)
-    twin = FixedMemoryIntegrator(scheme, x, f(0.0, x, u), graded_startup=False)
-    rows = [np.concatenate([[0.0, u], x])]
-    for k in range(len(res.data) - 1):
-        t = twin.next_time()
-        y = twin.correct(f(t, twin.predict(), u))
-        fy = f(t, y, u)
-        if (k + 1) % S == 0:                          # a sample: the controller sees y
-            u_new = step(t, y)
-            if u_new != u:
-                fy = (fy + f(t, y, u_new)) * 0.5
-                u = u_new
-        twin.commit(y, fy)
-        rows.append(np.concatenate([[t, u], y]))
-    rows = np.array(rows)
+    assert lib.init(c, m.h, lib.as_array([float(v) for v in m.simulation.est0])) == 0
+    rows = zoh_loop(ctrl, code, len(res.data), step)
     got = np.column_stack([res.t, res.column("u"), *(res.column(f"x{i}") for i in range(1, m.n + 1))])
     np.testing.assert_allclose(got[:, 0], rows[:, 0], rtol=1e-13, atol=1e-15)
     scale = np.max(np.abs(rows[:, 1:]), axis=0)

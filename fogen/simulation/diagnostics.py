@@ -48,7 +48,7 @@ def run_warnings(res, model, manifest, gains: np.ndarray | None = None) -> list[
     if len(t) < 2:
         return out
     if res.stopped:
-        out.append(RunWarning("diverged", f"the run diverged: {res.stopped}", first_t=float(t[-1])))
+        out.append(RunWarning("diverged", f"the run stopped: {res.stopped}", first_t=float(t[-1])))
     else:
         out.extend(_chattering(t, u, res.h))
     d_max = _d_max(model, manifest, gains)
@@ -109,10 +109,10 @@ def _at_bound(t: np.ndarray, D: np.ndarray, d_max: float) -> list[RunWarning]:
     if not fraction > ESTIMATE_BOUND_FRACTION:
         return []
     first = float(t[np.flatnonzero(at)[0]])
-    return [RunWarning("estimate_bound", f"D_hat at D_max = {d_max:g} for {100 * fraction:.3g} % of the run "
-                       f"(from t = {first:.6g}): the robust term is at its bound, the disturbance (or the noise) "
-                       "may exceed what it was designed for", value=fraction, threshold=ESTIMATE_BOUND_FRACTION,
-                       first_t=first)]
+    return [RunWarning("estimate_bound", f"D_hat at its bound D_max = {d_max:g} for {100 * fraction:.3g} % of the "
+                       f"run (from t = {first:.6g}): its law would take it further (the disturbance, measurement "
+                       "noise or the boundary layer's residual keep it growing)", value=fraction,
+                       threshold=ESTIMATE_BOUND_FRACTION, first_t=first)]
 
 
 def _saturated(t: np.ndarray, u: np.ndarray, u_max: float) -> list[RunWarning]:
