@@ -9,7 +9,7 @@ EXAMPLES := examples/paper_second_order.yaml examples/chua_hartley.yaml examples
 EXTRAS := dev,bench,sweep
 LOCK := constraints.txt
 
-.PHONY: demo test regen bench paper paper-deployable lock clean
+.PHONY: demo test soak regen bench paper paper-deployable lock clean
 
 # the environment of the tests: the locked versions of constraints.txt (`make lock` refreshes them)
 $(STAMP): pyproject.toml $(LOCK)
@@ -38,6 +38,13 @@ demo: $(STAMP)
 ## test: the whole test suite
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+## soak: the long checks kept out of `make test` (CI runs them after it): 10^7 controller steps under
+## ASan + UBSan in double and 10^6 in float, and 1.2e6 samples of the on-target differentiator
+soak: $(STAMP)
+	$(BIN)/python benchmarks/soak.py --precision double --steps 1e7
+	$(BIN)/python benchmarks/soak.py --precision float --steps 1e6
+	$(BIN)/python benchmarks/differentiator_long_run.py --samples 1200000
 
 ## regen: refresh the golden generated/ folders on purpose
 regen: $(STAMP)

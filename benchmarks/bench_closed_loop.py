@@ -4,7 +4,9 @@ fixed-memory integrator) against the same loop driven from Python (sympy
 lambdify of the derived expressions + the Python full-memory ABM of
 fogen.fractional.abm), measured in the same run.
 
-Run: python benchmarks/bench_closed_loop.py [--steps 100000]
+Run: python benchmarks/bench_closed_loop.py [--steps 100000] [--smoke]
+
+--smoke: 100 steps (the tests run it).
 """
 
 from __future__ import annotations
@@ -51,10 +53,13 @@ def python_rhs(ctrl, sim):
     return F
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=100_000)
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="100 steps (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.steps = 100
     spec = load_spec(str(ROOT / "examples" / "chua_hartley.yaml"))
     h = float(spec.simulation.h)
     t_end = args.steps * h
@@ -79,7 +84,8 @@ def main() -> None:
           f"{t_py / t_c:7.1f}")
     print("(fogen simulate includes evaluating r, D^a r, d at every node and reading the state back)")
     print(f"final |x| fogen {np.linalg.norm(res.data[-1, 1:1 + m.n]):.3e}, Python ABM {np.linalg.norm(Y[-1, :m.n]):.3e}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

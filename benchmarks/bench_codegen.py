@@ -12,7 +12,9 @@ run-time function (control_law: u and every adaptive law):
   ca-cse CasADi's own cse() applied to the *tree* (no sharing from fogen's
          derivation), where the tree is small enough to build (n <= 5)
 
-Run: python benchmarks/bench_codegen.py [--max-n 7]
+Run: python benchmarks/bench_codegen.py [--max-n 7] [--smoke]
+
+--smoke: n = 2 only (the tests run it).
 """
 
 from __future__ import annotations
@@ -71,11 +73,14 @@ def casadi_cse_of_tree(ctrl, exprs) -> int:
     return count_ops(ca.Function("f", [sym], ca.cse([out])))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=7)
     ap.add_argument("--tree-max-n", type=int, default=5, help="largest n for the ca-cse-of-tree column")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="n = 2 only (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.max_n = 2
     print(f"{'n':>2} {'derive s':>9} {'emit s':>7} {'gcc s':>6} {'total s':>8} "
           f"{'tree ops':>12} {'graph ops':>10} {'fogen ops':>10} {'ca-cse ops':>10} {'fogen/ca-cse':>12}")
     for n in range(2, args.max_n + 1):
@@ -97,7 +102,8 @@ def main() -> None:
         ratio = f"{ours / ref:12.3f}" if ref else f"{'-':>12}"
         print(f"{n:>2} {t1 - t0:9.2f} {t2 - t1:7.2f} {t3 - t2:6.2f} {t3 - t0:8.2f} "
               f"{tree:>12} {graph:>10} {ours:>10} {ref if ref else '-':>10} {ratio}", flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

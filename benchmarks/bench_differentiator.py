@@ -13,7 +13,9 @@ Errors are against the exact Caputo derivative (fogen.fractional.caputo, closed 
 ns/step: C best of --repeat runs over 10^6 samples (its cost per sample is fixed), full-L1 best
 of 3 runs over the N samples of the row (its cost per sample grows with N); both in the same run.
 
-    python benchmarks/bench_differentiator.py [--repeat 5] [--tol 1e-9]
+    python benchmarks/bench_differentiator.py [--repeat 5] [--tol 1e-9] [--smoke]
+
+--smoke: alpha 0.5 and h = 0.01 only, one repeat (the tests run it).
 """
 
 from __future__ import annotations
@@ -75,7 +77,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--tol", type=float, default=1e-9)
+    ap.add_argument("--smoke", action="store_true", help="alpha 0.5, h = 0.01, one repeat (the tests run this)")
     args = ap.parse_args(argv)
+    alphas, steps = ((0.5,), (0.01,)) if args.smoke else (ALPHAS, STEPS)
+    if args.smoke:
+        args.repeat = 1
 
     print(f"# Caputo differentiator: fixed-memory L1 (window K = 4 + SOE modes), tol = {args.tol:g}\n")
     print("## Smooth references: max |error| over the run\n")
@@ -83,8 +89,8 @@ def main(argv=None):
           "max \\|fixed - full L1\\| | C ns/step | full-L1 Python ns/step | full / C |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, expr, T in SMOOTH:
-        for alpha in ALPHAS:
-            for h in STEPS:
+        for alpha in alphas:
+            for h in steps:
                 m = measure(expr, alpha, h, T, args.repeat, args.tol)
                 s = m["s"]
                 print(f"| {name} on [0, {T:g}] | {alpha} | {h} | {m['n']} | {s.memory_per_state} "
@@ -100,8 +106,8 @@ def main(argv=None):
           "| max err t >= t0 + 10h | rel at t0 + 10h | max err C float, t >= t0 + 10h "
           "| C ns/step | full-L1 ns/step | full / C |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for alpha in ALPHAS:
-        for h in STEPS:
+    for alpha in alphas:
+        for h in steps:
             m = measure(unit_step(t - JUMP), alpha, h, 30.0, args.repeat, args.tol)
             k0 = int(round(JUMP / h))
             tt = m["tt"]
@@ -117,7 +123,8 @@ def main(argv=None):
                   f"| {m['out'][i0]:.4g} | {e1:.3g} ({e1 / m['ex'][i0 + 1]:.3f}) "
                   f"| {err[away].max():.3g} | {e10 / m['ex'][i0 + 10]:.4f} | {err_f[away].max():.3g} "
                   f"| {m['ns_c']:.0f} | {m['ns_full']:.0f} | {m['ns_full'] / m['ns_c']:.0f} |", flush=True)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -12,7 +12,9 @@ First, the emitted <name>_ref_step of that build (its scheme: the spec's horizon
 against the exact Caputo derivative (fogen.fractional.caputo) on the references of
 benchmarks/bench_differentiator.py.
 
-    python benchmarks/bench_dr_on_target.py [--t-end 40]
+    python benchmarks/bench_dr_on_target.py [--t-end 40] [--smoke]
+
+--smoke: the paper design's run only, 1 s (the tests run it).
 """
 
 from __future__ import annotations
@@ -81,8 +83,11 @@ def ref_step_errors(code) -> None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--t-end", type=float, default=40.0)
+    ap.add_argument("--smoke", action="store_true", help="the paper design's run only, 1 s (the tests run this)")
     args = ap.parse_args(argv)
-    for label, file in SPECS:
+    if args.smoke:
+        args.t_end = 1.0
+    for label, file in SPECS[:1] if args.smoke else SPECS:
         spec = simulation_overrides(load_spec(os.path.join(ROOT, "examples", file)), t_end=args.t_end)
         ctrl = derive(build_model(spec))
         code = emit(ctrl)
@@ -103,7 +108,8 @@ def main(argv=None):
             stop = f" (stopped: {res.stopped})" if res.stopped else ""
             print(f"| {label}{stop} | {dr} | {ddr:.2e} | {max_abs(z1, lq):.3e} | {np.mean(np.abs(z1[lq])):.3e} "
                   f"| {total_variation_rate(t[lq], u[lq]):.4g} | {du:.3g} | {dz:.3g} |")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -22,7 +22,8 @@ in double and float, and the same harnesses measure both:
            M = 35, 37, 42 modes, gcc and clang -O2 (strict flags), against the
            dependent-add floor (M + K + 1) x the latency of one add, measured here.
 
-Run:  python benchmarks/bench_emitted.py [--old REV] [--skip-qemu] [--quick]
+Run:  python benchmarks/bench_emitted.py [--old REV] [--skip-qemu] [--quick] [--smoke]
+(--smoke: this tree against itself, paper_second_order, no QEMU, a few hundred steps; the tests run it.)
 (OPENBLAS_NUM_THREADS=1 speeds up the kernel design on a loaded machine.)
 """
 
@@ -381,36 +382,61 @@ def add_latency(work: Path) -> float:
 # --------------------------------------------------------------------------
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--old", default=OLD_DEFAULT, help=f"git revision of the old generator (default {OLD_DEFAULT})")
     ap.add_argument("--skip-qemu", action="store_true")
     ap.add_argument("--quick", action="store_true", help="fewer steps and repeats")
     ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
     ap.add_argument("--only-integrator", action="store_true", help="the integrator table only")
-    args = ap.parse_args()
-    n_steps, reps = (5_000, 3) if args.quick else (20_000, 5)
-    if args.only_integrator:
-        work = Path(args.keep or tempfile.mkdtemp(prefix="fogen-bench-"))
-        integrator_table({"old": generator_tree(args.old, work), "new": ROOT}, work, n_steps, reps)
-        return 0
+    ap.add_argument("--smoke", action="store_true",
+                    help="this tree against itself, paper_second_order only, no QEMU, a few hundred steps "
+                         "(the tests run this)")
+    args = ap.parse_args(argv)
+    n_steps, reps = (200, 1) if args.smoke else (5_000, 3) if args.quick else (20_000, 5)
+    specs = SPECS[:1] if args.smoke else SPECS
     work = Path(args.keep or tempfile.mkdtemp(prefix="fogen-bench-"))
     work.mkdir(parents=True, exist_ok=True)
-    trees = {"old": generator_tree(args.old, work), "new": ROOT}
-    print(f"old generator: {args.old} ({trees['old']}); new: working tree {ROOT}")
-    info, objs = {}, {}
+    trees = {"old": ROOT if args.smoke else generator_tree(args.old, work), "new": ROOT}
+    try:
+        if args.only_integrator:
+            integrator_table(trees, work, n_steps, reps, 1 if args.smoke else 6)
+        else:
+            compare(trees, work, specs, n_steps, reps, args)
+    finally:
+        if trees["old"] != ROOT and not args.keep:
+            sh(["git", "-C", ROOT, "worktree", "remove", "--force", trees["old"]])
+        if args.keep:
+            print(f"\nwork folder: {work}" + ("" if trees["old"] == ROOT else
+                                              " (old generator: a git worktree; `git worktree remove` it when done)"))
+        else:
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+def compare(trees: dict[str, Path], work: Path, specs, n_steps: int, reps: int, args) -> None:
+    """Every table but the integrator's, then the integrator's. A generator tree given twice
+    (--smoke: this tree against itself) is emitted and compiled once."""
+    print(f"old generator: {'this tree' if trees['old'] == ROOT else args.old} ({trees['old']}); "
+          f"new: working tree {ROOT}")
+    folder, info, objs = {}, {}, {}
     for gen, tree in trees.items():
-        info[gen] = emit_all(tree, work / gen, SPECS)
-        for spec in SPECS:
+        first = next(g for g in trees if trees[g] == tree)
+        folder[gen] = work / first
+        if first != gen:
+            info[gen] = info[first]
+            objs.update({(gen, spec, prec): objs[(first, spec, prec)] for spec in specs for prec in ("double", "float")})
+            continue
+        info[gen] = emit_all(tree, folder[gen], specs)
+        for spec in specs:
             for prec in ("double", "float"):
-                d = work / gen / spec / prec
-                objs[(gen, spec, prec)] = objects(d, info[gen][spec][prec]["name"])
+                objs[(gen, spec, prec)] = objects(folder[gen] / spec / prec, info[gen][spec][prec]["name"])
 
     print("\n## Size (-D<NAME>_NO_SIM; .text includes read-only data; stack: own call tree, no libm)\n")
     print("| spec | precision | WORK_SIZE old → new | firmware object `make cortex-m4` .text old → new "
           "| host .text old → new |")
     print("| --- | --- | --- | --- | --- |")
-    for spec in SPECS:
+    for spec in specs:
         for prec in ("double", "float"):
             o, n = objs[("old", spec, prec)], objs[("new", spec, prec)]
             wo, wn = info["old"][spec][prec]["work"], info["new"][spec][prec]["work"]
@@ -418,7 +444,7 @@ def main() -> int:
                   f"({100 * (n['make_cortex_m4_text'] / o['make_cortex_m4_text'] - 1):+.0f} %) "
                   f"| {o['host']['text']} → {n['host']['text']} |")
     print("\nper public function, Cortex-M4F float and double, host double: .text [B] / stack [B], old → new")
-    for spec in SPECS:
+    for spec in specs:
         name = info["new"][spec]["double"]["name"]
         fns = sorted(set(objs[("old", spec, "float")]["cm4"]["code"]) | set(objs[("new", spec, "float")]["cm4"]["code"]),
                      key=lambda f: (f not in objs[("new", spec, "float")]["cm4"]["code"], f))
@@ -437,14 +463,14 @@ def main() -> int:
         n = objs[("new", spec, "float")]["cm4"]["code"][cl]
         print(f"  control_law .text on the M4F (float): {o} → {n} B ({100 * (n / o - 1):+.0f} %)")
 
-    rounds = 3 if args.quick else 12
+    rounds = 1 if args.smoke else 3 if args.quick else 12
     print(f"\n## Host: ns per <name>_step (-O2, NO_SIM; min over {rounds} alternating runs of min of {reps} x "
           f"{n_steps} steps), ops per step\n")
     print("| spec | precision | gcc old | gcc new | new/old | clang old | clang new | new/old | ops old → new |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for spec in SPECS[:2]:
+    for spec in specs[:2]:
         for prec in ("double", "float"):
-            exes = {(gen, cc): step_timer(work / gen / spec / prec, info[gen][spec][prec]["name"], cc)
+            exes = {(gen, cc): step_timer(folder[gen] / spec / prec, info[gen][spec][prec]["name"], cc)
                     for gen in ("old", "new") for cc in ("gcc", "clang")}
             t = min_ns(exes, n_steps, reps, rounds)
             print(f"| {spec} | {prec} | {t[('old', 'gcc')]:.1f} | {t[('new', 'gcc')]:.1f} "
@@ -452,33 +478,29 @@ def main() -> int:
                   f"| {t[('new', 'clang')] / t[('old', 'clang')]:.2f} "
                   f"| {info['old'][spec][prec]['ops_step']} → {info['new'][spec][prec]['ops_step']} |")
 
-    if not args.skip_qemu and shutil.which("qemu-system-arm"):
+    if not (args.skip_qemu or args.smoke) and shutil.which("qemu-system-arm"):
         print("\n## Cortex-M4F (QEMU mps2-an386): instructions per <name>_step, steady state\n")
         print("| spec | precision | old | new | new/old | sampling rate at 168 MHz (1 instr/cycle) old → new |")
         print("| --- | --- | --- | --- | --- | --- |")
-        for spec in SPECS[:2]:
+        for spec in specs[:2]:
             for prec in ("float", "double"):
-                c = {gen: qemu_instructions(work / gen / spec / prec, info[gen][spec][prec]["name"], prec)
+                c = {gen: qemu_instructions(folder[gen] / spec / prec, info[gen][spec][prec]["name"], prec)
                      for gen in ("old", "new")}
                 print(f"| {spec} | {prec} | {c['old']:.0f} | {c['new']:.0f} | {c['new'] / c['old']:.2f} "
                       f"| {CLOCK_HZ / c['old'] / 1e3:.1f} → {CLOCK_HZ / c['new'] / 1e3:.1f} kHz |")
 
-    integrator_table(trees, work, n_steps, reps)
-    if args.keep:
-        print(f"\nwork folder: {work} (old generator: a git worktree; `git worktree remove` it when done)")
-    else:
-        sh(["git", "-C", ROOT, "worktree", "remove", "--force", trees["old"]])
-        shutil.rmtree(work, ignore_errors=True)
-    return 0
+    integrator_table(trees, work, n_steps, reps, 1 if args.smoke else 6)
 
 
-def integrator_table(trees, work: Path, n_steps: int, reps: int) -> None:
-    print(f"\n## The integrator alone: ns per step, one component, -O2 (strict flags), min over 6 alternating runs "
-          f"of min of {reps} x {n_steps}\n")
-    exes = {(gen, *key): exe for gen, tree in trees.items()
-            for key, exe in integrator_ns(tree, work / f"integ-{gen}", n_steps, reps).items()}
-    t = min_ns(exes, n_steps, reps, 6)
-    res = {gen: {(M, cc): v for (g, M, cc), v in t.items() if g == gen} for gen in trees}
+def integrator_table(trees, work: Path, n_steps: int, reps: int, rounds: int = 6) -> None:
+    print(f"\n## The integrator alone: ns per step, one component, -O2 (strict flags), min over {rounds} alternating "
+          f"runs of min of {reps} x {n_steps}\n")
+    built = {}
+    for gen, tree in trees.items():          # a tree given twice (--smoke) is built once
+        if tree not in built:
+            built[tree] = integrator_ns(tree, work / f"integ-{gen}", n_steps, reps)
+    t = min_ns({(tree, *key): exe for tree, exes in built.items() for key, exe in exes.items()}, n_steps, reps, rounds)
+    res = {gen: {(M, cc): v for (tr, M, cc), v in t.items() if tr == tree} for gen, tree in trees.items()}
     t_add = min(add_latency(work) for _ in range(5))
     K = 4
     print(f"dependent double add: {t_add:.3f} ns (measured here)\n")

@@ -16,7 +16,9 @@ N = 10^3 .. 10^6 steps (t up to N h).  Methods:
               N <= 16,000 by default, up to 64,000 with --peer
 
 Every ratio is against fixed-C measured in the same run.  Run:
-    python benchmarks/bench_integrator.py [--alpha 0.5] [--peer] [--nmax 1000000]
+    python benchmarks/bench_integrator.py [--alpha 0.5] [--peer] [--nmax 1000000] [--smoke]
+
+--smoke: N = 1000 only, pycaputo included (the tests run it).
 """
 
 from __future__ import annotations
@@ -98,10 +100,14 @@ def main(argv=None):
     ap.add_argument("--tol", type=float, default=1e-9)
     ap.add_argument("--peer", action="store_true", help="pycaputo up to N = 64,000 (slow: O(N^2))")
     ap.add_argument("--no-pycaputo", action="store_true")
+    ap.add_argument("--smoke", action="store_true", help="N = 1000 only (the tests run this)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.nmax = 1_000
     a = args.alpha
     Ns = [n for n in (1_000, 10_000, 100_000, 1_000_000) if n <= args.nmax]
-    peer_Ns = [n for n in (1_000, 4_000, 16_000, 64_000) if n <= (64_000 if args.peer else 16_000)]
+    peer_Ns = [n for n in (1_000, 4_000, 16_000, 64_000)
+               if n <= (64_000 if args.peer else 16_000) and (n <= args.nmax or not args.smoke)]
 
     t0 = time.perf_counter()
     s = design_scheme(a, H, max(Ns) * H, args.tol)
@@ -208,7 +214,8 @@ def main(argv=None):
     n3 = int(round(T / H))
     print(f"3-state Chua-Hartley (alpha 0.98, K = {sc.K}, M = {sc.M}, {sc.memory_per_state} doubles/state): "
           f"{dt3 / n3 * 1e9:.1f} ns/step = {dt3 / n3 / 3 * 1e9:.1f} ns/step/state (incl. the RHS)")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

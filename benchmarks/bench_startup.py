@@ -1,6 +1,6 @@
 """Whole-process start-up cost of `fogen simulate` and the cold scheme design.
 
-    python benchmarks/bench_startup.py [--runs 7] [--before DIR]
+    python benchmarks/bench_startup.py [--runs 7] [--before DIR] [--smoke]
 
 (a) cold design: a fresh process with an empty FOGEN_CACHE designs the
     integrator scheme `fogen simulate examples/chua_hartley.yaml --t-end 1000`
@@ -10,7 +10,7 @@
     caches (scheme and compiled C).
 Medians of --runs runs. --before DIR times another source tree the same way
 (e.g. `git archive <commit> | tar -x -C DIR`), in the same session, so the
-ratio is meaningful on a loaded machine.
+ratio is meaningful on a loaded machine. --smoke: one run of each, `--t-end 1` (the tests run it).
 """
 
 from __future__ import annotations
@@ -28,13 +28,13 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEC = "examples/chua_hartley.yaml"
 T_END = "1000"
 
-DESIGN = f"""
+DESIGN = """
 import time
 from fogen.frontend.spec import load_spec, simulation_overrides
 from fogen.design.model import build_model
 from fogen.fractional.fixed_memory import design_scheme
 import scipy.linalg        # imported before the clock in both trees (this tree imports it lazily)
-m = build_model(simulation_overrides(load_spec({SPEC!r}), t_end={T_END}))
+m = build_model(simulation_overrides(load_spec({spec!r}), t_end={t_end}))
 t0, c0 = time.perf_counter(), time.process_time()
 design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
 print(time.perf_counter() - t0, time.process_time() - c0)
@@ -45,12 +45,12 @@ def env_for(source: Path, cache: Path) -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(source), "FOGEN_CACHE": str(cache)}
 
 
-def cold_design(source: Path, runs: int) -> tuple[list[float], list[float]]:
+def cold_design(source: Path, runs: int, t_end: str = T_END) -> tuple[list[float], list[float]]:
     """(wall, CPU of all threads) of the design in a fresh process with an empty cache."""
     wall, cpu = [], []
     for _ in range(runs):
         with tempfile.TemporaryDirectory(prefix="fogen-bench-") as cache:
-            proc = subprocess.run([sys.executable, "-c", DESIGN], cwd=source, env=env_for(source, Path(cache)),
+            proc = subprocess.run([sys.executable, "-c", DESIGN.format(spec=SPEC, t_end=t_end)], cwd=source, env=env_for(source, Path(cache)),
                                   capture_output=True, text=True, check=True)
             w, c = proc.stdout.split()[-2:]
             wall.append(float(w))
@@ -58,9 +58,9 @@ def cold_design(source: Path, runs: int) -> tuple[list[float], list[float]]:
     return wall, cpu
 
 
-def warm_simulate(source: Path, runs: int) -> list[float]:
+def warm_simulate(source: Path, runs: int, t_end: str = T_END) -> list[float]:
     with tempfile.TemporaryDirectory(prefix="fogen-bench-") as tmp:
-        cmd = [sys.executable, "-m", "fogen.cli", "simulate", SPEC, "--t-end", T_END, "--no-plots",
+        cmd = [sys.executable, "-m", "fogen.cli", "simulate", SPEC, "--t-end", t_end, "--no-plots",
                "-o", str(Path(tmp) / "out")]
         env = env_for(source, Path(tmp) / "cache")
         subprocess.run(cmd, cwd=source, env=env, capture_output=True, check=True)      # fill the caches
@@ -78,23 +78,28 @@ def report(label: str, values: list[float]) -> float:
     return med
 
 
-def main() -> None:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--before", type=Path, help="another source tree to time the same way")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="one run of each, --t-end 1 (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.runs = 1
+    t_end = "1" if args.smoke else T_END
     trees = [("this tree", ROOT)] + ([("before", args.before.resolve())] if args.before else [])
     medians = {}
     for label, source in trees:
         print(f"{label}: {source}")
-        wall, cpu = cold_design(source, args.runs)
+        wall, cpu = cold_design(source, args.runs, t_end)
         medians[label] = (report("cold design, wall (design only)", wall),
-                          report(f"warm simulate --t-end {T_END} (process)", warm_simulate(source, args.runs)))
+                          report(f"warm simulate --t-end {t_end} (process)", warm_simulate(source, args.runs, t_end)))
         report("cold design, CPU of all threads", cpu)
     if args.before:
         (d1, s1), (d0, s0) = medians["this tree"], medians["before"]
         print(f"ratios before/this tree: cold design {d0 / d1:.1f}x, warm simulate {s0 / s1:.1f}x")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -18,7 +18,9 @@ default mode), measured in one run so the ratios share the machine's load:
 Workers are started and have built the controller before the clock starts (their
 start-up and first build are reported separately). Timing only: nothing is asserted.
 
-Run: python benchmarks/bench_sweep.py [--cases 96] [--chunk 1] [--mc 1000] [--spec S] [--mode sampled|joint]
+Run: python benchmarks/bench_sweep.py [--cases 96] [--chunk 1] [--mc 1000] [--spec S] [--mode sampled|joint] [--smoke]
+
+--smoke: 1 s runs, 2 cases, the 1-worker executors only (the tests run it).
 """
 
 from __future__ import annotations
@@ -89,39 +91,48 @@ def dask_task_rate(executor: DaskExecutor, tasks: int) -> float:
     return tasks / (time.perf_counter() - t0)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
+EXECUTORS = (("pool(1)", lambda: PoolExecutor(1), 1), ("pool(2)", lambda: PoolExecutor(2), 2),
+             ("dask-local(1)", lambda: DaskExecutor.local(1), 1), ("dask-local(2)", lambda: DaskExecutor.local(2), 2))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=96, help="cases per measurement (default 96)")
     ap.add_argument("--chunk", type=int, default=1, help="cases per task (default 1)")
     ap.add_argument("--noop-tasks", type=int, default=2000)
     ap.add_argument("--mc", type=int, default=1000, help="runs of the Monte Carlo on pool(2) (default 1000)")
     ap.add_argument("--spec", default=str(SPEC))
     ap.add_argument("--mode", default="sampled", choices=("sampled", "joint"))
-    args = ap.parse_args()
-    print(f"{args.spec}, mode {args.mode}, t_end {T_END:g} s; {load()}")
-    ev = Evaluator(args.spec, t_end=T_END, metrics=("z1_last_quarter", "tv_u_rate", "sup_u", "sup_est", "diverged_at"),
+    ap.add_argument("--smoke", action="store_true",
+                    help="runs of 1 s, 2 cases, the 1-worker executors only, the Monte Carlo on pool(1) "
+                         "(the tests run this)")
+    args = ap.parse_args(argv)
+    t_end, small, workers_mc = (1.0, 2, 1) if args.smoke else (T_END, 24, 2)
+    if args.smoke:
+        args.cases, args.noop_tasks, args.mc = 2, 20, 4
+    executors = [e for e in EXECUTORS if e[2] == 1 or not args.smoke]
+    print(f"{args.spec}, mode {args.mode}, t_end {t_end:g} s; {load()}")
+    ev = Evaluator(args.spec, t_end=t_end, metrics=("z1_last_quarter", "tv_u_rate", "sup_u", "sup_est", "diverged_at"),
                    mode=args.mode)
 
     t0 = time.perf_counter()
     ev.run(Case.of({}))
     build = time.perf_counter() - t0
-    inline = [ev.run(c).seconds for c in cases_for(10, 99)]
+    inline = [ev.run(c).seconds for c in cases_for(1 if args.smoke else 10, 99)]
     run = statistics.median(inline)
     print(f"first use in this process (derive + emit + compile or cache): {build:.2f} s")
-    print(f"one 40 s, h = 0.01 run of Example 1 (Evaluator.run, in process): median {run * 1e3:.1f} ms "
+    print(f"one {t_end:g} s, h = 0.01 run of Example 1 (Evaluator.run, in process): median {run * 1e3:.1f} ms "
           f"(min {min(inline) * 1e3:.1f}, max {max(inline) * 1e3:.1f}) over {len(inline)} runs")
     d_max = ev.spec().design.D_max is not None
-    wall_p, _ = timed(InlineExecutor(), ev, cases_for(24, 5), 1)
-    wall_g, _ = timed(InlineExecutor(), ev, gain_cases_for(24, 5, d_max), 1)
-    print(f"in process, 24 runs each: plant sweep {24 / wall_p:.2f} runs/s, gain sweep {24 / wall_g:.2f} runs/s "
-          f"(ratio {wall_p / wall_g:.2f}); controller builds held by this process: {build_count()}")
+    wall_p, _ = timed(InlineExecutor(), ev, cases_for(small, 5), 1)
+    wall_g, _ = timed(InlineExecutor(), ev, gain_cases_for(small, 5, d_max), 1)
+    print(f"in process, {small} runs each: plant sweep {small / wall_p:.2f} runs/s, gain sweep {small / wall_g:.2f} "
+          f"runs/s (ratio {wall_p / wall_g:.2f}); controller builds held by this process: {build_count()}")
 
-    results = {}
+    results, rates = {}, {}
     wall, busy = timed(InlineExecutor(), ev, cases_for(args.cases, 1), args.chunk)
     results["inline"] = (1, wall, busy)
-    for name, make, workers in (("pool(1)", lambda: PoolExecutor(1), 1), ("pool(2)", lambda: PoolExecutor(2), 2),
-                                ("dask-local(1)", lambda: DaskExecutor.local(1), 1),
-                                ("dask-local(2)", lambda: DaskExecutor.local(2), 2)):
+    for name, make, workers in executors:
         t0 = time.perf_counter()
         with make() as ex:
             list(ex.imap(ev, cases_for(2 * workers, 7), 1))          # start the workers, build the controller
@@ -131,42 +142,43 @@ def main() -> None:
         results[name] = (workers, wall, busy)
         print(f"{name:>14}: start + first build {startup:5.2f} s; {args.cases} runs in {wall:6.2f} s"
               + (f"; no-op task rate {rate:,.0f}/s" if rate else ""))
-        if name == "dask-local(2)":
-            results["rate"] = rate
+        if rate:
+            rates[name] = rate
 
     base = args.cases / results["pool(1)"][1]
     tasks = -(-args.cases // args.chunk)
     print(f"\n{'executor':>14} {'runs/s':>8} {'vs pool(1)':>10} {'overhead/task':>14} {'/ one run':>10}")
-    for name in ("inline", "pool(1)", "pool(2)", "dask-local(1)", "dask-local(2)"):
-        workers, wall, busy = results[name]
+    for name, (workers, wall, busy) in results.items():
         overhead = (wall * workers - busy) / tasks
         print(f"{name:>14} {args.cases / wall:8.2f} {args.cases / wall / base:10.2f} "
               f"{overhead * 1e3:11.1f} ms {overhead / run:10.1%}")
 
     # the Monte Carlo: args.mc runs on the 2-process pool, tasks of 8 runs
     mc_cases = cases_for(args.mc, 11)
-    with PoolExecutor(2) as ex:
-        list(ex.imap(ev, cases_for(4, 7), 1))
-        print(f"\nMonte Carlo, {args.mc} runs of 40 s (theta, x0) on pool(2), tasks of 8; {load()}")
+    with PoolExecutor(workers_mc) as ex:
+        list(ex.imap(ev, cases_for(2 * workers_mc, 7), 1))
+        print(f"\nMonte Carlo, {args.mc} runs of {t_end:g} s (theta, x0) on pool({workers_mc}), tasks of 8; {load()}")
         wall_mc, busy_mc = timed(ex, ev, mc_cases, 8)
     print(f"  {wall_mc:.1f} s ({args.mc / wall_mc:.2f} runs/s, in-task {busy_mc / args.mc * 1e3:.1f} ms per run): "
           f"1e4 runs here ~ {wall_mc * 10_000 / args.mc / 60:.1f} min")
 
-    # projection: 1e4 runs, 64 workers, chunk 1 and 8 (tasks of 8 runs)
+    # projection: 1e4 runs, 64 workers, chunk 1 and 8 (tasks of 8 runs), from the largest Dask cluster measured
     n_runs, workers = 10_000, 64
-    workers_d, wall_d, busy_d = results["dask-local(2)"]
+    dask = max(rates, key=lambda name: results[name][0])
+    workers_d, wall_d, busy_d = results[dask]
     overhead = max(0.0, (wall_d * workers_d - busy_d) / tasks)
     per_run = busy_d / args.cases               # in-task run time on a Dask worker under this load
-    print(f"\nprojection, {n_runs} runs of 40 s on {workers} workers (per run {per_run * 1e3:.1f} ms, "
-          f"overhead {overhead * 1e3:.1f} ms per task, scheduler ceiling {results['rate']:,.0f} tasks/s):")
+    print(f"\nprojection from {dask}, {n_runs} runs of {t_end:g} s on {workers} workers (per run {per_run * 1e3:.1f} ms, "
+          f"overhead {overhead * 1e3:.1f} ms per task, scheduler ceiling {rates[dask]:,.0f} tasks/s):")
     for chunk in (1, 8):
         compute = n_runs * (per_run + overhead / chunk) / workers
-        scheduler = (n_runs / chunk) / results["rate"]
+        scheduler = (n_runs / chunk) / rates[dask]
         print(f"  chunk {chunk}: compute-bound {compute:6.1f} s, scheduler-bound {scheduler:6.1f} s -> "
               f"~{max(compute, scheduler):.0f} s plus worker start-up and one build per worker "
               f"(~{build:.0f} s here); one core serially: {n_runs * run / 60:.1f} min")
     print(f"\n{load()}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -9,7 +9,9 @@ at the example's 40 s: the objective J of the space (mean over samples), and its
 Timing and optimisation results only: nothing is asserted (the one check: the held-back cases
 share no case with the tuning samples).
 
-Run: python benchmarks/bench_tune.py [--trials 200] [--holdout 100] [--workers 2] [-o DIR]
+Run: python benchmarks/bench_tune.py [--trials 200] [--holdout 100] [--workers 2] [-o DIR] [--smoke]
+
+--smoke: 2 trials, 2 held-back samples, 1 worker (the tests run it).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import statistics
 import sys
 import tempfile
@@ -71,13 +74,16 @@ def evaluate(executor, ev, space, samples, gains) -> dict:
             "sup_u": mean("sup_u")}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=200)
     ap.add_argument("--holdout", type=int, default=100)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("-o", "--output", help="study folder (default: a temporary one)")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="2 trials, 2 held-back samples, 1 worker (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.trials, args.holdout, args.workers = 2, 2, 1
     spec = load_spec(SPEC)
     space = load_space(SPACE, spec)
     tuned_on = space.robustness.cases()
@@ -109,8 +115,13 @@ def main() -> None:
                 r = evaluate(ex, ev, space, holdout, gains)
                 print(f"  {label:>8} {r['J']:10.5g} {r['J_max']:9.4g} {r['diverged']:8d} {r['z1']:11.4g} "
                       f"{r['tv']:8.4g} {r['sup_u']:8.4g}")
-    print(f"\n{load()}; study in {out}")
+    if args.smoke and not args.output:
+        shutil.rmtree(out.parent)
+        print(f"\n{load()}")
+    else:
+        print(f"\n{load()}; study in {out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

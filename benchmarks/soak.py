@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Soak of the emitted controller step: many <name>_step calls under
-AddressSanitizer + UndefinedBehaviorSanitizer (not a test; the test suite runs
-a shorter version through the same functions, tests/test_embedded_step.py).
+AddressSanitizer + UndefinedBehaviorSanitizer. `make soak` (after `make test` in CI) runs
+10^7 steps in double and 10^6 in float; the tests run `--smoke` (10^4 steps).
 
 The C program (soak_source) drives <name>_step every <NAME>_H seconds with a
 bounded deterministic input: x_i = A_i sin(phi + i) + B_i cos(psi - i/2), r =
@@ -27,9 +27,16 @@ finite, which is what the soak checks. 10^7 steps of h = 0.01 s are 10^5 s,
 inside the integrator's validated horizon (<NAME>_CTRL_FI_HORIZON_STEPS, about
 1.03e7 for the default horizon of 10^6 h): the program prints beyond_horizon.
 
+Verdict (exit 0 PASS, 1 FAIL, each failed condition printed): exit status 0 and nothing on
+stderr, every step accepted, no bad status and no non-finite value, the anonymous resident
+pages (heap, stack, .bss, sanitizer shadow) the same after 10^3 steps and at the end ("no
+allocation, no stack growth"), the peak RSS grown by no more than the file-backed pages
+explain, and no step beyond the integrator's validated horizon. File-backed pages are
+machine state (the page cache), reported and never judged.
+
 Run:
     python benchmarks/soak.py [--steps 10000000] [--spec examples/paper_second_order.yaml]
-                              [--precision double|float] [--no-sanitize]
+                              [--precision double|float] [--no-sanitize] [--smoke]
 """
 
 from __future__ import annotations
@@ -192,13 +199,45 @@ def run_soak(exe: Path, steps: int, timeout: float = 600.0) -> dict:
     return out
 
 
-def main() -> int:
+REPORTED = ("steps", "accepted", "bad", "nonfinite", "beyond_horizon", "anon_pages_1000", "anon_pages_end",
+            "shared_pages_1000", "shared_pages_end", "maxrss_kib_1000", "maxrss_kib_end", "page_bytes")
+
+
+def failures(res: dict, steps: int) -> list[str]:
+    """The conditions of the verdict (module docstring) that a soak result breaks."""
+    out = []
+    missing = [key for key in REPORTED if key not in res]
+    if missing:
+        return [f"the soak program did not report {', '.join(missing)} (exit status {res['exit_status']}, "
+                f"stderr: {res['stderr'].strip()[-2000:]!r})"]
+    if res["exit_status"] != 0 or res["stderr"].strip():
+        out.append(f"exit status {res['exit_status']}, stderr: {res['stderr'].strip()[-2000:]!r}")
+    if not res["steps"] == res["accepted"] == steps:
+        out.append(f"{res['accepted']} of {res['steps']} steps accepted, {steps} asked")
+    if res["bad"] != 0 or res["nonfinite"] != 0:
+        out.append(f"bad status {res['bad']} times, non-finite {res['nonfinite']} times")
+    if res["anon_pages_end"] != res["anon_pages_1000"]:
+        out.append(f"anonymous resident pages {res['anon_pages_1000']} after 10^3 steps, {res['anon_pages_end']} "
+                   "at the end")
+    file_growth_kib = (res["shared_pages_end"] - res["shared_pages_1000"]) * res["page_bytes"] // 1024
+    if res["maxrss_kib_end"] - res["maxrss_kib_1000"] > max(file_growth_kib, 0):
+        out.append(f"max RSS {res['maxrss_kib_1000']} -> {res['maxrss_kib_end']} KiB, more than the "
+                   f"{file_growth_kib} KiB of file-backed pages explain")
+    if res["beyond_horizon"] != 0:
+        out.append(f"beyond the validated horizon: {res['beyond_horizon']}")
+    return out
+
+
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=float, default=1e7)
     ap.add_argument("--spec", default=str(ROOT / "examples" / "paper_second_order.yaml"))
     ap.add_argument("--precision", choices=("double", "float"), default="double")
     ap.add_argument("--no-sanitize", action="store_true")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="10^4 steps (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.steps = 1e4
 
     from fogen.design.derive import derive
     from fogen.codegen.emit import emit
@@ -213,8 +252,7 @@ def main() -> int:
         if shutil.which(str(exe)) is None and not exe.exists():
             raise RuntimeError("soak program missing")
         res = run_soak(exe, steps, timeout=3600)
-    ok = (res["exit_status"] == 0 and not res["stderr"].strip() and res.get("bad") == 0
-          and res.get("nonfinite") == 0 and res.get("anon_pages_end") == res.get("anon_pages_1000"))
+    failed = failures(res, steps)
     san = "ASan+UBSan" if not args.no_sanitize else "no sanitizer"
     print(f"{code.name} ({args.precision}, {san}): {steps} steps in {res['seconds']:.1f} s "
           f"({1e9 * res['seconds'] / steps:.0f} ns/step)")
@@ -223,8 +261,10 @@ def main() -> int:
         print(f"  {key:<22} {res.get(key)}")
     if res["stderr"].strip():
         print(res["stderr"])
-    print("PASS" if ok else "FAIL")
-    return 0 if ok else 1
+    for problem in failed:
+        print(f"FAIL: {problem}")
+    print("FAIL" if failed else "PASS")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -8,10 +8,13 @@ next to the Braess-Hackbusch estimate the spec checks. Inside the region the fit
 must succeed with at most 80 modes.
 
     python benchmarks/soe_region.py            # about 5 minutes on one core
+    python benchmarks/soe_region.py --smoke    # tol 1e-3, alpha 0.5 only (the tests run it)
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 import time
 
 from fogen.fractional.fixed_memory import DEFAULT_MARGIN, DEFAULT_WINDOW, GRADED_M
@@ -22,11 +25,15 @@ ALPHAS = (0.001, 0.01, 0.5, 0.95)
 TOLS = (1e-3, 1e-6, 1e-9, 1e-11, TOL_MIN)
 
 
-def main() -> None:
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--smoke", action="store_true", help="tol 1e-3, alpha 0.5 only (the tests run this)")
+    args = ap.parse_args(argv)
+    tols, alphas = ((TOLS[0],), (0.5,)) if args.smoke else (TOLS, ALPHAS)
     print(f"{'tol':>8} {'steps':>9} {'alpha':>6} {'estimate':>8} {'modes':>6} {'accepted':>8} {'s':>6}")
-    for tol in TOLS:
+    for tol in tols:
         steps = min(max_horizon_steps(tol), MAX_HORIZON_STEPS)
-        for alpha in ALPHAS:
+        for alpha in alphas:
             ratio = max(DEFAULT_MARGIN * steps / DEFAULT_WINDOW, 2.0)
             t0 = time.perf_counter()
             try:
@@ -37,7 +44,8 @@ def main() -> None:
             accepted = integrator_design_problem(alpha, 1, int(steps), tol) is None
             print(f"{tol:8.0e} {steps:9.3g} {alpha:6g} {braess_estimate(ratio, tol):8d} {modes!s:>6} "
                   f"{accepted!s:>8} {time.perf_counter() - t0:6.1f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

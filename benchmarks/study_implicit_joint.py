@@ -5,7 +5,9 @@ Jacobian) and, for comparison, by the explicit PECE (the fixed-memory twin, what
 `fogen simulate` runs in C).  docs/sampled_design.md, section "continuous time".
 
     python benchmarks/study_implicit_joint.py [--spec examples/paper_second_order_tracking.yaml]
-                                              [--h 0.01] [--t-end 40]
+                                              [--h 0.01] [--t-end 40] [--smoke]
+
+--smoke: 0.5 s (the tests run it).
 """
 
 from __future__ import annotations
@@ -116,13 +118,16 @@ def run(spec_path: Path, h: float, t_end: float, implicit: bool, eps_min: float 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(ROOT / "examples" / "paper_second_order_tracking.yaml"))
     ap.add_argument("--h", type=float, default=0.01)
     ap.add_argument("--t-end", type=float, default=40.0)
     ap.add_argument("--eps-min", type=float, action="append",
                     help="floor of eps(t) (repeatable; default: 0 = the paper's eps = e^{-a t})")
+    ap.add_argument("--smoke", action="store_true", help="0.5 s (the tests run this)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.t_end = 0.5
     print("| solver | eps_min | h | t reached | TV(u)/s LQ | max z1 LQ | sup u | D_hat final | D_hat sup "
           "| max Newton steps | Newton stalled at | wall [s] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -139,4 +144,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(main())

@@ -6,6 +6,7 @@ mode (the firmware's step every h, u held; the CLI's default), prints one compar
 line each and draws one overlay plot of u.
 
     python scripts/demo.py [-o out/demo] [--t-end T]     (default 120 s)
+    python scripts/demo.py --smoke [-o DIR]             (3 s; into a temporary folder unless -o)
 
 Exit status: 0 when both specs built, verified and ran (the paper's design chattering or
 diverging in the sampled loop is the point of the comparison, not a failure); 1 when a
@@ -15,10 +16,13 @@ verification failed; 2 on bad options.
 from __future__ import annotations
 
 import argparse
+import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO_T_END = 120.0
+SMOKE_T_END = 3.0
 SPECS = (("paper's design", ROOT / "examples" / "paper_second_order_tracking.yaml"),
          ("sampled preset", ROOT / "examples" / "paper_second_order_sampled.yaml"))
 
@@ -56,13 +60,24 @@ def overlay(results, path: Path) -> Path:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="scripts/demo.py", description=__doc__.splitlines()[0])
-    p.add_argument("-o", "--output", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("-o", "--output", help="output folder (default out/demo)")
     p.add_argument("--t-end", type=float, default=DEMO_T_END,
                    help=f"horizon [s] (default {DEMO_T_END:g}: the paper's design diverges before it)")
+    p.add_argument("--smoke", action="store_true",
+                   help=f"--t-end {SMOKE_T_END:g}, into a temporary folder unless -o (the tests run this)")
     args = p.parse_args(argv)
     if not args.t_end > 0:
         p.error("--t-end must be > 0")
+    if args.smoke:
+        args.t_end = SMOKE_T_END
+        if args.output is None:
+            with tempfile.TemporaryDirectory(prefix="fogen-demo-") as tmp:
+                return run(Path(tmp), args.t_end)
+    return run(Path(args.output or "out/demo"), args.t_end)
 
+
+def run(out: Path, t_end: float) -> int:
+    """Build, verify and simulate both specs into `out`; the comparison lines and the overlay."""
     import sympy as sp
 
     import fogen
@@ -70,11 +85,10 @@ def main(argv=None) -> int:
     from fogen.frontend.spec import load_spec, simulation_overrides
     from fogen.simulation.simulate import simulate, write_csv
 
-    out = Path(args.output)
     results, failed = [], False
     for label, path in SPECS:
         spec = load_spec(path)
-        spec = simulation_overrides(spec, t_end=sp.Rational(repr(args.t_end)))
+        spec = simulation_overrides(spec, t_end=sp.Rational(repr(t_end)))
         b = fogen.build(spec, out=out / spec.name)
         report = verify(b.derivation, b.code)
         print(f"demo: {path.name}: C in {out / spec.name}, verify {'passed' if report.passed else 'FAILED'}",
@@ -93,4 +107,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(main())

@@ -1,5 +1,6 @@
-"""`make demo` (scripts/demo.py) with a short horizon: both specs build and verify, two
-comparison lines whose numbers are those of the CSVs it writes, one PNG overlay of u."""
+"""`make demo` (scripts/demo.py) in its --smoke mode (a 3 s horizon): both specs build and
+verify, two comparison lines whose numbers are those of the CSVs it writes, one PNG overlay
+of u. (tests/test_scripts_smoke.py leaves demo.py's --smoke to this file.)"""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from support.helpers import ROOT
 
 def test_demo_smoke(tmp_path):
     out = tmp_path / "demo"
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "demo.py"), "-o", str(out), "--t-end", "3"],
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "demo.py"), "--smoke", "-o", str(out)],
                        capture_output=True, text=True, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("verify passed") == 2

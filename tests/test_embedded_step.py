@@ -14,9 +14,10 @@ controller step (<name>_init/<name>_step) + simulation driver (<name>_sim_*).
 3. target = host: <name>_step replays a 500-sample closed-loop trace on QEMU
    mps2-an386 and on the host, same C, same hex-exact inputs; the step is
    compared with the sim driver's u at the same instants (reported, not equal);
-4. soak: 10^7 steps under ASan + UBSan (benchmarks/soak.py), no sanitizer
-   report, no NaN/Inf, no growth of the process's own (anonymous) resident
-   memory; total resident grows only by file-backed libm code, if at all;
+4. soak: 10^7 steps under ASan + UBSan, no sanitizer report, no NaN/Inf, no
+   growth of the process's own (anonymous) resident memory: benchmarks/soak.py,
+   run by `make soak` after `make test` in CI (tests/test_scripts_smoke.py runs
+   its 10^4-step --smoke);
 5. bad runtime input on the target as on the host: non-finite input ->
    <NAME>_ERR_INPUT, |g(x)| < <NAME>_G_MIN -> <NAME>_ERR_GAIN, u = last valid u,
    never NaN;
@@ -29,7 +30,6 @@ without them unless FOGEN_REQUIRE_TARGET=1 (see test_target.py).
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
 import math
 import os
@@ -800,59 +800,6 @@ def test_bad_input_target(bad_host_runs, emitted, tmp_path):
                 assert host[k].value == tgt[k].value, (prec, k)
             else:
                 assert abs(host[k].value - tgt[k].value) <= bound * max(abs(host[k].value), 1e-30), (prec, k)
-
-
-# --------------------------------------------------------------------------
-# 4. soak under ASan + UBSan (benchmarks/soak.py)
-
-# double: 10^7 steps, ~12.5 s under ASan + UBSan on this 2-core machine (1.2 us/step), so the
-# whole 10^7 runs here; float: 10^6 (1.3 s), the float build's own paths under the sanitizers.
-# (benchmarks/soak.py runs either for longer.) Measured, double 10^7: 0 bad steps, anonymous
-# resident pages 697 -> 697, total 1817 -> 1817 (or 1816 -> 1832 when libm's text faults in
-# late, see below), max RSS unchanged.
-SOAK_STEPS = {"double": 10 ** 7, "float": 10 ** 6}
-
-
-def _soak_module():
-    spec = importlib.util.spec_from_file_location("fogen_bench_soak", ROOT / "benchmarks" / "soak.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-@pytest.mark.parametrize("precision", PRECISIONS)
-def test_soak_under_sanitizers(precision, emitted, tmp_path):
-    cc = os.environ.get("CC") or "gcc"
-    if shutil.which(cc) is None:
-        pytest.skip(f"{cc} not installed")
-    soak = _soak_module()
-    code = emitted[("paper_second_order", precision)][1]
-    steps = SOAK_STEPS[precision]
-    try:
-        exe = soak.build_soak(code, tmp_path, sanitize=True, cc=cc)
-    except RuntimeError as exc:
-        if "sanitize" in str(exc) and "cannot find" in str(exc):
-            pytest.skip(f"{cc}: no sanitizer runtime")
-        raise
-    res = soak.run_soak(exe, steps, timeout=300)
-    print(f"\nsoak {code.name} {precision}, ASan+UBSan: {steps} steps in {res['seconds']:.1f} s; "
-          f"resident pages after 10^3 steps {res['resident_pages_1000']}, at the end {res['resident_pages_end']} "
-          f"(anonymous {res['anon_pages_1000']} -> {res['anon_pages_end']}); max RSS "
-          f"{res['maxrss_kib_1000']} -> {res['maxrss_kib_end']} KiB; max |u| {res['umax']:.3g}, "
-          f"max |est| {res['estmax']:.3g}, beyond horizon {res['beyond_horizon']}")
-    assert res["exit_status"] == 0 and not res["stderr"].strip(), res["stderr"][-4000:]
-    assert res["steps"] == res["accepted"] == steps
-    assert res["bad"] == 0 and res["nonfinite"] == 0
-    # The promise is "no allocation, no stack growth": the process's own memory (anonymous
-    # pages: heap, stack, .bss, sanitizer shadow) is the same after 10^3 steps and at the end.
-    assert res["anon_pages_end"] == res["anon_pages_1000"]
-    # File-backed pages (libm's text faulting in when a libm path first runs late, e.g. exp of
-    # eps(t) = exp(-a t) underflowing; the kernel's fault-around depends on the page cache) are
-    # machine state, not a property of the code: reported above, never asserted. The peak RSS
-    # may grow only by what the file-backed pages explain.
-    file_growth_kib = (res["shared_pages_end"] - res["shared_pages_1000"]) * res["page_bytes"] // 1024
-    assert res["maxrss_kib_end"] - res["maxrss_kib_1000"] <= max(file_growth_kib, 0)
-    assert res["beyond_horizon"] == 0
 
 
 # --------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The fixed-memory Caputo differentiator (fogen/fractional/differentiator.py,
 templates/fracdiff.{h,c}.j2): exact Caputo derivatives, the L1 error bound and
 order, jumps, C vs the Python twin (bit for bit), float rounding bounds, fixed
-memory, the saturating counter, the horizon flag and long runs."""
+memory, the saturating counter and the horizon flag. The long run (1.2e6 samples) is
+benchmarks/differentiator_long_run.py, run by `make soak`."""
 
 import ctypes
 import math
@@ -16,6 +17,7 @@ import sympy as sp
 
 from support.c_differentiator import (COMPILERS, STRICT_FLAGS, CDifferentiator, compile_check, float_literal,
                                       translation_unit)
+from support.differentiator_bounds import exact, l1_bound, soe_bound
 from fogen.core.symbols import TIME, unit_step
 from fogen.fractional.c_render import double_literal, render_differentiator
 from fogen.fractional.caputo import reference_signal
@@ -42,24 +44,6 @@ def scheme(alpha, h=H, horizon=100.0):
 def samples(expr, h, n):
     tt = np.arange(n + 1) * h
     return tt, reference_signal(expr, 0.5).value(tt)
-
-
-def exact(expr, alpha, tt):
-    return reference_signal(expr, alpha).caputo(tt)
-
-
-def l1_bound(alpha, r2max, h):
-    """Standard L1 truncation bound for r in C^2 (Sun & Wu 2006):
-    |L1 - D^alpha r| <= [(1-a)/12 + 2^(2-a)/(2-a) - (1 + 2^-a)] / Gamma(2-a) max|r''| h^(2-a).
-    Nearly sharp for alpha -> 1 (r = t^2 reaches 0.998 of it at alpha = 0.98)."""
-    a = alpha
-    c = ((1 - a) / 12 + 2 ** (2 - a) / (2 - a) - (1 + 2 ** -a)) / math.gamma(2 - a)
-    return c * r2max * h ** (2 - a)
-
-
-def soe_bound(s, r1max, tt):
-    """|fixed - full-memory L1| <= tol/Gamma(1-a) int_{Kh}^t tau^-a |r'| <= tol max|r'| t^(1-a)/Gamma(2-a)."""
-    return s.tol * r1max * np.asarray(tt) ** (1 - s.alpha) / math.gamma(2 - s.alpha)
 
 
 SIGNALS = {          # expr, max|r'|, max|r''| on t >= 0 (the polynomial: on [0, 10])
@@ -417,26 +401,6 @@ def test_beyond_horizon_flag():
     first = int(np.argmax(flags))
     assert first == s.horizon_steps                           # sample index horizon_steps + 1
     assert flags[first:].all() and not flags[:first].any()
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("alpha", [0.5, 0.98])
-def test_long_run_stays_accurate(alpha):
-    """1.2e6 samples (t = 12,000, h = 0.01) of sin(t/2), scheme designed for that
-    horizon: the error stays within the L1 + kernel-fit bound to the end, and the
-    deviation from full-memory L1 (FFT convolution) within the kernel-fit bound."""
-    n = 1_200_000
-    s = design_differentiator(alpha, H, n * H)
-    tt = np.arange(n + 1) * H
-    r = np.sin(0.5 * tt)
-    out, flags, k = CDifferentiator(s).run(r)
-    assert k == n and not flags.any() and n <= s.horizon_steps
-    full = scipy.signal.fftconvolve(l1_weights(alpha, H, n), np.diff(r))[:n]
-    fft_round = 1e-13 * np.abs(full).max() * math.log2(n)
-    assert np.all(np.abs(out - full) <= soe_bound(s, 0.5, tt[1:]) + fft_round)
-    idx = np.unique(np.concatenate([np.arange(0, n, 997), np.arange(n - 5000, n)]))
-    err = np.abs(out[idx] - exact(sp.sin(t / 2), alpha, tt[1:][idx]))
-    assert np.all(err <= l1_bound(alpha, 0.25, H) + soe_bound(s, 0.5, tt[1:][idx]) + 1e-12)
 
 
 # --------------------------------------------------------------------------- generated C
