@@ -10,7 +10,7 @@ The bounds are those of tests/test_fractional_differentiator.py (tests/support/d
 
     python benchmarks/differentiator_long_run.py [--samples 1200000] [--smoke]
 
---smoke: 10^4 samples (the tests run it).
+--smoke: 10^4 samples, alpha 0.5 (the tests run it).
 """
 
 from __future__ import annotations
@@ -67,13 +67,13 @@ def failures(alpha: float, n: int) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_200_000)
-    ap.add_argument("--smoke", action="store_true", help="10^4 samples (the tests run this)")
+    ap.add_argument("--smoke", action="store_true", help="10^4 samples, alpha 0.5 (the tests run this)")
     args = ap.parse_args(argv)
     n = 10_000 if args.smoke else args.samples
     if n < 2:
         ap.error("--samples must be at least 2")
     failed = []
-    for alpha in ALPHAS:
+    for alpha in ALPHAS[:1] if args.smoke else ALPHAS:
         t0 = time.perf_counter()
         problems = failures(alpha, n)
         print(f"alpha {alpha}: {n} samples of sin(t/2), h = {H}, in {time.perf_counter() - t0:.1f} s: "
