@@ -26,7 +26,9 @@ For the chains whose emitted C fogen builds below -O2 (fogen.toolchain.compilers
 a second table: gcc's CPU seconds and ns per <name>_step (bench_emitted's step timer) at
 -O2, -O1 and -Og, the cost of the lower level on the host.
 
-Run: python benchmarks/bench_codegen.py [--max-n 8] [--baseline REV] [--tree-max-n 5] [--timeout S]
+Run: python benchmarks/bench_codegen.py [--max-n 8] [--baseline REV] [--tree-max-n 5] [--timeout S] [--smoke]
+
+--smoke: n = 2 only, this tree only (no baseline; the tests run it).
 """
 
 from __future__ import annotations
@@ -163,22 +165,27 @@ def host_cost(folder: Path, name: str, opts=HOST_LEVELS) -> dict[str, tuple[floa
     return {opt: (seconds[opt], ns[opt]) for opt in opts}
 
 
-def main() -> None:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=8)
     ap.add_argument("--baseline", default=BASELINE, help="git revision of the generator to compare with")
     ap.add_argument("--tree-max-n", type=int, default=5, help="largest n for the ca-cse-of-tree column")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per (generator, n) measurement")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="n = 2 only, no baseline (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.max_n = args.tree_max_n = 2
     ns = range(2, args.max_n + 1)
     with tempfile.TemporaryDirectory(prefix="bench-codegen-") as tmp:
-        old = series(MEASURE, export(args.baseline, Path(tmp) / "baseline"), ns, args.timeout, args.baseline)
+        old = {} if args.smoke else series(MEASURE, export(args.baseline, Path(tmp) / "baseline"), ns,
+                                           args.timeout, args.baseline)
         new = series(MEASURE, ROOT, ns, args.timeout, "this tree", keep=Path(tmp) / "emitted")
         cse = series(TREE_CSE, ROOT, range(2, min(args.max_n, args.tree_max_n) + 1), args.timeout, "ca-cse")
         print_stages(old, new, cse, ns, args)
         emitted = {n: Path(tmp) / "emitted" / f"chain{n}" for n, d in new.items() if d}
         large = [n for n, d in emitted.items() if host_opt((d / f"chain{n}.c").read_text()) != HOST_OPT]
         print_host_cost({n: host_cost(emitted[n], f"chain{n}") for n in large})
+    return 0
 
 
 def print_stages(old: dict, new: dict, cse: dict, ns, args) -> None:
@@ -224,4 +231,4 @@ def print_host_cost(cost: dict) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

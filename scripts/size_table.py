@@ -13,7 +13,9 @@ other versions give other bytes, so regenerate after a toolchain update.
 `--check` exits 1 when the README differs from a fresh table (tests/test_size_table.py
 runs it where the compilers are the recorded ones).
 
-Run: python scripts/size_table.py [--check] [--readme README.md]
+Run: python scripts/size_table.py [--check] [--readme README.md] [--smoke]
+
+--smoke: the row of paper_second_order on stdout, the README untouched (the tests run it).
 """
 
 from __future__ import annotations
@@ -53,10 +55,10 @@ def compilers() -> str:
     return f"Measured with host `{version(host_cc())}` and Cortex-M4F `{version(CROSS_CC)}`."
 
 
-def table() -> str:
+def table(examples=EXAMPLES) -> str:
     rows, firmware, steps = [], [], []
     with tempfile.TemporaryDirectory(prefix="fogen-sizes-") as tmp:
-        for name in EXAMPLES:
+        for name in examples:
             ctrl = derive(build_model(load_spec(ROOT / "examples" / f"{name}.yaml")))
             m = ctrl.model
             full = build_report(ctrl, Path(tmp) / name, precisions=("double", "float"))
@@ -93,11 +95,16 @@ def table() -> str:
     ])
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--readme", default=str(ROOT / "README.md"))
     ap.add_argument("--check", action="store_true", help="exit 1 if the README's table is not current")
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true",
+                    help=f"the row of {EXAMPLES[0]} on stdout, the README untouched (the tests run this)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        print(table(EXAMPLES[:1]))
+        return 0
     readme = Path(args.readme)
     text = readme.read_text()
     block = re.compile(re.escape(BEGIN) + r".*?" + re.escape(END), re.S)
