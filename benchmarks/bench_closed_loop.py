@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fogen.design.derive import derive  # noqa: E402
 from fogen.codegen.emit import emit  # noqa: E402
-from fogen.fractional.abm import solve_abm  # noqa: E402
+from fogen.fractional.abm import AdamsBashforthMoulton  # noqa: E402
 from fogen.design.model import build_model  # noqa: E402
 from fogen.fractional.caputo import reference_signal, signal_function  # noqa: E402
 from fogen.simulation.simulate import simulate  # noqa: E402
@@ -70,7 +70,7 @@ def main() -> None:
     F = python_rhs(ctrl, spec.simulation)
     X0 = np.concatenate([res.data[0, 1:1 + m.n], res.data[0, -m.n_est:]])
     t0 = time.perf_counter()
-    _t, Y = solve_abm(float(m.alpha), F, X0, h, args.steps)
+    Y = AdamsBashforthMoulton(float(m.alpha), h).solve(F, X0, args.steps).y
     t_py = time.perf_counter() - t0
     print(f"Chua-Hartley closed loop, {m.n + m.n_est} fractional states, {args.steps} steps of h = {h}")
     print(f"{'driver':<44} {'wall s':>8} {'us/step':>9} {'ratio':>7}")

@@ -34,11 +34,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from pymittagleffler import mittag_leffler  # noqa: E402
 
-from fogen.fractional.abm import solve_abm  # noqa: E402
+from fogen.fractional.abm import AdamsBashforthMoulton  # noqa: E402
 from support.c_integrator import CIntegrator  # noqa: E402
 from fogen.fractional.fixed_memory import design_scheme  # noqa: E402
-from fogen.fractional.grunwald import solve_gl  # noqa: E402
-from fogen.fractional.product_integration import solve_full_memory  # noqa: E402
+from fogen.fractional.grunwald import GrunwaldLetnikov  # noqa: E402
+from fogen.fractional.product_integration import FullMemoryPECE  # noqa: E402
 
 H = 0.01
 
@@ -126,21 +126,24 @@ def main(argv=None):
         dtp = best_time(lambda: ci.run(0, [1.0], [1.0], T, graded=False, store=False), rep)
         # full-memory reference of the same scheme (both start-ups)
         t1 = time.perf_counter()
-        tr, yr = solve_full_memory(a, lin, 1.0, H, n, np.array(s.graded.tau))
+        ref = FullMemoryPECE(a, H, tau=s.graded.tau).solve(lin, 1.0, n)
+        tr, yr = ref.t, ref.y
         dt_ref = time.perf_counter() - t1
         dev = np.abs(y[:, 0] - yr[1:, 0]).max()
-        _, yr_p = solve_full_memory(a, lin, 1.0, H, n, np.array(s.plain.tau))
+        yr_p = FullMemoryPECE(a, H, tau=s.plain.tau).solve(lin, 1.0, n).y
         dev_p = np.abs(yp[:, 0] - yr_p[1:, 0]).max()
         fixed[n] = dict(time=dt, ns=dt / len(t) * 1e9, err=ea, dev=dev)
         rows.append((n, "fixed-C", mem, dt, dt / len(t) * 1e9, *ea, dev))
         rows.append((n, "fixed-C/pl", mem, dtp, dtp / len(tp) * 1e9, *ep, dev_p))
         rows.append((n, "full-ref", n + 17, dt_ref, dt_ref / len(tr) * 1e9, *errors(tr[1:], yr[1:], a), 0.0))
         t1 = time.perf_counter()
-        ta, ya = solve_abm(a, lin, 1.0, H, n)
+        abm = AdamsBashforthMoulton(a, H).solve(lin, 1.0, n)
+        ta, ya = abm.t, abm.y
         dt_abm = time.perf_counter() - t1
         rows.append((n, "ABM", n + 1, dt_abm, dt_abm / n * 1e9, *errors(ta[1:], ya[1:], a), float("nan")))
         t1 = time.perf_counter()
-        tg, yg = solve_gl(a, lin, 1.0, H, n, memory=mem)
+        gl = GrunwaldLetnikov(a, H, memory_steps=mem).solve(lin, 1.0, n)
+        tg, yg = gl.t, gl.y
         dt_gl = time.perf_counter() - t1
         rows.append((n, f"GL-short{mem}", mem, dt_gl, dt_gl / n * 1e9, *errors(tg[1:], yg[1:], a), float("nan")))
         print(f"  N = {n}: done", file=sys.stderr, flush=True)

@@ -26,7 +26,7 @@ from fogen.design.vocabulary import SmoothSign  # noqa: E402
 from fogen.design.model import build_model  # noqa: E402
 from fogen.fractional.caputo import reference_signal, signal_function  # noqa: E402
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme  # noqa: E402
-from fogen.fractional.implicit import ImplicitFixedMemoryIntegrator, NewtonFailure  # noqa: E402
+from fogen.fractional.implicit import ImplicitFixedMemoryIntegrator, NewtonStall  # noqa: E402
 from fogen.frontend.spec import load_spec  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -92,7 +92,7 @@ def run(spec_path: Path, h: float, t_end: float, implicit: bool, eps_min: float 
         if implicit:
             try:
                 X, k = it.solve_corrector(t, lambda tt, Y: F(tt, Y, rrd), lambda tt, Y: Jm(tt, Y, rrd), 1e-11, 200)
-            except NewtonFailure:
+            except NewtonStall:
                 failed = t
                 break
             newton = max(newton, k)

@@ -11,7 +11,7 @@ import pytest
 
 from support.c_integrator import STRICT_FLAGS, CIntegrator, compile_check, translation_unit
 from fogen.fractional.c_render import double_literal, render_integrator
-from fogen.fractional.fixed_memory import design_scheme, solve_fixed_memory
+from fogen.fractional.fixed_memory import FixedMemoryPECE, design_scheme
 
 H = 0.01
 
@@ -102,7 +102,8 @@ def test_c_matches_python_bitwise_or_1e13():
         ci = CIntegrator(s, dim)
         for graded in (True, False):
             t, y, fl = ci.run(prob, [1.0], y0, T, graded=graded)
-            tp, yp, flp = solve_fixed_memory(s, f, y0, int(round(T / H)), graded)
+            sol = FixedMemoryPECE(s, graded).solve(f, y0, int(round(T / H)))
+            tp, yp, flp = sol.t, sol.y, sol.beyond
             assert np.array_equal(t, tp[1:])
             assert np.abs(y - yp[1:]).max() <= 1e-13 * np.abs(yp).max()
             assert np.array_equal(fl, flp[1:])

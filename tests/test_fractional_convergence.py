@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 from pymittagleffler import mittag_leffler
 
-from fogen.fractional.abm import solve_abm
-from fogen.fractional.product_integration import graded_substeps, solve_full_memory
+from fogen.fractional.abm import AdamsBashforthMoulton
+from fogen.fractional.product_integration import FullMemoryPECE
+from fogen.fractional.weights import graded_substeps
 
 NS = [20, 40, 80, 160]
 
@@ -36,8 +37,8 @@ def test_smooth_solution_order(alpha):
     f = _t2_problem(alpha)
     errs = []
     for n in NS:
-        t, y = solve_full_memory(alpha, f, 0.0, 1.0 / n, n)
-        errs.append(np.abs(y[:, 0] - t ** 2).max())
+        sol = FullMemoryPECE(alpha, 1.0 / n).solve(f, 0.0, n)
+        errs.append(np.abs(sol.y[:, 0] - sol.t ** 2).max())
     p = _orders(errs)
     expected = min(2.0, 1.0 + 2.0 * alpha)
     assert p[-1] >= expected - 0.1
@@ -49,8 +50,8 @@ def test_abm_baseline_order(alpha):
     f = _t2_problem(alpha)
     errs = []
     for n in NS:
-        t, y = solve_abm(alpha, f, 0.0, 1.0 / n, n)
-        errs.append(np.abs(y[:, 0] - t ** 2).max())
+        sol = AdamsBashforthMoulton(alpha, 1.0 / n).solve(f, 0.0, n)
+        errs.append(np.abs(sol.y[:, 0] - sol.t ** 2).max())
     p = _orders(errs)
     assert abs(p[-1] - min(2.0, 1.0 + alpha)) <= 0.15
 
@@ -63,8 +64,8 @@ def test_nonsmooth_solution_graded_startup():
         h = 1.0 / n
         for graded, errs in ((True, eg), (False, ep)):
             tau = graded_substeps(h, 16, 3.0, 4) if graded else None
-            t, y = solve_full_memory(a, f, 1.0, h, 4 * n, tau)
-            errs.append(np.abs(y[:, 0] - mittag_leffler(-(t ** a), a, 1.0).real).max())
+            sol = FullMemoryPECE(a, h, tau=tau).solve(f, 1.0, 4 * n)
+            errs.append(np.abs(sol.y[:, 0] - mittag_leffler(-(sol.t ** a), a, 1.0).real).max())
     assert all(g * 3 <= p for g, p in zip(eg[1:], ep[1:]))
     assert _orders(eg)[-1] >= 1.5           # measured 1.62, 1.95 on the last two halvings
     assert _orders(ep).max() <= 1.3         # plain steps: ~0.5 .. 1.2

@@ -26,8 +26,8 @@ from fogen.fractional.differentiator import (
     design_differentiator,
     differentiate,
     l1_full_memory,
-    l1_weights,
 )
+from fogen.fractional.weights import l1_weights
 
 t = TIME
 H = 0.01

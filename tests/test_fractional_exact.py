@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from pymittagleffler import mittag_leffler
 
-from fogen.fractional.abm import solve_abm
+from fogen.fractional.abm import AdamsBashforthMoulton
 from support.c_integrator import CIntegrator
 from fogen.fractional.fixed_memory import design_scheme
-from fogen.fractional.product_integration import graded_substeps, solve_full_memory
+from fogen.fractional.product_integration import FullMemoryPECE
+from fogen.fractional.weights import graded_substeps
 
 H = 0.01
 T = 20.0
@@ -84,10 +85,10 @@ def test_power_source(alpha, beta):
 def test_reference_and_abm_accuracy(alpha):
     f = lambda t, y: -y
     n = 1000
-    t, y = solve_full_memory(alpha, f, 1.0, H, n, graded_substeps(H, 16, 3.0, 4))
-    assert np.abs(y[:, 0] - _ml(t, alpha)).max() <= ML_BOUNDS[alpha][0]
-    t, y = solve_abm(alpha, f, 1.0, H, n)
-    assert np.abs(y[:, 0] - _ml(t, alpha)).max() <= ML_BOUNDS[alpha][1]
+    ref = FullMemoryPECE(alpha, H, tau=graded_substeps(H, 16, 3.0, 4)).solve(f, 1.0, n)
+    assert np.abs(ref.y[:, 0] - _ml(ref.t, alpha)).max() <= ML_BOUNDS[alpha][0]
+    abm = AdamsBashforthMoulton(alpha, H).solve(f, 1.0, n)
+    assert np.abs(abm.y[:, 0] - _ml(abm.t, alpha)).max() <= ML_BOUNDS[alpha][1]
 
 
 @pytest.mark.parametrize("alpha", [0.5, 0.9])
@@ -96,7 +97,7 @@ def test_source_only_problem_same_as_abm_corrector(alpha):
     quadrature, so reference and ABM agree to rounding."""
     A = math.gamma(3.0) / math.gamma(3.0 - alpha)
     f = lambda t, y: A * t ** (2.0 - alpha) + 0.0 * y
-    t1, y1 = solve_full_memory(alpha, f, 0.0, H, 2000)
-    t2, y2 = solve_abm(alpha, f, 0.0, H, 2000)
-    assert np.allclose(t1, t2, rtol=0, atol=1e-12)
-    assert np.abs(y1 - y2).max() <= 1e-12 * np.abs(y1).max()
+    ref = FullMemoryPECE(alpha, H).solve(f, 0.0, 2000)
+    abm = AdamsBashforthMoulton(alpha, H).solve(f, 0.0, 2000)
+    assert np.allclose(ref.t, abm.t, rtol=0, atol=1e-12)
+    assert np.abs(ref.y - abm.y).max() <= 1e-12 * np.abs(ref.y).max()

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from support.c_integrator import CIntegrator
-from fogen.fractional.fixed_memory import design_scheme, solve_fixed_memory
-from fogen.fractional.product_integration import solve_full_memory
+from fogen.fractional.fixed_memory import FixedMemoryPECE, design_scheme
+from fogen.fractional.product_integration import FullMemoryPECE
 
 H = 0.01
 
@@ -20,8 +20,10 @@ def chua(t, x):
     return np.array([x2 + (10.0 / 7.0) * (x1 - x1 ** 3), x3 + 10.0 * x1 - x2, -(100.0 / 7.0) * x2])
 
 
-def _tau(scheme, graded):
-    return np.array(scheme.startup(graded).tau)
+def _full_memory(scheme, f, y0, n, graded):
+    """(t, y) of the full-memory reference on the scheme's grid."""
+    sol = FullMemoryPECE(scheme.alpha, scheme.h, tau=scheme.startup(graded).tau).solve(f, y0, n)
+    return sol.t, sol.y
 
 
 @pytest.mark.parametrize("alpha", [0.5, 0.95])
@@ -30,7 +32,7 @@ def test_c_fixed_vs_full_1e5_steps(alpha):
     s = design_scheme(alpha, H, n * H)
     assert s.memory_per_state <= 72
     t, y, beyond = CIntegrator(s, 1).run(0, [1.0], [1.0], n * H, graded=True)
-    tr, yr = solve_full_memory(alpha, lin, 1.0, H, n, _tau(s, True))
+    tr, yr = _full_memory(s, lin, 1.0, n, True)
     assert len(t) == len(tr) - 1 and np.allclose(t, tr[1:], rtol=1e-15, atol=0)
     assert np.abs(y - yr[1:]).max() <= 1e-8
     assert not beyond.any()
@@ -41,8 +43,9 @@ def test_c_fixed_vs_full_1e5_steps(alpha):
 def test_python_fixed_vs_full(alpha, graded):
     n = 20_000
     s = design_scheme(alpha, H, n * H)
-    t, y, _ = solve_fixed_memory(s, lin, 1.0, n, graded)
-    tr, yr = solve_full_memory(alpha, lin, 1.0, H, n, _tau(s, graded))
+    sol = FixedMemoryPECE(s, graded).solve(lin, 1.0, n)
+    t, y = sol.t, sol.y
+    tr, yr = _full_memory(s, lin, 1.0, n, graded)
     assert np.array_equal(t, tr)
     assert np.abs(y - yr).max() <= 1e-8
 
@@ -61,7 +64,7 @@ def test_chua_hartley_uncontrolled():
         s = design_scheme(alpha, H, T, tol)
         for graded in (True, False):
             t, y, _ = CIntegrator(s, 3).run(1, [0.0], x0, T, graded=graded)
-            tr, yr = solve_full_memory(alpha, chua, x0, H, n, _tau(s, graded))
+            tr, yr = _full_memory(s, chua, x0, n, graded)
             dev = np.abs(y - yr[1:]).max(axis=1)
             assert dev[t <= t_ok + 1e-12].max() <= 1e-8
             assert np.abs(yr).max() > 1.0          # a non-trivial trajectory
@@ -75,7 +78,7 @@ def test_design_horizon_default_margin(alpha):
     assert s.valid_horizon >= 10 * T
     n = int(round(10 * T / H))
     t, y, beyond = CIntegrator(s, 1).run(0, [1.0], [1.0], 10 * T, graded=True)
-    tr, yr = solve_full_memory(alpha, lin, 1.0, H, n, _tau(s, True))
+    tr, yr = _full_memory(s, lin, 1.0, n, True)
     assert np.abs(y - yr[1:]).max() <= 1e-8
     assert not beyond.any()
 
@@ -89,7 +92,7 @@ def test_past_the_horizon_is_reported(alpha):
     s = design_scheme(alpha, H, T, margin=1.0)
     assert T <= s.valid_horizon < 1.2 * T
     t, y, beyond = CIntegrator(s, 1).run(0, [1.0], [1.0], 10 * T, graded=False)
-    tr, yr = solve_full_memory(alpha, lin, 1.0, H, int(round(10 * T / H)), _tau(s, False))
+    tr, yr = _full_memory(s, lin, 1.0, int(round(10 * T / H)), False)
     dev = np.abs(y[:, 0] - yr[1:, 0])
     inside = t <= s.valid_horizon
     assert dev[inside].max() <= 1e-8
@@ -97,5 +100,5 @@ def test_past_the_horizon_is_reported(alpha):
     assert beyond[~inside].all()
     assert dev.max() > 1e-6                      # the flag is there for a reason
     # the Python twin reports the same
-    _, _, flags = solve_fixed_memory(s, lin, 1.0, int(round(2 * T / H)), False)
+    flags = FixedMemoryPECE(s, graded_startup=False).solve(lin, 1.0, int(round(2 * T / H))).beyond
     assert np.array_equal(flags[1:], beyond[: len(flags) - 1])

@@ -9,8 +9,8 @@ import pytest
 
 from fogen.fractional.caputo import mittag_leffler
 from fogen.fractional.fixed_memory import design_scheme
-from fogen.fractional.implicit import ImplicitFixedMemoryIntegrator, NewtonFailure, solve_implicit
-from fogen.fractional.product_integration import solve_full_memory
+from fogen.fractional.implicit import ImplicitFixedMemoryIntegrator, ImplicitFixedMemoryTrapezoid, NewtonStall
+from fogen.fractional.product_integration import FullMemoryPECE
 from fogen.fractional.stability import grows, pece_limit_closed_form
 from support.helpers import nonlinear_jacobian, nonlinear_rhs
 
@@ -28,9 +28,9 @@ def test_order_on_mittag_leffler(alpha, graded):
     errs = []
     for n in (40, 80, 160, 320):
         s = design_scheme(alpha, 1.0 / n, 2.0)
-        t, y, _ = solve_implicit(s, F, J, 1.0, 2 * n, graded_startup=graded)
-        assert math.isclose(t[-1], 2.0)
-        errs.append(abs(y[-1, 0] - float(mittag_leffler(-(2.0 ** alpha), alpha, 1.0))))
+        sol = ImplicitFixedMemoryTrapezoid(s, graded).solve(F, 1.0, 2 * n, jacobian=J)
+        assert math.isclose(sol.t[-1], 2.0)
+        errs.append(abs(sol.y[-1, 0] - float(mittag_leffler(-(2.0 ** alpha), alpha, 1.0))))
     order = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(order - (1.0 + alpha)) <= 0.1), order
 
@@ -43,10 +43,10 @@ def test_agrees_with_explicit_full_memory(alpha):
         h = 1.0 / n
         s = design_scheme(alpha, h, 4.0)
         tau = np.array(s.startup(True).tau)
-        t, y, _ = solve_implicit(s, nonlinear_rhs, nonlinear_jacobian, [0.5, -0.5], 4 * n)
-        tr, yr = solve_full_memory(alpha, nonlinear_rhs, [0.5, -0.5], h, 4 * n, tau)
-        assert np.allclose(t, tr, rtol=1e-14, atol=0.0)
-        diffs.append(np.max(np.abs(y - yr)))
+        sol = ImplicitFixedMemoryTrapezoid(s).solve(nonlinear_rhs, [0.5, -0.5], 4 * n, jacobian=nonlinear_jacobian)
+        ref = FullMemoryPECE(alpha, h, tau=tau).solve(nonlinear_rhs, [0.5, -0.5], 4 * n)
+        assert np.allclose(sol.t, ref.t, rtol=1e-14, atol=0.0)
+        diffs.append(np.max(np.abs(sol.y - ref.y)))
     order = np.log2(np.array(diffs[:-1]) / np.array(diffs[1:]))
     assert diffs[-1] < 1e-4
     assert np.all(order >= 1.0 + alpha - 0.15), order
@@ -58,21 +58,22 @@ def test_stable_far_beyond_the_explicit_limit(alpha):
     lam = 100.0 * pece_limit_closed_form(alpha) / h ** alpha
     F, J = linear(lam)
     s = design_scheme(alpha, h, n * h)
-    t, y, _ = solve_implicit(s, F, J, 1.0, n)
+    sol = ImplicitFixedMemoryTrapezoid(s).solve(F, 1.0, n, jacobian=J)
+    t, y = sol.t, sol.y
     assert np.all(np.abs(y) <= 1.0)
     tail = t >= 0.5 * t[-1]                 # y ~ 1e-7 there: the relative error is the test
     exact = mittag_leffler(-lam * t[tail] ** alpha, alpha, 1.0)
     assert np.max(np.abs(y[tail, 0] / exact - 1.0)) < 1e-4
     # the explicit PECE on the same scheme grows at this lambda
     with np.errstate(over="ignore", invalid="ignore"):
-        _, ye = solve_full_memory(alpha, F, 1.0, h, 400)
+        ye = FullMemoryPECE(alpha, h).solve(F, 1.0, 400).y
     assert grows(ye).all()
 
 
 def test_alpha_1_is_the_trapezoidal_rule():
     lam, h, n = 50.0, 0.1, 40                   # lambda h = 5 > 2: Heun is unstable here
     F, J = linear(lam)
-    t, y, _ = solve_implicit(design_scheme(1.0, h, n * h), F, J, 1.0, n)
+    y = ImplicitFixedMemoryTrapezoid(design_scheme(1.0, h, n * h)).solve(F, 1.0, n, jacobian=J).y
     R = (1 - lam * h / 2) / (1 + lam * h / 2)
     assert np.allclose(y[:, 0], R ** np.arange(n + 1), rtol=1e-12, atol=1e-15)
 
@@ -92,7 +93,7 @@ def test_corrector_equation_is_solved():
 
 def test_linear_problem_needs_one_newton_step():
     F, J = linear(3.0)
-    _, _, iters = solve_implicit(design_scheme(0.7, 0.01, 1.0), F, J, 1.0, 100)
+    iters = ImplicitFixedMemoryTrapezoid(design_scheme(0.7, 0.01, 1.0)).solve(F, 1.0, 100, jacobian=J).newton
     assert set(iters[1:]) == {2}                           # one step, one confirming step
 
 
@@ -101,5 +102,5 @@ def test_no_solution_raises():
     s = design_scheme(0.9, 0.1, 1.0)
     b = 1e3
     it = ImplicitFixedMemoryIntegrator(s, [1.0], [1.0 + b], graded_startup=False)
-    with pytest.raises(NewtonFailure):
+    with pytest.raises(NewtonStall):
         it.step(lambda t, y: y ** 2 + b, lambda t, y: np.array([[2.0 * y[0]]]), max_iter=30)

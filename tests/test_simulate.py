@@ -13,7 +13,7 @@ from fogen.toolchain.cbuild import compile_shared, load
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
-from fogen.fractional.product_integration import solve_full_memory
+from fogen.fractional.product_integration import FullMemoryPECE
 from fogen.design.model import build_model
 from fogen.fractional.caputo import reference_signal, signal_function
 from fogen.simulation.simulate import read_csv, simulate, write_csv
@@ -72,8 +72,8 @@ def test_c_closed_loop_close_to_full_memory():
     F = _python_rhs(ctrl, code, spec.simulation)
     X0 = np.concatenate([res.data[0, 1:1 + m.n], res.data[0, -m.n_est:]])
     scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
-    t, Y = solve_full_memory(float(m.alpha), F, X0, m.h, int(round(1.0 / m.h)),
-                             tau=np.array(scheme.startup(True).tau))
+    ref = FullMemoryPECE(float(m.alpha), m.h, tau=scheme.startup(True).tau).solve(F, X0, int(round(1.0 / m.h)))
+    t, Y = ref.t, ref.y
     assert len(t) == len(res.data)
     np.testing.assert_allclose(res.data[:, 0], t, rtol=1e-12, atol=1e-14)
     got = np.concatenate([res.data[:, 1:1 + m.n], res.data[:, -m.n_est:]], axis=1)

@@ -1,8 +1,9 @@
-"""The implicit continuous-time reference (fogen.simulation.implicit): order of
-convergence on Mittag-Leffler solutions, agreement with the explicit full-memory
-PECE where both are stable, stability where the explicit one is not, and the joint
-closed loop through `simulate(..., mode="joint", solver=...)` (sg solved exactly,
-agreement with the emitted C's PECE, the sidecar, the CLI)."""
+"""The implicit continuous-time reference: its product rules (fogen.fractional.implicit:
+order of convergence on Mittag-Leffler solutions, agreement with the explicit full-memory
+PECE where both are stable, stability where the explicit one is not, algebraic unknowns)
+and the joint closed loop of fogen.simulation.implicit through
+`simulate(..., mode="joint", solver=...)` (sg solved exactly, agreement with the emitted C's
+PECE, the sidecar, the CLI)."""
 
 from __future__ import annotations
 
@@ -14,25 +15,18 @@ import numpy as np
 import pytest
 
 from fogen.fractional.caputo import mittag_leffler
-from fogen.fractional.product_integration import solve_full_memory
+from fogen.fractional.implicit import ImplicitBackwardEuler, ImplicitFullMemoryTrapezoid, NewtonStall
+from fogen.fractional.product_integration import FullMemoryPECE
 from fogen.fractional.stability import grows, pece_limit_closed_form
-from fogen.simulation.implicit import NewtonStall, rectangle_weights, solve_implicit
+from fogen.fractional.weights import rectangle_weights
 from support.helpers import ROOT, nonlinear_jacobian, nonlinear_rhs, run
 
 FOGEN = [sys.executable, "-m", "fogen"]
 
 
 def linear(lam):
-    def fj(q, t, y, a):
-        return -lam * y, np.zeros(0), np.array([[-lam]]), np.zeros((0, 1))
-    return fj
-
-
-def ode(f, jac):
-    """fj of solve_implicit for a plain ODE (no algebraic unknowns)."""
-    def fj(q, t, y, a):
-        return f(t, y), np.zeros(0), jac(t, y), np.zeros((0, y.size))
-    return fj
+    """f and df/dy of D^a y = -lam y."""
+    return (lambda t, y: -lam * y), (lambda t, y: np.array([[-lam]]))
 
 
 def test_rectangle_weights_sum_to_the_integral_of_the_kernel():
@@ -43,7 +37,8 @@ def test_rectangle_weights_sum_to_the_integral_of_the_kernel():
         assert np.all(np.diff(b) < 0) if alpha < 1 else np.allclose(b, 0.01)
 
 
-@pytest.mark.parametrize("rule, order", [("euler", lambda a: 1.0), ("trapezoid", lambda a: 1.0 + a)])
+@pytest.mark.parametrize("rule, order", [(ImplicitBackwardEuler, lambda a: 1.0),
+                                         (ImplicitFullMemoryTrapezoid, lambda a: 1.0 + a)])
 @pytest.mark.parametrize("alpha", [0.6, 0.95])
 def test_order_on_mittag_leffler(rule, order, alpha):
     """D^a y = -y, y = E_a(-t^a): the error at t = 2 falls like h (backward Euler) and
@@ -51,9 +46,10 @@ def test_order_on_mittag_leffler(rule, order, alpha):
     exact = float(mittag_leffler(-(2.0 ** alpha), alpha, 1.0))
     errs = []
     for n in (40, 80, 160, 320):
-        res = solve_implicit(alpha, linear(1.0), 1.0, 1.0 / n, 2 * n, rule)
-        assert res.stall is None and math.isclose(res.t[-1], 2.0)
-        errs.append(abs(res.Y[-1, 0] - exact))
+        F, J = linear(1.0)
+        res = rule(alpha, 1.0 / n).solve(F, 1.0, 2 * n, jacobian=J)
+        assert math.isclose(res.t[-1], 2.0)
+        errs.append(abs(res.y[-1, 0] - exact))
     p = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(p - order(alpha)) <= 0.12), p
 
@@ -63,18 +59,18 @@ def test_agrees_with_the_explicit_full_memory_solver(alpha):
     """Where the explicit PECE is stable, both rules converge to its solution: the
     trapezoid differs from it by the predictor defect (order >= 1 + a), backward Euler
     by its own O(h) error."""
-    diffs = {"trapezoid": [], "euler": []}
+    diffs = {ImplicitFullMemoryTrapezoid: [], ImplicitBackwardEuler: []}
     for n in (25, 50, 100, 200):
         h = 1.0 / n
-        tr, yr = solve_full_memory(alpha, nonlinear_rhs, [0.5, -0.5], h, 4 * n)
+        ref = FullMemoryPECE(alpha, h).solve(nonlinear_rhs, [0.5, -0.5], 4 * n)
         for rule in diffs:
-            res = solve_implicit(alpha, ode(nonlinear_rhs, nonlinear_jacobian), [0.5, -0.5], h, 4 * n, rule)
-            assert np.allclose(res.t, tr, rtol=1e-14, atol=0.0)
-            diffs[rule].append(np.max(np.abs(res.Y - yr)))
-    for rule, want in (("trapezoid", 1.0 + alpha), ("euler", 1.0)):
+            res = rule(alpha, h).solve(nonlinear_rhs, [0.5, -0.5], 4 * n, jacobian=nonlinear_jacobian)
+            assert np.allclose(res.t, ref.t, rtol=1e-14, atol=0.0)
+            diffs[rule].append(np.max(np.abs(res.y - ref.y)))
+    for rule, want in ((ImplicitFullMemoryTrapezoid, 1.0 + alpha), (ImplicitBackwardEuler, 1.0)):
         p = np.log2(np.array(diffs[rule][:-1]) / np.array(diffs[rule][1:]))
         assert np.all(p >= want - 0.15), (rule, p)
-    assert diffs["trapezoid"][-1] < 1e-4 and diffs["euler"][-1] < 2e-2
+    assert diffs[ImplicitFullMemoryTrapezoid][-1] < 1e-4 and diffs[ImplicitBackwardEuler][-1] < 2e-2
 
 
 @pytest.mark.parametrize("alpha", [0.5, 0.95])
@@ -84,10 +80,11 @@ def test_stable_where_the_explicit_solver_grows(alpha):
     h, n = 0.01, 1000
     lam = 100.0 * pece_limit_closed_form(alpha) / h ** alpha
     with np.errstate(over="ignore", invalid="ignore"):
-        _, ye = solve_full_memory(alpha, lambda t, y: -lam * y, 1.0, h, 400)
+        ye = FullMemoryPECE(alpha, h).solve(lambda t, y: -lam * y, 1.0, 400).y
     assert grows(ye).all()
-    res = solve_implicit(alpha, linear(lam), 1.0, h, n, "euler")
-    y = res.Y[:, 0]
+    F, J = linear(lam)
+    res = ImplicitBackwardEuler(alpha, h).solve(F, 1.0, n, jacobian=J)
+    y = res.y[:, 0]
     assert np.all(y > 0) and np.all(np.diff(y) <= 0)
     tail = res.t >= 0.5 * res.t[-1]
     exact = mittag_leffler(-lam * res.t[tail] ** alpha, alpha, 1.0)
@@ -98,8 +95,9 @@ def test_backward_euler_damps_what_the_trapezoid_alternates():
     """alpha = 1, lambda h = 1e4: backward Euler's amplification 1/(1 + lambda h) -> 0,
     the trapezoid's (1 - lambda h/2)/(1 + lambda h/2) -> -1 (A- but not L-stable)."""
     lam, h, n = 1e6, 0.01, 20
-    be = solve_implicit(1.0, linear(lam), 1.0, h, n, "euler").Y[:, 0]
-    tr = solve_implicit(1.0, linear(lam), 1.0, h, n, "trapezoid").Y[:, 0]
+    F, J = linear(lam)
+    be = ImplicitBackwardEuler(1.0, h).solve(F, 1.0, n, jacobian=J).y[:, 0]
+    tr = ImplicitFullMemoryTrapezoid(1.0, h).solve(F, 1.0, n, jacobian=J).y[:, 0]
     # (the history sum y0 + h sum f_j cancels to rounding of y0 once y < 1e-16)
     assert np.allclose(be, (1.0 / (1.0 + lam * h)) ** np.arange(n + 1), rtol=1e-9, atol=1e-15)
     R = (1 - lam * h / 2) / (1 + lam * h / 2)
@@ -113,10 +111,10 @@ def test_algebraic_unknown_is_solved_with_the_state():
     def fj(q, t, y, a):
         return (-y + a, a - np.sin(t) - 0.5 * y, np.array([[-1.0, 1.0]]), np.array([[-0.5, 1.0]]))
 
-    res = solve_implicit(0.8, fj, [1.0], 0.01, 300, "euler", a0=[0.5])
-    ref = solve_implicit(0.8, ode(lambda t, y: -0.5 * y + np.sin(t), lambda t, y: np.array([[-0.5]])),
-                         [1.0], 0.01, 300, "euler")
-    np.testing.assert_allclose(res.Y, ref.Y, rtol=1e-11, atol=1e-13)
+    euler = ImplicitBackwardEuler(0.8, 0.01)
+    res = euler.solve_dae(fj, [1.0], 300, a0=[0.5])
+    ref = euler.solve(lambda t, y: -0.5 * y + np.sin(t), [1.0], 300, jacobian=lambda t, y: np.array([[-0.5]]))
+    np.testing.assert_allclose(res.Y, ref.y, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(res.A[1:, 0], np.sin(res.t[1:]) + 0.5 * res.Y[1:, 0], rtol=0, atol=1e-12)
 
 
@@ -125,8 +123,11 @@ def test_newton_stall_ends_the_run():
     def fj(q, t, y, a):
         return y ** 2 + 1e3, np.zeros(0), np.array([[2.0 * y[0]]]), np.zeros((0, 1))
 
-    res = solve_implicit(0.9, fj, [1.0], 0.1, 10, "euler")
+    res = ImplicitBackwardEuler(0.9, 0.1).solve_dae(fj, [1.0], 10)
     assert isinstance(res.stall, NewtonStall) and len(res.t) < 11
+    with pytest.raises(NewtonStall):                        # solve() of the same ODE raises it
+        ImplicitBackwardEuler(0.9, 0.1).solve(lambda t, y: y ** 2 + 1e3, [1.0], 10,
+                                              jacobian=lambda t, y: np.array([[2.0 * y[0]]]))
 
 
 # --- the joint closed loop ------------------------------------------------------------------

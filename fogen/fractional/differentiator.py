@@ -13,7 +13,7 @@ L1 scheme.  With r linear between samples, r' = delta_j / h on
 [t_{j-1}, t_j], delta_j = r_j - r_{j-1}, the integral is exact:
 
     D_n = sum_{j=1}^{n} b_{n-j} delta_j,
-    b_d = h^(-alpha)/Gamma(2-alpha) [(d+1)^(1-alpha) - d^(1-alpha)].
+    b_d = h^(-alpha)/Gamma(2-alpha) [(d+1)^(1-alpha) - d^(1-alpha)]      (weights.py).
 
 Error O(h^(2-alpha)) for r in C^2 (exact for r linear).  At alpha = 1,
 b_0 = 1/h, b_d = 0 (d >= 1): the backward difference, which is also what
@@ -85,10 +85,11 @@ from functools import lru_cache
 import mpmath
 import numpy as np
 
-from fogen.fractional.kernel import SOE, design_soe
+from fogen.fractional.kernel import SOEScheme, design_soe
+from fogen.fractional.weights import l1_weights, table_l1_weights
 
 __all__ = ["DifferentiatorScheme", "FixedMemoryDifferentiator", "design_differentiator",
-           "differentiate", "l1_weights", "l1_full_memory", "COUNTER_MAX"]
+           "differentiate", "l1_full_memory", "COUNTER_MAX"]
 
 DEFAULT_WINDOW = 4
 DEFAULT_MARGIN = 10.0
@@ -98,26 +99,15 @@ HORIZON_STEPS_MAX = 4294967295    # the C macro <P>_HORIZON_STEPS is clipped to 
 
 
 @dataclass(frozen=True)
-class DifferentiatorScheme:
-    alpha: float
-    h: float
-    horizon: float                  # requested design horizon T
-    fit_horizon: float              # kernel fitted on [K h, fit_horizon] (= margin T)
-    tol: float                      # relative kernel tolerance
-    K: int                          # window (steps with exact L1 weights)
-    M: int                          # exponential modes
-    lam: tuple[float, ...]          # lambda_m
-    soe_weight: tuple[float, ...]   # W_m
+class DifferentiatorScheme(SOEScheme):
     F: tuple[float, ...]            # 1 - exp(-lambda_m h)
     B: tuple[float, ...]            # mode gain of the difference leaving the window
     b: tuple[float, ...]            # L1 weights b_0..b_{K-1}
-    kernel_rel_err: float           # measured max |SOE/k - 1| on [K h, fit_horizon]
-    valid_horizon: float            # t up to which the kernel error stays <= tol
-    horizon_steps: int              # beyond_horizon once the sample index exceeds this
 
     @property
-    def classical(self) -> bool:
-        return self.alpha == 1.0
+    def kernel_alpha(self) -> float:
+        """The kernel tau^(-alpha)/Gamma(1-alpha) is the integrator's at 1 - alpha."""
+        return 1.0 - self.alpha
 
     @property
     def memory_per_state(self) -> int:
@@ -125,20 +115,6 @@ class DifferentiatorScheme:
         if self.classical:
             return 1
         return self.K + self.M + 1
-
-    def soe(self) -> SOE:
-        return SOE(1.0 - self.alpha, self.K * self.h, self.fit_horizon, self.lam,
-                   self.soe_weight, self.kernel_rel_err)
-
-
-def l1_weights(alpha: float, h: float, n: int) -> np.ndarray:
-    """b_0..b_{n-1}, without cancellation: (d+1)^beta - d^beta = d^beta expm1(beta log1p(1/d))."""
-    beta = 1.0 - float(alpha)
-    d = np.arange(n, dtype=float)
-    b = np.ones(n)
-    if n > 1:
-        b[1:] = d[1:] ** beta * np.expm1(beta * np.log1p(1.0 / d[1:]))
-    return b * (h ** -alpha / math.gamma(2.0 - alpha))
 
 
 def l1_full_memory(alpha: float, h: float, r) -> np.ndarray:
@@ -168,13 +144,6 @@ def _mode_coefficients(lam, W, h, lag):
     return tuple(F), tuple(B)
 
 
-def _window_weights(alpha, h, K):
-    with mpmath.workdps(40):
-        a = mpmath.mpf(alpha)
-        c = mpmath.mpf(h) ** (-a) / mpmath.gamma(2 - a)
-        return tuple(float(c * ((d + 1) ** (1 - a) - mpmath.mpf(d) ** (1 - a))) for d in range(K))
-
-
 @lru_cache(maxsize=64)
 def design_differentiator(alpha: float, h: float, horizon: float, tol: float = 1e-9,
                           window: int = DEFAULT_WINDOW,
@@ -193,8 +162,9 @@ def design_differentiator(alpha: float, h: float, horizon: float, tol: float = 1
     if not (h > 0.0 and horizon > 0.0 and tol > 0.0):
         raise ValueError("design_differentiator: need h > 0, horizon > 0, tol > 0")
     if alpha == 1.0:
-        return DifferentiatorScheme(alpha, h, horizon, horizon, float(tol), 1, 0, (), (), (), (),
-                                    (float(1.0 / h),), 0.0, math.inf, 2 ** 64 - 1)
+        return DifferentiatorScheme(alpha=alpha, h=h, horizon=horizon, fit_horizon=horizon, tol=float(tol), K=1,
+                                    M=0, lam=(), soe_weight=(), kernel_rel_err=0.0, valid_horizon=math.inf,
+                                    horizon_steps=2 ** 64 - 1, F=(), B=(), b=(float(1.0 / h),))
     K = int(window)
     if K < 1:
         raise ValueError("design_differentiator: window must be >= 1")
@@ -205,9 +175,10 @@ def design_differentiator(alpha: float, h: float, horizon: float, tol: float = 1
     F, B = _mode_coefficients(soe.lam, soe.weight, h, K * h)
     valid = soe.valid_until(tol)
     hsteps = int(math.floor(valid / h * (1.0 + 1e-12)))
-    return DifferentiatorScheme(alpha, h, horizon, fit_T, float(tol), K, soe.modes, soe.lam,
-                                soe.weight, F, B, _window_weights(alpha, h, K),
-                                soe.max_rel_err, valid, hsteps)
+    return DifferentiatorScheme(alpha=alpha, h=h, horizon=horizon, fit_horizon=fit_T, tol=float(tol), K=K,
+                                M=soe.modes, lam=soe.lam, soe_weight=soe.weight, kernel_rel_err=soe.max_rel_err,
+                                valid_horizon=valid, horizon_steps=hsteps, F=F, B=B,
+                                b=table_l1_weights(alpha, h, K))
 
 
 class FixedMemoryDifferentiator:

@@ -48,8 +48,9 @@ from functools import lru_cache
 import mpmath
 import numpy as np
 
-from fogen.fractional.kernel import SOE, design_soe
-from fogen.fractional.product_integration import (
+from fogen.fractional.kernel import SOEScheme, design_soe
+from fogen.fractional.methods import Method, Order, Solution
+from fogen.fractional.weights import (
     table_block_weights,
     table_fine_weights,
     table_substeps,
@@ -81,29 +82,17 @@ class Startup:
 
 
 @dataclass(frozen=True)
-class FixedMemoryScheme:
-    alpha: float
-    h: float
-    horizon: float                  # requested design horizon T
-    fit_horizon: float              # kernel fitted on [K h, fit_horizon] (= margin T)
-    tol: float                      # relative kernel tolerance
-    K: int                          # window (steps with exact weights)
-    M: int                          # exponential modes
-    lam: tuple[float, ...]          # lambda_m
-    soe_weight: tuple[float, ...]   # W_m
+class FixedMemoryScheme(SOEScheme):
     E: tuple[float, ...]            # exp(-lambda_m h)
     B: tuple[float, ...]            # P + E Q: update of the stored (shifted) modes
     c: tuple[float, ...]            # c_0..c_{K-1} (c_0 = implicit weight)
     r_oldest: float                 # R_K + sum Q: weight of the oldest window value with shifted modes
     plain: Startup | None
     graded: Startup | None
-    kernel_rel_err: float           # measured max |SOE/k - 1| on [K h, T]
-    valid_horizon: float            # t up to which the kernel error stays <= tol
-    horizon_steps: int              # beyond_horizon once the committed step index exceeds this
 
     @property
-    def classical(self) -> bool:
-        return self.alpha == 1.0
+    def kernel_alpha(self) -> float:
+        return self.alpha
 
     @property
     def memory_per_state(self) -> int:
@@ -118,10 +107,6 @@ class FixedMemoryScheme:
         if graded_startup and self.graded is not None:
             return self.graded
         return self.plain
-
-    def soe(self) -> SOE:
-        return SOE(self.alpha, self.K * self.h, self.fit_horizon, self.lam,
-                   self.soe_weight, self.kernel_rel_err)
 
 
 def _mode_coefficients(lam, W, h, lag, r_edge):
@@ -224,9 +209,10 @@ def _design(alpha, h, horizon, tol, graded_startup, window, margin) -> FixedMemo
     if not (h > 0.0 and horizon > 0.0 and tol > 0.0):
         raise ValueError("design_scheme: need h > 0, horizon > 0, tol > 0")
     if alpha == 1.0:
-        hsteps = 2 ** 62
-        return FixedMemoryScheme(alpha, h, horizon, horizon, tol, 1, 0, (), (), (), (),
-                                 (0.5 * h,), 0.0, None, None, 0.0, math.inf, hsteps)
+        return FixedMemoryScheme(alpha=alpha, h=h, horizon=horizon, fit_horizon=horizon, tol=tol, K=1, M=0,
+                                 lam=(), soe_weight=(), kernel_rel_err=0.0, valid_horizon=math.inf,
+                                 horizon_steps=2 ** 62, E=(), B=(), c=(0.5 * h,), r_oldest=0.0,
+                                 plain=None, graded=None)
     K = int(window)
     if K < 2:
         raise ValueError("design_scheme: window must be >= 2")
@@ -242,9 +228,10 @@ def _design(alpha, h, horizon, tol, graded_startup, window, margin) -> FixedMemo
     graded = _make_startup(alpha, h, K, lam, W, GRADED_M, GRADED_R, GRADED_NB) if graded_startup else None
     valid = soe.valid_until(tol)
     hsteps = int(math.floor(valid / h * (1.0 + 1e-12)))
-    return FixedMemoryScheme(alpha, h, horizon, fit_T, float(tol), K, len(lam), lam, W, E, B,
-                             tuple(float(v) for v in c[:K]), r_oldest, plain, graded,
-                             soe.max_rel_err, valid, hsteps)
+    return FixedMemoryScheme(alpha=alpha, h=h, horizon=horizon, fit_horizon=fit_T, tol=float(tol), K=K,
+                             M=len(lam), lam=lam, soe_weight=W, kernel_rel_err=soe.max_rel_err,
+                             valid_horizon=valid, horizon_steps=hsteps, E=E, B=B,
+                             c=tuple(float(v) for v in c[:K]), r_oldest=r_oldest, plain=plain, graded=graded)
 
 
 def _seqsum(a, axis=0):
@@ -382,22 +369,46 @@ class FixedMemoryIntegrator:
         self.C = y0 + acc
 
 
-def solve_fixed_memory(scheme: FixedMemoryScheme, f, y0, n_steps: int,
-                       graded_startup: bool = True):
-    """Run the Python fixed-memory integrator to t = n_steps h.
-    Returns (t, y, beyond) with y of shape (nodes, dim) (start-up substeps included)
-    and beyond[i] the beyond_horizon flag after node i."""
-    y0 = np.atleast_1d(np.asarray(y0, dtype=float))
-    it = FixedMemoryIntegrator(scheme, y0, f(0.0, y0), graded_startup)
-    ts, ys, flags = [0.0], [y0.copy()], [False]
-    while True:
-        t = it.next_time()
-        if t > n_steps * scheme.h * (1 + 1e-12):
-            break
-        yp = it.predict()
-        y = it.correct(f(t, yp))
-        it.commit(y, f(t, y))
-        ts.append(t)
-        ys.append(y)
-        flags.append(it.beyond_horizon())
-    return np.array(ts), np.array(ys), np.array(flags)
+@dataclass(frozen=True)
+class FixedMemoryMethod(Method):
+    """Base of the methods on a designed scheme (alpha and h are the scheme's); Solution.beyond:
+    beyond_horizon after each node."""
+    scheme: FixedMemoryScheme
+    graded_startup: bool = True
+
+    memory = "fixed"
+    supports_graded_startup = True
+
+    @property
+    def alpha(self) -> float:
+        return self.scheme.alpha
+
+    @property
+    def h(self) -> float:
+        return self.scheme.h
+
+
+@dataclass(frozen=True)
+class FixedMemoryPECE(FixedMemoryMethod):
+    """The emitted C's scheme through its Python twin: product-trapezoidal PECE, the history
+    older than K steps in M modes (the deviation from FullMemoryPECE on the same grid is the
+    kernel fit's, ~ tol I^a|f|)."""
+    implicit = False
+    order = Order(1.0, 2.0, cap=2.0)
+    on_target = True
+
+    def _run(self, f, jacobian, y0, n_steps) -> Solution:
+        scheme = self.scheme
+        it = FixedMemoryIntegrator(scheme, y0, f(0.0, y0), self.graded_startup)
+        ts, ys, flags = [0.0], [y0.copy()], [False]
+        while True:
+            t = it.next_time()
+            if t > n_steps * scheme.h * (1 + 1e-12):
+                break
+            yp = it.predict()
+            y = it.correct(f(t, yp))
+            it.commit(y, f(t, y))
+            ts.append(t)
+            ys.append(y)
+            flags.append(it.beyond_horizon())
+        return Solution(np.array(ts), np.array(ys), beyond=np.array(flags))

@@ -81,6 +81,38 @@ class SOE:
         return float(tau[bad[0] - 1])
 
 
+@dataclass(frozen=True)
+class SOEScheme:
+    """What a fixed-memory scheme is made of, for the integrator (fixed_memory.FixedMemoryScheme)
+    and the differentiator (differentiator.DifferentiatorScheme): an exact window of K steps,
+    the older history in the M modes of a sum-of-exponentials fit of its kernel."""
+    alpha: float
+    h: float
+    horizon: float                  # requested design horizon T
+    fit_horizon: float              # kernel fitted on [K h, fit_horizon] (= margin T)
+    tol: float                      # relative kernel tolerance
+    K: int                          # window (steps with exact weights)
+    M: int                          # exponential modes
+    lam: tuple[float, ...]          # lambda_m
+    soe_weight: tuple[float, ...]   # W_m
+    kernel_rel_err: float           # measured max |SOE/k - 1| on [K h, fit_horizon]
+    valid_horizon: float            # t up to which the kernel error stays <= tol
+    horizon_steps: int              # beyond_horizon once the step index exceeds this
+
+    @property
+    def classical(self) -> bool:
+        return self.alpha == 1.0
+
+    @property
+    def kernel_alpha(self) -> float:
+        """a of the fitted kernel tau^(a-1)/Gamma(a)."""
+        raise NotImplementedError
+
+    def soe(self) -> SOE:
+        return SOE(self.kernel_alpha, self.K * self.h, self.fit_horizon, self.lam,
+                   self.soe_weight, self.kernel_rel_err)
+
+
 def geometric_grid(lo: float, hi: float, n: int) -> np.ndarray:
     """n points lo (hi/lo)^(i/(n-1)), i = 0..n-1, each from mpmath rounded once (ends exact)."""
     with mpmath.workdps(30):

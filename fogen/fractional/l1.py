@@ -12,8 +12,8 @@ t_0 < t_1 < ... < t_N and integrates the kernel exactly on every interval:
 
 On a uniform grid t_j = t_0 + j h this is the discrete convolution
 
-    D^a g(t_k) ~ h^{-a}/Gamma(2-a) sum_{j=0}^{k-1} b_{k-1-j} (g_{j+1} - g_j),
-    b_m = (m + 1)^{1-a} - m^{1-a},
+    D^a g(t_k) ~ sum_{j=0}^{k-1} b_{k-1-j} (g_{j+1} - g_j),
+    b_m = h^{-a}/Gamma(2-a) ((m + 1)^{1-a} - m^{1-a})      (weights.l1_weights),
 
 with error O(h^{2-a}) for g in C^2 (Lin and Xu 2007, Sun and Wu 2006). It is exact
 when g is linear on every interval (the interpolant is then g itself). At a = 1 the
@@ -35,6 +35,8 @@ import math
 
 import numpy as np
 from scipy.special import gamma
+
+from fogen.fractional.weights import l1_weights
 
 UNIFORM_RTOL = 1e-6       # a step within this relative distance of the final step counts as uniform
 MAX_NONUNIFORM = 256      # start-up nodes handled by the direct (non-uniform) sum
@@ -97,15 +99,13 @@ def caputo_l1(t: np.ndarray, g: np.ndarray, alpha: float) -> np.ndarray:
         tk = t[:, None]
         w = _pow1ma(np.maximum(tk - t[None, :s], 0.0), alpha) - _pow1ma(np.maximum(tk - t[None, 1:s + 1], 0.0), alpha)
         out += w @ slope
+    out /= gamma(2.0 - alpha)
     # uniform part: intervals j >= s, targets k >= j + 1
     L = N - 1 - s
     if L > 0:
-        h = dt[-1]
-        m = np.arange(L, dtype=float)
-        b = (m + 1.0) ** (1.0 - alpha) - _pow1ma(m, alpha)
-        conv = fftconvolve(dg[s:], b)[:L] if L > 64 else np.convolve(dg[s:], b)[:L]
-        out[s + 1:] += conv * h ** (1.0 - alpha) / h       # (h^{1-a} b) / h: slope times kernel
-    return out / gamma(2.0 - alpha)
+        b = l1_weights(alpha, dt[-1], L)
+        out[s + 1:] += fftconvolve(dg[s:], b)[:L] if L > 64 else np.convolve(dg[s:], b)[:L]
+    return out
 
 
 def caputo_l1_direct(t: np.ndarray, g: np.ndarray, alpha: float) -> np.ndarray:

@@ -65,9 +65,9 @@ import numpy as np
 
 from dataclasses import dataclass
 
-from fogen.fractional.abm import rectangle_weights
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
-from fogen.fractional.product_integration import online_convolution, solve_full_memory
+from fogen.fractional.product_integration import FullMemoryPECE, online_convolution
+from fogen.fractional.weights import explicit_rectangle_weights
 
 DEFAULT_STEPS = 4096
 DEFAULT_MARGIN = 0.5        # the sampled loop is designed for z <= margin * lambda*
@@ -147,8 +147,7 @@ def _run_pece(alpha: float, z: np.ndarray, memory: str, steps: int, h: float,
     y0 = np.ones(z.size)
     with np.errstate(invalid="ignore", over="ignore"):
         if memory == "full":
-            _, y = solve_full_memory(alpha, lambda t, y: -lam * y, y0, h, steps)
-            return y
+            return FullMemoryPECE(alpha, h).solve(lambda t, y: -lam * y, y0, steps).y
         if memory != "fixed":
             raise ValueError("memory must be 'fixed' or 'full'")
         scheme = design_scheme(alpha, h, horizon or steps * h, tol, graded_startup=False, window=window)
@@ -191,7 +190,7 @@ def _run_zoh(alpha: float, z: np.ndarray, substeps: int | None, steps: int, h: f
     with np.errstate(invalid="ignore", over="ignore"):
         if substeps is None:
             # exact: x_n = 1 - lam sum_{j<n} b_{n-j} x_j, b = h^a/Gamma(1+a) (k^a - (k-1)^a)
-            b = rectangle_weights(alpha, h, steps)
+            b = explicit_rectangle_weights(alpha, h, steps)
             x = online_convolution(steps + 1, z.size, [b], lambda u, acc: 1.0 - lam * acc[0])
             return x.T
         m = int(substeps)
@@ -330,7 +329,7 @@ def _complex_runs(kind: str, alpha: float, w: np.ndarray, steps: int) -> np.ndar
     wr, wi = w.real, w.imag
     with np.errstate(invalid="ignore", over="ignore"):
         if kind == "zoh":
-            b = rectangle_weights(alpha, 1.0, steps)
+            b = explicit_rectangle_weights(alpha, 1.0, steps)
 
             def step(u, accs):
                 a, c = accs[0][:T], accs[0][T:]
@@ -342,7 +341,7 @@ def _complex_runs(kind: str, alpha: float, w: np.ndarray, steps: int) -> np.ndar
                 a, c = y[:T], y[T:]
                 return np.concatenate([wr * a - wi * c, wr * c + wi * a])
 
-            _, y = solve_full_memory(alpha, f, np.concatenate([np.ones(T), np.zeros(T)]), 1.0, steps)
+            y = FullMemoryPECE(alpha, 1.0).solve(f, np.concatenate([np.ones(T), np.zeros(T)]), steps).y
         else:
             raise ValueError("kind must be 'zoh' or 'pece'")
         return np.hypot(y[:, :T], y[:, T:])

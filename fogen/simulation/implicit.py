@@ -8,45 +8,26 @@ adaptive laws eq:eqAL_1, eq:eqALi, eq:eqALn) is one commensurate system
 
 built here from the derivation's expressions of the build's `control_law` and
 `plant_rhs` functions (the same sympy -> CasADi conversion as the emitted C), with
-Jacobians by CasADi's automatic differentiation.  On the uniform grid t_q = q h (full
-memory, exact weights)
-
-    X_q = X_0 + sum_{j < q} w_{q,j} F_j + w_0 F(t_q, X_q)                        (*)
-
-with either product rule (F replaced by a piecewise-constant or piecewise-linear
-interpolant, the kernel (t - s)^(alpha-1)/Gamma(alpha) integrated exactly):
-
-  euler       product rectangle, right end point (fractional backward Euler):
-              w_{q,j} = b_{q-j}, b_k = h^a ((k+1)^a - k^a)/Gamma(1+a) for j >= 1 (F_0 unused),
-              w_0 = b_0 = h^a/Gamma(1+a); order 1.  On D^a y = -lambda y its amplification
-              tends to 0 as lambda h^a -> infinity (L-stable-like): a very stiff mode is damped.
-  trapezoid   product trapezoid, the weights of fogen.fractional.product_integration
-              (w_0 = h^a/Gamma(2+a)); order 1 + a on E_a(-t^a): the explicit PECE's corrector
-              solved exactly instead of evaluated once at the predictor.  A-stable-like, not
-              L-stable (at a = 1 the trapezoidal rule, amplification -> -1): a very stiff mode
-              alternates instead of being damped.
+Jacobians by CasADi's automatic differentiation, and integrated on full memory by an
+implicit product rule of fogen.fractional.implicit (RULES: "implicit" = fractional
+backward Euler, order 1, L-stable-like; "implicit-trapezoid" = the explicit PECE's
+corrector solved exactly, order 1 + a on E_a(-t^a), A- but not L-stable).
 
 The robust term.  sg(z_n, eps) = z_n/sqrt(z_n^2 + eps^2) with the paper's eps(t) = exp(-a t)
 becomes steeper than the Newton model can follow (slope D_hat/eps; any second-order
 coupling of the other unknowns moves z_n by more than eps).  Each sg node of the
-derivation is therefore an unknown sigma of its own, with the algebraic equation
+derivation is therefore an algebraic unknown p of its own, sg = tanh(p), with the equation
 
-    H = sigma hypot(z_n, max(eps, eps_floor)) - z_n = 0,
+    H = max(eps, eps_floor) sinh(p) - z_n = 0,
 
-whose solution is sigma = sg(z_n, eps) exactly (eps_floor: the smallest normal, as the
-emitted C).  The augmented system [(*); H = 0] is smooth and well conditioned for every
-eps: as eps -> 0, H says "z_n = 0 or sigma = sign(z_n)", and on z_n = 0 sigma is the
-multiplier that keeps the loop there (the equivalent control of a sliding mode).
-
-(*) with H = 0 is solved at every node by Newton from the predictor (C + w_0 F_{q-1}, the
-last sigma): W = [X; sigma], R(W) = [X - C - w_0 F(t_q, X, sigma); H(X, sigma)],
-W <- W - s R'(W)^{-1} R(W), s = 1, halved while |R|_2 does not decrease; converged when
-a full step has |dW|_inf <= tol (1 + |W|_inf); p is kept in [-700, 700] (e^p finite).  Where
-Newton stalls (z_n must cross the layer within one step: p moves by O(1) per Newton step in
-the saturated branches) it restarts from p = asinh(z_n/eps) of the predicted state and from
-p = 0.  A node Newton does not solve from any of them ends the run (`stopped` says where).  The history sums run by online fast convolution
-(product_integration.online_convolution), O(N log^2 N) for N nodes; the solve is in
-double whatever the build's precision.
+whose solution is tanh(p) = sg(z_n, eps) exactly (eps_floor: the smallest normal, as the
+emitted C).  The augmented system is smooth and well conditioned for every eps: as
+eps -> 0, H says "z_n = 0 or sg = sign(z_n)", and on z_n = 0 sg is the multiplier that
+keeps the loop there (the equivalent control of a sliding mode).  p is kept in [-700, 700]
+(e^p finite).  Where Newton stalls (z_n must cross the layer within one step: p moves by
+O(1) per Newton step in the saturated branches) it restarts from p = asinh(z_n/eps) of the
+predicted state and from p = 0.  A node Newton does not solve from any of them ends the
+run (`stopped` says where).  The solve is in double whatever the build's precision.
 """
 
 from __future__ import annotations
@@ -56,164 +37,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fogen.fractional.product_integration import online_convolution, uniform_weights
+from fogen.fractional.implicit import NEWTON_TOL, PRODUCT_RULES
 
-#: solver name (--solver, SimulationResult.solver_id) -> product rule
+#: solver name (--solver, SimulationResult.solver_id) -> product rule (fogen.fractional.implicit.PRODUCT_RULES)
 RULES = {"implicit": "euler", "implicit-trapezoid": "trapezoid"}
-NEWTON_TOL = 1e-12
-NEWTON_MAX_ITER = 50
-MAX_HALVINGS = 60
 P_MAX = 700.0           # |p| of sg = tanh(p): e^p stays finite in double
-
-
-class NewtonStall(RuntimeError):
-    """Newton did not solve the corrector equation at one node."""
-
-    def __init__(self, t: float, iters: int, residual: float):
-        super().__init__(f"implicit corrector: Newton did not converge at t = {t:.6g} "
-                         f"({iters} steps, |R| = {residual:.3g})")
-        self.t, self.iters, self.residual = t, iters, residual
-
-
-def rectangle_weights(alpha: float, h: float, n: int) -> np.ndarray:
-    """b_k = h^a ((k+1)^a - k^a)/Gamma(1+a), k = 0..n (b_0 = h^a/Gamma(1+a) is the
-    implicit weight); (k+1)^a - k^a = k^a expm1(a log1p(1/k)) without cancellation."""
-    k = np.arange(n + 1, dtype=float)
-    b = np.empty(n + 1)
-    b[0] = 1.0
-    b[1:] = k[1:] ** alpha * np.expm1(alpha * np.log1p(1.0 / k[1:]))
-    return b * h ** alpha / math.gamma(1.0 + alpha)
-
-
-def rule_weights(alpha: float, h: float, n: int, rule: str) -> tuple[np.ndarray, np.ndarray]:
-    """(weights by distance d = 0..n, weight of F_0 at each node q = 0..n) of the rule."""
-    if rule == "euler":
-        return rectangle_weights(alpha, h, n), np.zeros(n + 1)
-    if rule == "trapezoid":
-        return uniform_weights(alpha, h, n)      # c[d]: the full hat; R[q]: right half of the hat at t = 0
-    raise ValueError(f"unknown product rule {rule!r} (euler | trapezoid)")
-
-
-def _norm(R: np.ndarray) -> float:
-    """|R|_2, inf when R is not finite (scaled: no overflow for large finite entries)."""
-    if not np.all(np.isfinite(R)):
-        return math.inf
-    big = float(np.max(np.abs(R))) if R.size else 0.0
-    return big * float(np.linalg.norm(R / big)) if big > 0.0 else 0.0
-
-
-@dataclass
-class ImplicitRun:
-    t: np.ndarray                 # nodes reached, q h
-    Y: np.ndarray                 # the states there, shape (len(t), dim)
-    A: np.ndarray                 # the algebraic unknowns there, shape (len(t), k)
-    newton: np.ndarray            # Newton steps per node (0 at t = 0)
-    stall: NewtonStall | None     # why the run ended early, if Newton did
-    restarted: int = 0            # nodes solved only from a restart value of the algebraic unknowns
-
-
-def solve_implicit(alpha: float, fj, y0, h: float, n_steps: int, rule: str = "euler", a0=(),
-                   tol: float = NEWTON_TOL, max_iter: int = NEWTON_MAX_ITER, stop=None,
-                   bounds: tuple[float, float] | None = None, restarts=None, clamp=None) -> ImplicitRun:
-    """D^alpha y = F(t, y, a), H(t, y, a) = 0 on t_q = q h, q = 0..n_steps, by the implicit
-    product `rule` (module docstring), full memory.  fj(q, t, y, a) -> (F, H, dF/d[y; a],
-    dH/d[y; a]) at node q (q indexes the caller's precomputed inputs); a0: the algebraic
-    unknowns at t = 0 (none for a plain ODE: H and its Jacobian then have 0 rows).
-    stop(q, y) -> True ends the run after node q (divergence); bounds: every Newton iterate
-    of the algebraic unknowns is projected onto [lower, upper]; restarts(q, t, y) -> further
-    starting values of the algebraic unknowns, tried in turn where Newton stalls; clamp(y, F,
-    C, w0) -> (y, F): applied to each solved node before it is committed (a projection
-    through the history: a clamped component commits F = (y - C)/w0, the value that solves
-    (*) at the clamped y)."""
-    y0 = np.atleast_1d(np.asarray(y0, dtype=float))
-    a0 = np.asarray(a0, dtype=float).ravel()
-    dim, k = y0.size, a0.size
-    ker, right0 = rule_weights(float(alpha), float(h), n_steps, rule)
-    w = float(ker[0])
-    f0 = np.asarray(fj(0, 0.0, y0, a0)[0], dtype=float).ravel()
-    Y = np.empty((n_steps + 1, dim))
-    A = np.empty((n_steps + 1, k))
-    Y[0], A[0] = y0, a0
-    newton = np.zeros(n_steps + 1, dtype=int)
-    lhs = np.hstack([np.eye(dim), np.zeros((dim, k))])
-    lower, upper = bounds if bounds is not None else (-np.inf, np.inf)
-    state = {"f": f0, "a": a0, "done": 0, "stall": None, "restarted": 0}
-
-    class _Stop(Exception):
-        pass
-
-    def residual(q, t, C, W):
-        F, H, JF, JH = fj(q, t, W[:dim], W[dim:])
-        R = np.concatenate([W[:dim] - C - w * F, H])
-        return F, R, np.vstack([lhs - w * JF, JH])
-
-    def newton_solve(q: int, t: float, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        """From the predictor and the last algebraic unknowns; if Newton stalls there, again from
-        each of restarts(q, t, predictor) (other starting values of the algebraic unknowns)."""
-        y_pred = C + w * state["f"]
-        try:
-            return newton_from(q, t, C, np.concatenate([y_pred, state["a"]]))
-        except NewtonStall as first:
-            for a_start in (restarts(q, t, y_pred) if restarts is not None else ()):
-                try:
-                    out = newton_from(q, t, C, np.concatenate([y_pred, np.clip(a_start, lower, upper)]))
-                except NewtonStall:
-                    continue
-                state["restarted"] += 1
-                return out
-            raise first from None
-
-    def newton_from(q: int, t: float, C: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        F, R, JR = residual(q, t, C, W)
-        it = 0
-        for it in range(1, max_iter + 1):
-            dW = np.linalg.solve(JR, -R)
-            if not np.all(np.isfinite(dW)):
-                break
-            if np.max(np.abs(dW)) <= tol * (1.0 + np.max(np.abs(W))):
-                W = W + dW
-                W[dim:] = np.clip(W[dim:], lower, upper)
-                F = residual(q, t, C, W)[0]
-                return W, F, it
-            norm = _norm(R)
-            step = 1.0
-            for _ in range(MAX_HALVINGS):
-                trial = W + step * dW
-                trial[dim:] = np.clip(trial[dim:], lower, upper)
-                F_new, R_new, JR_new = residual(q, t, C, trial)
-                if _norm(R_new) < norm:
-                    break
-                step *= 0.5
-            else:
-                break
-            W, F, R, JR = trial, F_new, R_new, JR_new
-        raise NewtonStall(t, it, _norm(R))
-
-    def step(u: int, accs):
-        q = u + 1
-        t = q * h
-        C = y0 + right0[q] * f0 + accs[0]
-        try:
-            W, F, iters = newton_solve(q, t, C)
-        except NewtonStall as exc:
-            state["stall"] = exc
-            raise _Stop from None
-        if clamp is not None:
-            y, F = clamp(W[:dim].copy(), F.copy(), C, w)
-            W = np.concatenate([y, W[dim:]])
-        Y[q], A[q], newton[q] = W[:dim], W[dim:], iters
-        state["f"], state["a"], state["done"] = F, W[dim:], q
-        if stop is not None and stop(q, W[:dim]):
-            raise _Stop
-        return F
-
-    try:
-        online_convolution(n_steps, dim, [ker], step)
-    except _Stop:
-        pass
-    done = state["done"]
-    return ImplicitRun(h * np.arange(done + 1), Y[:done + 1], A[:done + 1], newton[:done + 1], state["stall"],
-                       state["restarted"])
 
 
 @dataclass
@@ -341,8 +169,9 @@ def run_joint_implicit(ctrl, code, t_end: float, uncontrolled: bool, rule: str, 
             return y, F
         clamp = clamp_d
 
-    res = solve_implicit(float(m.alpha), fj, y0, h, n_steps, rule, a0, stop=stop, bounds=(-P_MAX, P_MAX),
-                         restarts=restarts if loop.n_sigma else None, clamp=clamp)
+    method = PRODUCT_RULES[rule](float(m.alpha), h)
+    res = method.solve_dae(fj, y0, n_steps, a0, stop=stop, bounds=(-P_MAX, P_MAX),
+                           restarts=restarts if loop.n_sigma else None, clamp=clamp)
     rows = len(res.t)
     Y = res.Y
     u = np.array(loop.U.map(rows)(res.t[None, :], Y.T, res.A.T, inputs[:rows, 0][None, :],
