@@ -1,7 +1,9 @@
 """FMU export (docs/fmu.md): time, size, and the goals of issue 20 (export of a spec in <= 2 s
 warm, an FMU of <= 100 kB).
 
-    python benchmarks/bench_fmu.py [--runs 5]
+    python benchmarks/bench_fmu.py [--runs 5] [--smoke]
+
+--smoke: one run of the first spec, FMI 2 only (the tests run it).
 
 For paper_second_order_sampled and chua_hartley and each FMI version, in one process:
   build     fogen.build (derive + emit), warm: the baseline, measured in the same run
@@ -73,12 +75,15 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--smoke", action="store_true", help="one run of the first spec, FMI 2 (the tests run this)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.runs = 1
     rows = []
     with tempfile.TemporaryDirectory(prefix="fogen-bench-fmu-") as tmp:
-        for spec in SPECS:
+        for spec in SPECS[:1] if args.smoke else SPECS:
             path = str(ROOT / spec)
-            for fmi in (2, 3):
+            for fmi in (2,) if args.smoke else (2, 3):
                 out = Path(tmp, f"{Path(spec).stem}-{fmi}")
                 fogen.export_fmu(path, out, fmi=fmi, plant=True)          # untimed: fills the caches
                 build = median_time(lambda: fogen.build(path), args.runs)
