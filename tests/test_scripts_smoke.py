@@ -37,7 +37,11 @@ def _rel(path: Path) -> str:
 def _report_benches() -> list[Path]:
     spec = importlib.util.spec_from_file_location("fogen_bench_report", REPORT)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.modules[spec.name] = module          # dataclasses look their module up while the class is made
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        del sys.modules[spec.name]
     return [ROOT / "benchmarks" / b.script for b in module.BENCHES]
 
 
