@@ -296,3 +296,17 @@ def test_makefile_flags_come_from_the_registry_and_build_clean(ctrl2, tmp_path):
         proc = subprocess.run(["make", "-s", target, f"CC={find_cc()}"], cwd=tmp_path, capture_output=True, text=True)
         assert proc.returncode == 0 and not proc.stderr.strip(), (target, proc.stdout + proc.stderr)
     assert (tmp_path / "chain2.o").exists()
+
+
+def test_d_max_clamp_uses_the_law_s_literal_and_no_macro(controller_of):
+    """Without runtime gains the history clamp of D_hat (step and simulation) bounds it by
+    the literal the law's D_bar = min(max(D_hat, 0), D_max) uses, and the header has no
+    D_MAX (or other design) macro to edit apart from the code (issue 19)."""
+    from support.helpers import EXAMPLES
+    from fogen.frontend.spec import load_spec
+    code = emit(controller_of(load_spec(str(EXAMPLES / "paper_second_order_sampled.yaml"))))
+    src, hdr = code.files[f"{code.name}.c"], code.files[f"{code.name}.h"]
+    law = set(re.findall(r"= fmin\(([^,]+), v\d+\);  /\* D_bar \*/", src))
+    clamps = re.findall(r"_fi_clamp\(&\w+, \w->fi_nodes,\s+&\w->fi\[0\]\[0\], [^,]+,\s+0\.0, ([^,]+), ", src)
+    assert law == {"20.0"} and clamps == ["20.0", "20.0"]
+    assert "_D_MAX" not in hdr + src and "#define PAPER_SECOND_ORDER_SAMPLED_C1" not in hdr

@@ -4,6 +4,7 @@ and checks every size, status and layout macro against the manifest's number."""
 
 import dataclasses
 import json
+import re
 
 import pytest
 
@@ -95,21 +96,35 @@ def test_a_wrong_manifest_is_caught(tmp_path):
         assert res.returncode != 0
 
 
+def _design_block(header: str) -> dict[str, str]:
+    """name -> value text of the header's comment block of design constants."""
+    lines = header.split("\n")
+    first = next(k for k, line in enumerate(lines) if line.startswith(("/* Design constants", "/* Default gains")))
+    end = next(k for k in range(first, len(lines)) if lines[k] == " */")
+    rows = [re.match(r"^ \*     (\w+) = (\{[^}]*\}|\S+)", line) for line in lines[first + 1:end]]
+    return {r.group(1): r.group(2) for r in rows if r}
+
+
 def test_design_constants_agree_with_the_manifest(tmp_path):
-    """The header's design macros (documentation of the values built into the code) print
-    the manifest's c, lambda, Gamma, eta, a, eps_min, alpha, G_MIN and the sampling period."""
+    """The header's design constants print the manifest's c, lambda, Gamma, eta, a and eps_min
+    in a comment (built into the code: no macro to edit apart from it, issue 19), and its
+    macros ALPHA, G_MIN and the sampling period H compile to the manifest's values."""
     code = emit(derive(build_model(load_spec(EXAMPLES / "chua_hartley.yaml"))))
     for name, text in code.files.items():
         (tmp_path / name).write_text(text)
     m, P = code.manifest, code.name.upper()
     d = m.design
-    scalars = {**{f"C{i}": v for i, v in enumerate(d["c"], 1)}, **{f"LAMBDA{i}": v for i, v in enumerate(d["lambda"], 1)},
-               "ETA": d["eta"], "A": d["a"], "EPS_MIN": d["eps_min"], "H": m.h, "ALPHA": m.alpha, "G_MIN": m.g_min}
+    block = _design_block(code.files[f"{m.name}.h"])
+    expect = {**{f"c_{i}": v for i, v in enumerate(d["c"], 1)},
+              **{f"lambda_{i}": v for i, v in enumerate(d["lambda"], 1)},
+              "eta": d["eta"], "a": d["a"], "eps_min": d["eps_min"]}
+    assert {k: float(block[k]) for k in expect} == expect
+    for i, G in enumerate(d["Gamma"], 1):
+        assert [float(v) for v in block[f"Gamma_{i}"].strip("{ }").split(",")] == [v for row in G for v in row]
+    assert not re.search(rf"#define {P}_(C1|ETA|LAMBDA1|GAMMA1|EPS_MIN|D_MAX)\b", code.files[f"{m.name}.h"])
+    scalars = {"H": m.h, "ALPHA": m.alpha, "G_MIN": m.g_min}
     lines = [f'#include <stdio.h>\n#include "{m.name}.h"\nint main(void)\n{{']
     lines += [f'    printf("{k} %.17g\\n", (double){P}_{k});' for k in scalars]
-    for i, G in enumerate(d["Gamma"], 1):
-        lines += [f"    {{ static const double g[] = {P}_GAMMA{i}; unsigned j;",
-                  f'      for (j = 0; j < sizeof g / sizeof g[0]; ++j) printf("GAMMA{i}_%u %.17g\\n", j, g[j]); }}']
     lines += ["    return 0;", "}"]
     (tmp_path / "design.c").write_text("\n".join(lines) + "\n")
     exe = tmp_path / "design"
@@ -118,9 +133,6 @@ def test_design_constants_agree_with_the_manifest(tmp_path):
     got = dict(line.split() for line in run([exe]).stdout.splitlines())
     for k, v in scalars.items():
         assert float(got[k]) == v, k
-    for i, G in enumerate(d["Gamma"], 1):
-        flat = [v for row in G for v in row]
-        assert [float(got[f"GAMMA{i}_{j}"]) for j in range(len(flat))] == flat
 
 
 def test_reference_differentiator_is_declared_for_firmware():

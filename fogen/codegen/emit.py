@@ -174,7 +174,7 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
         step=step, prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, history=history,
         model=m, version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
         functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
-        literal=printer.literal, libm=printer.libm, design=_design_macros(m, printer), status=list(status.items()),
+        literal=printer.literal, libm=printer.libm, design=_design_constants(m, printer), status=list(status.items()),
         gains=_gain_context(m, printer) if m.gains else None,
         make=_make_flags(), ref=ref, cmake=_cmake_flags(), toolchain_file=TOOLCHAIN_FILE,
         proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},
@@ -246,22 +246,23 @@ def _ref_context(m: PlantModel, history: str) -> dict:
     return out
 
 
-def _design_macros(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str]]:
-    """(macro suffix, value, comment) of the design constants (documentation: the
-    values are built into the expression functions; with runtime gains, the defaults)."""
+def _design_constants(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str]]:
+    """(name, value, meaning) of the design constants, for the header's comment block: the
+    values are built into the expression functions (with runtime gains: the defaults), so
+    they are no macros a caller could edit apart from the code."""
     lit = printer.literal
     m = m.constant()
-    out = [(f"C{i}", lit(float(c)), f"c_{i}") for i, c in enumerate(m.c, start=1)]
-    out += [(f"LAMBDA{i}", lit(float(v)), f"lambda_{i}") for i, v in enumerate(m.lam, start=1)]
+    out = [(f"c_{i}", lit(float(c)), "") for i, c in enumerate(m.c, start=1)]
+    out += [(f"lambda_{i}", lit(float(v)), "") for i, v in enumerate(m.lam, start=1)]
     for i, G in enumerate(m.Gamma, start=1):
         vals = ", ".join(lit(float(v)) for v in G)
-        out.append((f"GAMMA{i}", "{ " + vals + " }", f"Gamma_{i}, {G.rows} x {G.cols} row-major"))
-    out += [("ETA", lit(float(m.eta)), "eta"), ("A", lit(float(m.a)), "a: eps(t) = exp(-a t)"),
-            ("EPS_MIN", lit(float(m.eps_min)), "eps floor (0: the paper)")]
+        out.append((f"Gamma_{i}", "{ " + vals + " }", f"{G.rows} x {G.cols} row-major"))
+    out += [("eta", lit(float(m.eta)), ""), ("a", lit(float(m.a)), "eps(t) = exp(-a t)"),
+            ("eps_min", lit(float(m.eps_min)), "eps floor; 0: the paper")]
     if m.D_max is not None:
-        out.append(("D_MAX", lit(float(m.D_max)), "D_hat is kept in [0, D_MAX] (projection through its history)"))
+        out.append(("D_max", lit(float(m.D_max)), "D_hat is kept in [0, D_max]: projection through its history"))
     if m.dead_zone_width is not None:
-        out.append(("DEAD_ZONE", lit(float(m.dead_zone_width)), "the z_n-driven laws stop for |z_n| <= DEAD_ZONE"))
+        out.append(("dead_zone", lit(float(m.dead_zone_width)), "the z_n-driven laws stop for |z_n| <= dead_zone"))
     return out
 
 
@@ -375,16 +376,18 @@ def _step_context(m, printer: CPrinter, real: str, precision: str, history: str,
     sizes.update(CTRL_FI_HIST_PER_STATE=scheme.memory_per_state, SUBSTEPS=substeps,
                  PLANT_FI_HIST_PER_STATE=plant.memory_per_state, SIM_LOG=1 + m.n + m.n_est,
                  SMP_LOG=3 + m.n + m.n_est)
-    # D_MAX of the history clamp: the macro, or with runtime gains the controller's current value
+    # D_max of the history clamp: the literal of the law's min(max(D_hat, 0), D_max), or with
+    # runtime gains the controller's current value (never a macro the law does not read)
     d_max_gain = f"{P}_GAIN_D_MAX" if m.gains and m.D_max is not None else None
+    d_max = None if m.D_max is None else printer.literal(float(m.numeric(m.D_max)))
     return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
                 g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), floor=printer.libm("floor"),
                 substeps=substeps,
                 sub_max=sub_max, classical=scheme.classical,
                 finite=_finite_test(precision),
-                d_max=None if m.D_max is None else printer.literal(float(m.numeric(m.D_max))),
-                d_max_ctrl=f"c->gains.v[{d_max_gain}]" if d_max_gain else f"{P}_D_MAX",
-                d_max_sim=f"s->gains.v[{d_max_gain}]" if d_max_gain else f"{P}_D_MAX",
+                d_max=d_max,
+                d_max_ctrl=f"c->gains.v[{d_max_gain}]" if d_max_gain else d_max,
+                d_max_sim=f"s->gains.v[{d_max_gain}]" if d_max_gain else d_max,
                 region=_region_context(m, printer) if region_guard else None,
                 rate_max=printer.literal(float(m.rate_max)) if m.rate_max is not None else None)
 
