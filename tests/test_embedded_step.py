@@ -834,7 +834,7 @@ inline bool isfinite(Counted a) { return std::isfinite(a.v); }
 #define FGC_F1(f) inline Counted f(Counted a) { ++fgc_ops; return std::f(a.v); }
 #define FGC_F2(f) inline Counted f(Counted a, Counted b) { ++fgc_ops; return std::f(a.v, b.v); }
 FGC_F1(exp) FGC_F1(fabs) FGC_F1(sqrt) FGC_F1(sin) FGC_F1(cos) FGC_F1(tan) FGC_F1(tanh) FGC_F1(atan)
-FGC_F1(log) FGC_F1(sinh) FGC_F1(cosh) FGC_F1(cbrt) FGC_F2(fmax) FGC_F2(fmin) FGC_F2(hypot) FGC_F2(pow)
+FGC_F1(log) FGC_F1(sinh) FGC_F1(cosh) FGC_F1(cbrt) FGC_F1(floor) FGC_F2(fmax) FGC_F2(fmin) FGC_F2(hypot) FGC_F2(pow)
 FGC_F2(atan2) FGC_F2(copysign)
 """
 
