@@ -1,6 +1,6 @@
 """Long run of the fixed-memory Caputo differentiator: 1.2e6 samples (t = 12,000 s, h = 0.01)
 of sin(t/2), alpha 0.5 and 0.98, the scheme designed for that horizon (the C of
-templates/fracdiff.c.j2 through tests/support/c_differentiator.py).
+templates/ref.c.j2, what firmware builds ship, through tests/support/c_differentiator.py).
 
 Verdict (exit 0 PASS, 1 FAIL; a check, not a timing: `make soak` runs it after `make test`):
 every sample is taken and none is flagged beyond the horizon; the deviation from full-memory

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from support.c_integrator import STRICT_FLAGS, CIntegrator, compile_check, translation_unit
-from fogen.fractional.c_render import double_literal, render_integrator
+from fogen.codegen.integrator_c import double_literal, render_integrator
 from fogen.fractional.fixed_memory import FixedMemoryPECE, design_scheme
 
 H = 0.01

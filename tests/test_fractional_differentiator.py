@@ -1,5 +1,6 @@
-"""The fixed-memory Caputo differentiator (fogen/fractional/differentiator.py,
-templates/fracdiff.{h,c}.j2): exact Caputo derivatives, the L1 error bound and
+"""The fixed-memory Caputo differentiator (fogen/fractional/differentiator.py; its C is
+the one every firmware build ships, templates/ref.{h,c}.j2, rendered on its own by
+fogen.codegen.differentiator_c): exact Caputo derivatives, the L1 error bound and
 order, jumps, C vs the Python twin (bit for bit), float rounding bounds, fixed
 memory, the saturating counter and the horizon flag. The long run (1.2e6 samples) is
 benchmarks/differentiator_long_run.py, run by `make soak`."""
@@ -19,7 +20,8 @@ from support.c_differentiator import (COMPILERS, STRICT_FLAGS, CDifferentiator, 
                                       translation_unit)
 from support.differentiator_bounds import exact, l1_bound, soe_bound
 from fogen.core.symbols import TIME, unit_step
-from fogen.fractional.c_render import double_literal, render_differentiator
+from fogen.codegen.differentiator_c import render_differentiator
+from fogen.codegen.integrator_c import double_literal
 from fogen.fractional.caputo import reference_signal
 from fogen.fractional.differentiator import (
     COUNTER_MAX,
@@ -299,12 +301,14 @@ def test_float_within_the_rounding_bound(alpha, h):
 # --------------------------------------------------------------------------- memory, counter, horizon
 
 def _layout(s, ct):
+    """The C struct <prefix>_ref (templates/ref.h.j2) and its history fields."""
     if s.classical:
-        fields = [("k", ctypes.c_ulong), ("r_last", ct)]
+        hist = [("r_last", ct)]
+        fields = hist + [("k", ctypes.c_uint32)]
     else:
-        fields = [("k", ctypes.c_ulong), ("pos", ctypes.c_int), ("r_last", ct),
-                  ("win", ct * s.K), ("z", ct * s.M)]
-    return type("Layout", (ctypes.Structure,), {"_fields_": fields}), fields
+        hist = [("win", ct * s.K), ("z", ct * s.M), ("r_last", ct)]
+        fields = hist + [("pos", ctypes.c_int32), ("k", ctypes.c_uint32)]
+    return type("Layout", (ctypes.Structure,), {"_fields_": fields}), hist
 
 
 @pytest.mark.parametrize("hist,ct,dt", [("double", ctypes.c_double, np.float64), ("float", ctypes.c_float, np.float32)])
@@ -344,12 +348,11 @@ def test_memory_is_fixed():
                             (1.0, "double", ctypes.c_double)):
         s = scheme(alpha)
         c = CDifferentiator(s, hist, hist)
-        layout, fields = _layout(s, ct)
+        layout, hist_fields = _layout(s, ct)                           # (win, z,) r_last
         assert c.state_size() == ctypes.sizeof(layout)
-        hist_fields = fields[1:] if s.classical else fields[2:]         # r_last (, win, z)
         assert sum(ctypes.sizeof(f[1]) for f in hist_fields) == s.memory_per_state * ctypes.sizeof(ct)
-        hdr, _ = render_differentiator(s, "fd", "fd_real", "fd_hist", double_literal)
-        assert f"#define FD_HIST_PER_STATE {s.memory_per_state}\n" in hdr
+        hdr, _ = render_differentiator(s, "fd", hist, hist, double_literal)
+        assert f"#define FD_REF_WINDOW {s.K} " in hdr and f"#define FD_REF_MODES {s.M} " in hdr
         for n in (1000, 1_000_000):
             r = np.sin(0.5 * np.arange(n + 1) * H)
             out, changed = c.guarded(r)
@@ -387,11 +390,12 @@ def test_counter_saturates_without_resetting_the_memory(alpha):
     twin = np.array([tw.step(v) for v in r[1:]])
     assert tw.k == COUNTER_MAX and np.array_equal(_bits(twin), _bits(ref))
     assert tw.beyond_horizon() == (not s.classical)
-    small = FixedMemoryDifferentiator(s, counter_max=2 ** 32 - 1)    # a 32-bit unsigned long
-    small.init(r[0])
-    small.k = 2 ** 32 - 10
-    assert np.array_equal(_bits(np.array([small.step(v) for v in r[1:]])), _bits(ref))
-    assert small.k == 2 ** 32 - 1
+    assert COUNTER_MAX == 2 ** 32 - 1                         # the uint32_t k of <name>_ref
+    wide = FixedMemoryDifferentiator(s, counter_max=2 ** 64 - 1)    # a wider counter: the same outputs
+    wide.init(r[0])
+    wide.k = 2 ** 64 - 10
+    assert np.array_equal(_bits(np.array([wide.step(v) for v in r[1:]])), _bits(ref))
+    assert wide.k == 2 ** 64 - 1
 
 
 def test_beyond_horizon_flag():
@@ -415,33 +419,33 @@ def test_strict_compile(alpha, real, hist, compiler):
     compile_check(translation_unit(scheme(alpha), real, hist, driver=False), compiler)
 
 
-def test_symbols_prefixed_no_libm_shared_constants():
+def test_symbols_prefixed_no_libm():
+    """Two units in one translation unit: every symbol carries its prefix, nothing is
+    imported (no libm), the macros and a comment above each prototype are there."""
     s = scheme(0.5)
-    h1, c1 = render_differentiator(s, "plant_ref", "my_real", "my_hist", double_literal,
-                                   const_prefix="plant_rk")
-    h2, c2 = render_differentiator(s, "plant_ref2", "my_real", "my_hist", double_literal,
-                                   emit_constants=False, const_prefix="plant_rk")
-    assert "static const my_hist plant_rk_" in c1 and "static const" not in c2
-    syms = _nm("typedef double my_real;\ntypedef double my_hist;\n" + h1 + h2 + c1 + c2)
+    h1, c1 = render_differentiator(s, "plant", "double", "double", double_literal)
+    h2, c2 = render_differentiator(s, "plant2", "float", "double", double_literal)
+    assert "static const plant_hist_real plant_ref_b[4]" in c1
+    syms = _nm(h1 + h2 + c1 + c2)
     assert not [n for kind, n in syms if kind == "U"]          # no libm, no other imports
     for kind, n in syms:
         if kind.upper() in "TDRB" and not n.startswith("."):
-            assert n.startswith(("plant_ref_", "plant_ref2_", "plant_rk_")), n
+            assert n.startswith(("plant_ref_", "plant2_ref_", "plant_finite", "plant2_finite")), n
     names = {n for _, n in syms}
-    for p in ("plant_ref", "plant_ref2"):
-        for fn in ("init", "step", "beyond_horizon"):
-            assert f"{p}_{fn}" in names
-    for macro in ("PLANT_REF_WINDOW 4", f"PLANT_REF_MODES {s.M}",
-                  f"PLANT_REF_HIST_PER_STATE {s.memory_per_state}",
-                  f"PLANT_REF_HORIZON_STEPS {s.horizon_steps}UL"):
-        assert f"#define {macro}\n" in h1
-    for banned in ("malloc", "exp(", "pow(", "#include", "static my_", "static int"):
+    for p in ("plant", "plant2"):
+        for fn in ("init", "step", "beyond_horizon", "size"):
+            assert f"{p}_ref_{fn}" in names
+    for macro in ("PLANT_REF_WINDOW 4", f"PLANT_REF_MODES {s.M}", f"PLANT_REF_HORIZON_STEPS {s.horizon_steps}u"):
+        assert f"#define {macro}" in h1
+    for banned in ("malloc", "exp(", "pow(", "static plant_real", "static plant_hist_real"):
         assert banned not in c1 + h1
-    for decl in ("void plant_ref_init(", "my_real plant_ref_step(", "int plant_ref_beyond_horizon("):
-        i = h1.index(decl)                                     # a comment right above each prototype
-        assert h1.rfind("/*", 0, i) > h1.rfind(";", 0, i)
+    for decl in ("void plant_ref_init(", "plant_real plant_ref_step(", "int32_t plant_ref_beyond_horizon(",
+                 "uint32_t plant_ref_size("):
+        assert h1[:h1.index(decl)].rstrip().endswith("*/"), decl     # a comment right above each prototype
     with pytest.raises(ValueError):
         render_differentiator(s, "bad prefix", "double", "double", double_literal)
+    with pytest.raises(ValueError):
+        render_differentiator(s, "fd", "long double", "double", double_literal)
 
 
 def test_render_is_deterministic():

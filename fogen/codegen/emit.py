@@ -2,8 +2,9 @@
 
 The derived expressions are compiled to CasADi SX graphs (casadi_graph.py),
 printed as straight-line C in the chosen precision (cprinter.py) and placed
-into Jinja templates (templates/*.j2). Every symbol carries the spec name as
-prefix; work memory is owned by the caller (`<NAME>_WORK_SIZE` reals), so
+into Jinja templates (templates/*.j2; their typed contexts: context.py; the
+build's options, printer and templates: CBackend). Every symbol carries the
+spec name as prefix; work memory is owned by the caller (`<NAME>_WORK_SIZE` reals), so
 several controllers link into one firmware and nothing is allocated.
 
 Output is deterministic: the same spec and options give the same bytes, on
@@ -14,12 +15,10 @@ writes nothing (acados-style skip; fogen.codegen.output).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import jinja2
 import sympy as sp
 
 from fogen import __version__
@@ -29,6 +28,8 @@ from fogen.codegen.ir import GraphFunction
 from fogen.codegen.manifest import GainSlot, Manifest, Scheme
 from fogen.codegen.manifest import Slot as MSlot
 from fogen.codegen.output import differences, seal, write  # noqa: F401  (write: re-exported)
+from fogen.codegen.context import (ControllerContext, design_constants, function_context, gain_context,
+                                   reference_context, step_context)
 from fogen.codegen.signatures import (
     CSignature,
     controller_signatures,
@@ -37,23 +38,17 @@ from fogen.codegen.signatures import (
     reference_simulation_signatures,
     simulation_signatures,
     status_codes,
-    wrap,
     wrap_c,
     wrapper_signatures,
 )
 from fogen.codegen.cprinter import CPrinter
+from fogen.codegen.templates import TEMPLATE_DIR, fields_of, template_env
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
 from fogen.core.errors import FogenError
-from fogen.core.precision import Precision
 from fogen.frontend.schema import DEFAULT_SUBSTEPS
-from fogen.fractional.c_render import TableSet, c_table, integrator_doc, render_core
-from fogen.fractional.differentiator import MODE_FLUSH, design_differentiator
-from fogen.fractional.fixed_memory import design_scheme
-from fogen.core.resources import templates_dir
 from fogen.toolchain.compilers import C_WARNINGS, CORTEX_M4_CPU, FIRMWARE_CODEGEN, WARNINGS
 
-TEMPLATE_DIR = templates_dir()
 TEMPLATES = ("controller.h.j2", "controller.c.j2", "Makefile.j2")
 #: Firmware integration beside the C (docs/firmware.md): CMake project, arm-none-eabi
 #: toolchain file and the example main_<name>.c (the last only with a controller step).
@@ -77,15 +72,6 @@ class EmittedCode:
 def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunction, ...]:
     """The expression functions of the table, compiled."""
     return tuple(compile_function(ctrl.dag, fs, precision) for fs in function_table(ctrl))
-
-
-@functools.lru_cache(maxsize=1)
-def _template_env() -> jinja2.Environment:
-    """One environment per process: it compiles each template once (jinja reloads a changed file)."""
-    return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)), keep_trailing_newline=True,
-        undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
-    )
 
 
 #: The packages whose source shapes the emitted files (the study, sweeps and the CLI do not),
@@ -139,6 +125,47 @@ def stamp_matches(out_dir: Path, name: str, build: str) -> bool:
     return not differences(out_dir, name, build)
 
 
+@dataclass(frozen=True)
+class CBackend:
+    """The options of one C build: the names (prefix, its scalar type), the precisions, the
+    printer of the expressions, the sampled driver's substeps, the build-system flags
+    (from fogen.toolchain.compilers) and the templates it renders (`outputs`; all in
+    fogen.codegen.templates' one environment)."""
+
+    prefix: str
+    precision: str
+    history: str
+    substeps: int
+    printer: CPrinter
+    make: dict
+    cmake: dict
+
+    @property
+    def real(self) -> str:
+        return f"{self.prefix}_real"
+
+    def outputs(self, with_step: bool) -> tuple[tuple[str, str], ...]:
+        """(template, file) of every rendered file, in order: the C and the Makefile, the CMake
+        files, and with a controller step the example main_<name>.c."""
+        files = (f"{self.prefix}.h", f"{self.prefix}.c", "Makefile", "CMakeLists.txt", TOOLCHAIN_FILE)
+        out = tuple(zip((*TEMPLATES, *CMAKE_TEMPLATES), files))
+        return out + (((EXAMPLE_TEMPLATE, f"main_{self.prefix}.c"),) if with_step else ())
+
+    @classmethod
+    def of(cls, m: PlantModel, precision: str | None = None, history: str | None = None,
+           substeps: int | None = None) -> "CBackend":
+        """The backend of model m (defaults: the spec's precision, history = precision, SUBSTEPS)."""
+        precision = precision or m.precision
+        history = history or precision
+        if history not in ("double", "float"):
+            raise FogenError(f"history precision must be double or float, got {history!r}")
+        substeps = SUBSTEPS if substeps is None else int(substeps)
+        if substeps < 1:
+            raise FogenError(f"substeps must be a positive integer, got {substeps}")
+        return cls(m.name, precision, history, substeps, CPrinter(precision, f"{m.name}_real"),
+                   _make_flags(), _cmake_flags())
+
+
 def emit(ctrl: Controller, precision: str | None = None, history: str | None = None,
          substeps: int | None = None) -> EmittedCode:
     """Render the C of `ctrl`. precision: scalar type (default the spec's);
@@ -146,49 +173,36 @@ def emit(ctrl: Controller, precision: str | None = None, history: str | None = N
     plant nodes per controller sample in the sampled simulation driver
     (default SUBSTEPS)."""
     m = ctrl.model
-    precision = precision or m.precision
-    prefix = m.name
-    real = f"{prefix}_real"
-    printer = CPrinter(precision, real)
-    history = history or precision
-    if history not in ("double", "float"):
-        raise FogenError(f"history precision must be double or float, got {history!r}")
-    substeps = SUBSTEPS if substeps is None else int(substeps)
-    if substeps < 1:
-        raise FogenError(f"substeps must be a positive integer, got {substeps}")
+    be = CBackend.of(m, precision, history, substeps)
+    prefix, real, printer, precision, history = be.prefix, be.real, be.printer, be.precision, be.history
     functions = controller_functions(ctrl, precision)
-    bh = build_hash(m, precision, history, substeps)
+    bh = build_hash(m, precision, history, be.substeps)
     bodies = [printer.body(f) for f in functions]
     sizes = {"NX": m.n, "NEST": m.n_est, "NTHETA": m.n_theta,
              "WORK_SIZE": max([1, *(b.work_size for b in bodies)])}
     if m.gains:
         sizes["NGAINS"] = len(m.gains)
-    step = _step_context(m, printer, real, precision, history, sizes, substeps)
+    step = step_context(m, printer, real, precision, history, sizes, be.substeps)
     signatures = _signatures(functions, step is not None, m.runtime_gains)
     status = status_codes(m.runtime_gains, m.region is not None and m.region.guard and step is not None)
-    ref = _ref_context(m, history) if step is not None else None
+    ref = reference_context(m, history) if step is not None else None
     if ref is not None:
-        sizes.update(REF_WINDOW=ref["K"], REF_MODES=ref["M"])
-    env = _template_env()
-    context = dict(
+        sizes.update(REF_WINDOW=ref.K, REF_MODES=ref.M)
+    context = fields_of(ControllerContext(
         step=step, prefix=prefix, PREFIX=prefix.upper(), real=real, precision=precision, history=history,
         model=m, version=__version__, spec_hash=m.spec_hash, build_hash=bh, sizes=sizes,
-        functions=[_render_data(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)],
-        literal=printer.literal, libm=printer.libm, design=_design_constants(m, printer), status=list(status.items()),
-        gains=_gain_context(m, printer) if m.gains else None,
-        make=_make_flags(), ref=ref, cmake=_cmake_flags(), toolchain_file=TOOLCHAIN_FILE,
+        functions=tuple(function_context(printer, f, b, sig, prefix) for f, b, sig in zip(functions, bodies, signatures)),
+        literal=printer.literal, libm=printer.libm, design=design_constants(m, printer), status=tuple(status.items()),
+        gains=gain_context(m, printer) if m.gains else None,
+        make=be.make, ref=ref, cmake=be.cmake, toolchain_file=TOOLCHAIN_FILE,
         proto={sig.name: sig.wrapped(prefix, real) for sig in signatures},
-        sig={sig.name: sig for sig in signatures},
-    )
+        sig={sig.name: sig for sig in signatures}, finite=step.finite if step is not None else None))
+    env = template_env()
+    wrapping = {f"{prefix}.h": _wrap_body, f"{prefix}.c": _wrap_body, f"main_{prefix}.c": _wrap_example}
     files = {}
-    for tpl, out in zip(TEMPLATES, (f"{prefix}.h", f"{prefix}.c", "Makefile")):
+    for tpl, out in be.outputs(step is not None):
         text = env.get_template(tpl).render(template=tpl, **context)
-        files[out] = text if out == "Makefile" else _wrap_body(text)
-    for tpl, out in zip(CMAKE_TEMPLATES, ("CMakeLists.txt", TOOLCHAIN_FILE)):
-        files[out] = env.get_template(tpl).render(template=tpl, **context)
-    if step is not None:
-        files[f"main_{prefix}.c"] = _wrap_example(env.get_template(EXAMPLE_TEMPLATE).render(
-            template=EXAMPLE_TEMPLATE, **context))
+        files[out] = wrapping[out](text) if out in wrapping else text
     manifest = _manifest(m, precision, history, bh, sizes, signatures, step, status)
     files[f"{prefix}.json"] = seal(manifest.to_json(), files)      # every file's sha256, and its own
     return EmittedCode(prefix, precision, bh, files, functions, sizes, Manifest.from_json(files[f"{prefix}.json"]))
@@ -225,47 +239,6 @@ def _cmake_flags() -> dict[str, str]:
             "CPU": " ".join(CORTEX_M4_CPU), "FIRMWARE": " ".join((*CORTEX_M4_CPU, *FIRMWARE_CODEGEN))}
 
 
-def _ref_context(m: PlantModel, history: str) -> dict:
-    """The on-target differentiator of the reference (<name>_ref_*, templates/ref.*.j2): the
-    scheme of fogen.fractional.differentiator for the build's alpha, h, horizon and tol,
-    its tables in the history type (the literals denote the twin's values exactly)."""
-    s = design_differentiator(float(m.alpha), float(m.h), float(m.horizon), float(m.tol))
-    hist = CPrinter(history, f"{m.name}_hist_real").literal
-
-    def table(values) -> str:
-        return c_table(values, hist)
-
-    out = dict(scheme=s, classical=s.classical, K=s.K, M=s.M, memory=s.memory_per_state,
-               horizon_steps=int(min(s.horizon_steps, 2 ** 32 - 1)), tol_text="%.1e" % s.tol,
-               valid_text="%g" % s.valid_horizon, fit_text="%g" % s.fit_horizon,
-               err_text="%.2e" % s.kernel_rel_err)
-    if s.classical:
-        out.update(inv_h=hist(s.b[0]))
-    else:
-        out.update(b=table(s.b), F=table(s.F), B=table(s.B), tiny=hist(MODE_FLUSH))
-    return out
-
-
-def _design_constants(m: PlantModel, printer: CPrinter) -> list[tuple[str, str, str]]:
-    """(name, value, meaning) of the design constants, for the header's comment block: the
-    values are built into the expression functions (with runtime gains: the defaults), so
-    they are no macros a caller could edit apart from the code."""
-    lit = printer.literal
-    m = m.constant()
-    out = [(f"c_{i}", lit(float(c)), "") for i, c in enumerate(m.c, start=1)]
-    out += [(f"lambda_{i}", lit(float(v)), "") for i, v in enumerate(m.lam, start=1)]
-    for i, G in enumerate(m.Gamma, start=1):
-        vals = ", ".join(lit(float(v)) for v in G)
-        out.append((f"Gamma_{i}", "{ " + vals + " }", f"{G.rows} x {G.cols} row-major"))
-    out += [("eta", lit(float(m.eta)), ""), ("a", lit(float(m.a)), "eps(t) = exp(-a t)"),
-            ("eps_min", lit(float(m.eps_min)), "eps floor; 0: the paper")]
-    if m.D_max is not None:
-        out.append(("D_max", lit(float(m.D_max)), "D_hat is kept in [0, D_max]: projection through its history"))
-    if m.dead_zone_width is not None:
-        out.append(("dead_zone", lit(float(m.dead_zone_width)), "the z_n-driven laws stop for |z_n| <= dead_zone"))
-    return out
-
-
 def _signatures(functions, with_step: bool, gains: bool = False) -> tuple[CSignature, ...]:
     """Every public C function of the build, in header order."""
     out = [expression_signature(f) for f in functions] + list(wrapper_signatures(gains))
@@ -273,25 +246,6 @@ def _signatures(functions, with_step: bool, gains: bool = False) -> tuple[CSigna
         out += [*controller_signatures(gains), *reference_signatures(), *simulation_signatures(gains),
                 *reference_simulation_signatures()]
     return tuple(out)
-
-
-def _gain_context(m: PlantModel, printer: CPrinter) -> dict:
-    """What the templates need for a runtime-gain build (docs/method.md#runtime-gains): the
-    layout macros with their defaults, the ranges of gains that must be > 0 and the Gamma_i
-    blocks checked by Cholesky."""
-    P = m.name.upper()
-    slots = [dict(macro=f"{P}_GAIN_{g.name.upper()}", index=k, meaning=g.meaning,
-                  default=printer.literal(float(g.default)), rule=g.rule) for k, g in enumerate(m.gains)]
-    positive, start = [], None
-    for k, g in enumerate([*m.gains, None]):
-        if g is not None and g.rule == "positive":
-            start = k if start is None else start
-        elif start is not None:
-            positive.append((start, k))
-            start = None
-    blocks = [dict(i=i, q=G.rows, first=f"{P}_GAIN_GAMMA{i}_1_1") for i, G in enumerate(m.Gamma, start=1)]
-    return dict(slots=slots, positive=positive, blocks=blocks, q_max=max(G.rows for G in m.Gamma),
-                sqrt=printer.libm("sqrt"))
 
 
 def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict, signatures, step,
@@ -311,17 +265,17 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
                           float(scheme.horizon), float(scheme.valid_horizon), float(scheme.tol),
                           bool(graded and scheme.graded is not None), guard)
         guard = f"{P}_NO_SIM"
-        schemes = (one("ctrl", step["scheme"], m.n_est, False, ""),
-                   one("sim", step["scheme"], m.n + m.n_est, True, guard),
-                   one("plant", step["plant_scheme"], m.n, False, guard))
+        schemes = (one("ctrl", step.scheme, m.n_est, False, ""),
+                   one("sim", step.scheme, m.n + m.n_est, True, guard),
+                   one("plant", step.plant_scheme, m.n, False, guard))
     return Manifest(
         name=m.name, precision=str(precision), history=str(history), fogen_version=__version__,
         spec_hash=m.spec_hash, build_hash=bh,
         files={"header": f"{m.name}.h", "source": f"{m.name}.c", "makefile": "Makefile",
                "manifest": f"{m.name}.json", "cmake": "CMakeLists.txt", "cmake_toolchain_arm": TOOLCHAIN_FILE,
                **({"example": f"main_{m.name}.c"} if step is not None else {})},
-        sizes=dict(sizes), alpha=float(m.alpha), h=m.h, substeps=step["substeps"] if step else None,
-        g_min=step["g_min"] if step else None,
+        sizes=dict(sizes), alpha=float(m.alpha), h=m.h, substeps=step.substeps if step else None,
+        g_min=step.g_min if step else None,
         status={k: v for k, (v, _) in status.items()} if step else {},
         states=tuple(x.name for x in m.x),
         estimates=tuple(MSlot(s.name, k, f"{P}_EST_{s.name.upper()}", s.meaning) for k, s in enumerate(m.estimates)),
@@ -341,89 +295,3 @@ def _manifest(m: PlantModel, precision: str, history: str, bh: str, sizes: dict,
                   "regenerate with `fogen build <spec.yaml>`",
         gains=gains,
     )
-
-
-def _step_context(m, printer: CPrinter, real: str, precision: str, history: str, sizes: dict,
-                  substeps: int) -> dict | None:
-    """The integrator, the step and the simulation drivers, when a sampling period is known.
-
-    One integrator implementation serves three table sets: the controller's
-    (step h, plain start: every node is a sample), the joint simulation's
-    (step h, graded start-up) and the sampled plant's (step h / substeps,
-    plain start); the last two only in simulation builds (not <NAME>_NO_SIM).
-    The integrator history has its own type, `<name>_hist_real`: by default
-    the scalar type. A float build with history = "double" is 3e-8 from the
-    all-double build instead of 9e-5 (docs/integrator.md) but needs double
-    arithmetic (soft-float on a Cortex-M4F)."""
-    if m.h is None:
-        return None
-    P = m.name.upper()
-    scheme = design_scheme(m.alpha, m.h, m.horizon, m.tol, graded_startup=True)
-    plant = design_scheme(m.alpha, m.h / substeps, m.horizon, m.tol, graded_startup=False)
-    hist = f"{m.name}_hist_real"
-    hist_literal = CPrinter(history, hist).literal
-    guard = f"{P}_NO_SIM"
-    sets = [TableSet("ctrl", scheme, False, None, "the controller's adaptive laws: step h, plain start"),
-            TableSet("sim", scheme, True, guard, "the joint closed-loop simulation: step h, graded start-up"),
-            TableSet("plant", plant, False, guard, f"the sampled plant: step h / {substeps}, plain start")]
-    core = f"{m.name}_fi"
-    region_guard = m.region is not None and m.region.guard
-    source = render_core(core, real, hist, sets, hist_literal, next_time_guard=guard, define_sub_max=False,
-                         clamp=m.D_max is not None or region_guard)
-    doc = integrator_doc(core, scheme, hist, "ctrl (the controller's estimates), sim (joint closed loop), "
-                         "plant (sampled plant)")
-    sub_max = scheme.graded.m if (scheme.graded is not None and not scheme.classical) else 1
-    sizes.update(CTRL_FI_HIST_PER_STATE=scheme.memory_per_state, SUBSTEPS=substeps,
-                 PLANT_FI_HIST_PER_STATE=plant.memory_per_state, SIM_LOG=1 + m.n + m.n_est,
-                 SMP_LOG=3 + m.n + m.n_est)
-    # D_max of the history clamp: the literal of the law's min(max(D_hat, 0), D_max), or with
-    # runtime gains the controller's current value (never a macro the law does not read)
-    d_max_gain = f"{P}_GAIN_D_MAX" if m.gains and m.D_max is not None else None
-    d_max = None if m.D_max is None else printer.literal(float(m.numeric(m.D_max)))
-    return dict(fi_source=source, fi_doc=doc, scheme=scheme, plant_scheme=plant, h=m.h,
-                g_min=Precision(precision).g_min, fabs=printer.libm("fabs"), floor=printer.libm("floor"),
-                substeps=substeps,
-                sub_max=sub_max, classical=scheme.classical,
-                finite=_finite_test(precision),
-                d_max=d_max,
-                d_max_ctrl=f"c->gains.v[{d_max_gain}]" if d_max_gain else d_max,
-                d_max_sim=f"s->gains.v[{d_max_gain}]" if d_max_gain else d_max,
-                region=_region_context(m, printer) if region_guard else None,
-                rate_max=printer.literal(float(m.rate_max)) if m.rate_max is not None else None)
-
-
-def _region_context(m, printer: CPrinter) -> dict:
-    """The region guard's box (docs/method.md#region-guard): literals of x's bounds and r's."""
-    return dict(x_lo=", ".join(printer.literal(lo) for lo, _ in m.region.x),
-                x_hi=", ".join(printer.literal(hi) for _, hi in m.region.x),
-                r_lo=printer.literal(m.region.r[0]), r_hi=printer.literal(m.region.r[1]))
-
-
-def _finite_test(precision: str) -> dict[str, str]:
-    """The IEEE 754 bit pattern test of finiteness (immune to -ffast-math)."""
-    if precision == "double":
-        return {"bits": "uint64_t", "mask": "UINT64_C(0x7FF0000000000000)", "size": "8"}
-    return {"bits": "uint32_t", "mask": "UINT32_C(0x7F800000)", "size": "4"}
-
-
-def _render_data(printer: CPrinter, f: GraphFunction, body, sig: CSignature, prefix: str) -> dict:
-    """What the templates need to print one function: its definition head, and its
-    body as parts (static functions taking only the ports they touch)."""
-    all_in = range(len(f.inputs))
-    parts = []
-    used_in: set[int] = set()
-    for k, part in enumerate(body.parts):
-        used_in.update(part.inputs)
-        params = ([printer.parameter(f.inputs[i], output=False) for i in part.inputs]
-                  + [(f"{printer.real} *{f.outputs[o].name}" if f.outputs[o].scalar
-                      else printer.parameter(f.outputs[o], output=True)) for o in part.outputs]
-                  + [f"{printer.real} work[{prefix.upper()}_WORK_SIZE]"])
-        name = f"{prefix}_{f.name}_part{k}"
-        parts.append(dict(
-            name=name, statements=part.statements, head=wrap(f"static void {name}", params),
-            uses_work=part.uses_work,
-            args=[f.inputs[i].name for i in part.inputs] + [f.outputs[o].name for o in part.outputs] + ["work"]))
-    unused = [f.inputs[k].name for k in all_in if k not in used_in]
-    if len(parts) == 1 and not parts[0]["uses_work"]:
-        unused.append("work")
-    return dict(fn=f, head=sig.wrapped(prefix, printer.real), parts=parts, unused=unused)

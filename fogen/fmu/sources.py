@@ -5,7 +5,7 @@
 sources/ holds everything a rebuild needs: the emitted controller (`<name>.c/.h`,
 unchanged), the FMI-independent model (`<id>_model.c/.h`), the FMI glue
 (`<id>_fmi2.c` or `<id>_fmi3.c`), for the plant its integrator on h / M
-(`<name>_plant_fi.c/.h`, fogen.fractional.c_render) and the FMI headers, which are
+(`<name>_plant_fi.c/.h`, fogen.codegen.integrator_c) and the FMI headers, which are
 taken from the installed fmpy (`fmpy/c-code`) at export time and not kept in
 fogen's repository; FMI 3 adds sources/buildDescription.xml.
 """
@@ -32,7 +32,7 @@ from fogen.core.resources import templates_dir
 from fogen.core.symbols import TIME
 from fogen.design.dag import ExprDAG
 from fogen.fmu.interface import Interface, Variable
-from fogen.fractional.c_render import render_integrator
+from fogen.codegen.integrator_c import render_integrator
 from fogen.fractional.fixed_memory import design_scheme
 
 #: The FMI headers of each version, as fmpy ships them (fmpy/c-code).
@@ -165,7 +165,7 @@ def render(fmu: Interface, code: EmittedCode, disturbance: sp.Expr | None = None
         ctx.update(d_statements=statements, d_uses_t=uses_t, d_text=str(disturbance))
         header, source = _plant_integrator(code, printer)
         guard = f"{name.upper()}_PLANT_FI_H_INCLUDED"
-        banner = env.get_template("banner.j2").render(origin="fogen.fractional.c_render", xml=False, **ctx)
+        banner = env.get_template("banner.j2").render(origin="fogen.codegen.integrator_c", xml=False, **ctx)
         sources[f"{name}_plant_fi.h"] = _wrapped(f"{banner}#ifndef {guard}\n#define {guard}\n\n"
                                                  f"#include \"{name}.h\"\n{header}\n#endif /* {guard} */\n")
         sources[f"{name}_plant_fi.c"] = _wrapped(f"{banner}#include \"{name}_plant_fi.h\"\n\n{source}")

@@ -12,13 +12,12 @@
     differentiator.py      fixed-memory Caputo differentiator of a sampled signal (L1 + SOE)
     l1.py                  the L1 Caputo derivative of a logged series
     stability.py           stability limits of the integrator and of the sampled loop
-    c_render.py            C rendering (templates/fracint.{h,c}.j2, fracdiff.{h,c}.j2)
 
-See docs/integrator.md.
+No C here: the integrator and the differentiator are printed by the C backend
+(fogen.codegen.integrator_c, fogen.codegen.differentiator_c). See docs/integrator.md.
 """
 
 from fogen.fractional.abm import AdamsBashforthMoulton
-from fogen.fractional.c_render import double_literal, render_differentiator, render_integrator
 from fogen.fractional.differentiator import (
     DifferentiatorScheme,
     FixedMemoryDifferentiator,
@@ -69,7 +68,4 @@ __all__ = [
     "design_differentiator",
     "design_scheme",
     "design_soe",
-    "double_literal",
-    "render_differentiator",
-    "render_integrator",
 ]

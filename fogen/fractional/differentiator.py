@@ -1,5 +1,5 @@
 """Fixed-memory Caputo differentiator of a sampled signal (L1 scheme + SOE
-history): scheme design, the Python twin of the C (templates/fracdiff.*.j2,
+history): scheme design, the Python twin of the C (templates/ref.*.j2,
 same order of operations, so C and Python agree bit for bit) and the
 full-memory L1 reference.
 
@@ -77,7 +77,6 @@ Work per sample: M (2 mul + 3 add) + K (mul + add) + 1 sub.
 
 from __future__ import annotations
 
-import ctypes
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -93,9 +92,9 @@ __all__ = ["DifferentiatorScheme", "FixedMemoryDifferentiator", "design_differen
 
 DEFAULT_WINDOW = 4
 DEFAULT_MARGIN = 10.0
-COUNTER_MAX = 2 ** (8 * ctypes.sizeof(ctypes.c_ulong)) - 1   # the C counter (unsigned long) on this host
+COUNTER_MAX = 2 ** 32 - 1          # the C sample counter (uint32_t k of <name>_ref)
 MODE_FLUSH = 2.0 ** -126          # |Z_m| below this (the smallest normal float) is set to 0
-HORIZON_STEPS_MAX = 4294967295    # the C macro <P>_HORIZON_STEPS is clipped to fit any unsigned long
+HORIZON_STEPS_MAX = 4294967295    # the C macro <P>_REF_HORIZON_STEPS is clipped to fit the uint32_t counter
 
 
 @dataclass(frozen=True)

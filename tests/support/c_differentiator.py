@@ -1,12 +1,13 @@
-"""Build the rendered C differentiator into a shared library and drive it via
-ctypes (tests and benchmarks only; nothing here is emitted).
+"""Build the shipped C differentiator (templates/ref.{h,c}.j2, the <name>_ref_* of every
+firmware build, rendered on its own by fogen.codegen.differentiator_c) into a shared
+library and drive it via ctypes (tests and benchmarks only; nothing here is emitted).
 
-The driver adds, around the rendered text (prefix fd):
-    fd_state_size()           sizeof(fd_state)
+The driver adds, around the rendered text (prefix fd: fd_ref, fd_ref_init, fd_ref_step,
+fd_ref_beyond_horizon, fd_ref_size):
     fd_run(r, n, out, flags, set_k, k0, k_end)
-                              fd_init(&s, r[0]); optionally s.k = k0 (test hook for the
-                              saturating counter); out[i] = fd_step(&s, r[i+1]),
-                              flags[i] = fd_beyond_horizon(&s), i < n; *k_end = s.k
+                              fd_ref_init(&s, r[0]); optionally s.k = k0 (test hook for the
+                              saturating counter); out[i] = fd_ref_step(&s, r[i+1]),
+                              flags[i] = fd_ref_beyond_horizon(&s), i < n; *k_end = s.k
     fd_guarded(r, n, out)     the same run with the state between two 64-byte guard
                               blocks; returns the number of guard bytes changed
 """
@@ -22,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fogen.fractional.c_render import double_literal, render_differentiator
+from fogen.codegen.differentiator_c import render_differentiator
+from fogen.codegen.integrator_c import double_literal
 from fogen.fractional.differentiator import DifferentiatorScheme
 
 STRICT_FLAGS = [
@@ -38,29 +40,24 @@ COMPILERS = {
 }
 
 _DRIVER = r"""
-size_t fd_state_size(void);
-void fd_run(const fd_real *r, long n, fd_real *out, int *flags, int set_k, unsigned long k0,
-            unsigned long *k_end);
+void fd_run(const fd_real *r, long n, fd_real *out, int *flags, int set_k, uint32_t k0, uint32_t *k_end);
 long fd_guarded(const fd_real *r, long n, fd_real *out);
 
-size_t fd_state_size(void) { return sizeof(fd_state); }
-
-void fd_run(const fd_real *r, long n, fd_real *out, int *flags, int set_k, unsigned long k0,
-            unsigned long *k_end)
+void fd_run(const fd_real *r, long n, fd_real *out, int *flags, int set_k, uint32_t k0, uint32_t *k_end)
 {
-    fd_state s;
+    fd_ref s;
     long i;
-    fd_init(&s, r[0]);
+    fd_ref_init(&s, r[0]);
     if (set_k) {
         s.k = k0;
     }
     for (i = 0; i < n; ++i) {
-        const fd_real v = fd_step(&s, r[i + 1]);
+        const fd_real v = fd_ref_step(&s, r[i + 1]);
         if (out != 0) {
             out[i] = v;
         }
         if (flags != 0) {
-            flags[i] = fd_beyond_horizon(&s);
+            flags[i] = (int)fd_ref_beyond_horizon(&s);
         }
     }
     if (k_end != 0) {
@@ -70,7 +67,7 @@ void fd_run(const fd_real *r, long n, fd_real *out, int *flags, int set_k, unsig
 
 struct fd_guarded_state {
     unsigned char pre[64];
-    fd_state s;
+    fd_ref s;
     unsigned char post[64];
 };
 
@@ -82,9 +79,9 @@ long fd_guarded(const fd_real *r, long n, fd_real *out)
         g.pre[i] = 0xA5;
         g.post[i] = 0x5A;
     }
-    fd_init(&g.s, r[0]);
+    fd_ref_init(&g.s, r[0]);
     for (i = 0; i < n; ++i) {
-        out[i] = fd_step(&g.s, r[i + 1]);
+        out[i] = fd_ref_step(&g.s, r[i + 1]);
     }
     for (i = 0; i < 64; ++i) {
         changed += (g.pre[i] != 0xA5) + (g.post[i] != 0x5A);
@@ -101,13 +98,10 @@ def float_literal(x: float) -> str:
 
 def translation_unit(scheme: DifferentiatorScheme, real: str = "double", hist: str = "double",
                      prefix: str = "fd", driver: bool = True) -> str:
-    lit = double_literal if real == "double" else float_literal
-    hlit = double_literal if hist == "double" else float_literal
-    hdr, src = render_differentiator(scheme, prefix, f"{prefix}_real", f"{prefix}_hist", lit,
-                                     hist_literal=hlit)
-    text = (f"#include <stddef.h>\ntypedef {real} {prefix}_real;\ntypedef {hist} {prefix}_hist;\n"
-            + hdr + "\n" + src)
-    return text + (_DRIVER if driver else "")
+    """The shipped differentiator as one translation unit (samples of type `real`, history
+    `hist`; tables as the cprinter writes them), with the test driver (prefix fd only)."""
+    hdr, src = render_differentiator(scheme, prefix, real, hist, double_literal if hist == "double" else float_literal)
+    return hdr + "\n" + src + (_DRIVER if driver else "")
 
 
 def compile_check(text: str, compiler: str = "gcc") -> None:
@@ -130,7 +124,7 @@ class CDifferentiator:
         self.real = real
         text = translation_unit(scheme, real, hist)
         key = hashlib.sha256((text + opt).encode()).hexdigest()[:16]
-        bdir = Path(build_dir or os.path.join(tempfile.gettempdir(), f"fogen_fracdiff_{os.getuid()}"))
+        bdir = Path(build_dir or os.path.join(tempfile.gettempdir(), f"fogen_refdiff_{os.getuid()}"))
         bdir.mkdir(parents=True, exist_ok=True)
         so = bdir / f"fd_{key}.so"
         if not so.exists():
@@ -146,34 +140,34 @@ class CDifferentiator:
         self.lib = L = ctypes.CDLL(str(so))
         self.np_real = np.float64 if real == "double" else np.float32
         rt = ctypes.c_double if real == "double" else ctypes.c_float
-        L.fd_state_size.restype = ctypes.c_size_t
-        L.fd_init.argtypes = [ctypes.c_void_p, rt]
-        L.fd_step.argtypes = [ctypes.c_void_p, rt]
-        L.fd_step.restype = rt
-        L.fd_beyond_horizon.argtypes = [ctypes.c_void_p]
-        L.fd_beyond_horizon.restype = ctypes.c_int
+        L.fd_ref_size.restype = ctypes.c_uint32
+        L.fd_ref_init.argtypes = [ctypes.c_void_p, rt]
+        L.fd_ref_step.argtypes = [ctypes.c_void_p, rt]
+        L.fd_ref_step.restype = rt
+        L.fd_ref_beyond_horizon.argtypes = [ctypes.c_void_p]
+        L.fd_ref_beyond_horizon.restype = ctypes.c_int32
         arr = np.ctypeslib.ndpointer(dtype=self.np_real, flags="C_CONTIGUOUS")
         L.fd_run.argtypes = [arr, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int,
-                             ctypes.c_ulong, ctypes.POINTER(ctypes.c_ulong)]
+                             ctypes.c_uint32, ctypes.POINTER(ctypes.c_uint32)]
         L.fd_run.restype = None
         L.fd_guarded.argtypes = [arr, ctypes.c_long, arr]
         L.fd_guarded.restype = ctypes.c_long
 
     def state_size(self) -> int:
-        return int(self.lib.fd_state_size())
+        return int(self.lib.fd_ref_size())
 
     # -- step-by-step API --------------------------------------------------
     def new_state(self):
         return ctypes.create_string_buffer(self.state_size())
 
     def init(self, st, r0) -> None:
-        self.lib.fd_init(st, float(r0))
+        self.lib.fd_ref_init(st, float(r0))
 
     def step(self, st, r) -> float:
-        return float(self.lib.fd_step(st, float(r)))
+        return float(self.lib.fd_ref_step(st, float(r)))
 
     def beyond_horizon(self, st) -> bool:
-        return bool(self.lib.fd_beyond_horizon(st))
+        return bool(self.lib.fd_ref_beyond_horizon(st))
 
     # -- loop in C -----------------------------------------------------------
     def samples(self, r) -> np.ndarray:
@@ -185,7 +179,7 @@ class CDifferentiator:
         n = r.size - 1
         out = np.zeros(n, dtype=self.np_real) if store else None
         flags = np.zeros(n, dtype=np.intc) if store else None
-        k_end = ctypes.c_ulong(0)
+        k_end = ctypes.c_uint32(0)
         self.lib.fd_run(r, n, out.ctypes.data if store else None, flags.ctypes.data if store else None,
                         int(k0 is not None), int(k0 or 0), ctypes.byref(k_end))
         if not store:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fogen.fractional.c_render import double_literal, render_integrator
+from fogen.codegen.integrator_c import double_literal, render_integrator
 from fogen.fractional.fixed_memory import FixedMemoryScheme
 
 from fogen.toolchain.cbuild import compile_shared, load
