@@ -22,10 +22,8 @@ import sympy as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fogen.design.derive import derive  # noqa: E402
-from fogen.codegen.emit import emit  # noqa: E402
+from fogen.codegen.pipeline import Build  # noqa: E402
 from fogen.fractional.abm import AdamsBashforthMoulton  # noqa: E402
-from fogen.design.model import build_model  # noqa: E402
 from fogen.fractional.caputo import reference_signal, signal_function  # noqa: E402
 from fogen.simulation.simulate import simulate  # noqa: E402
 from fogen.frontend.spec import load_spec  # noqa: E402
@@ -65,8 +63,8 @@ def main(argv=None) -> int:
     t_end = args.steps * h
     spec = dataclasses.replace(spec, integrator=dataclasses.replace(spec.integrator,
                                                                    horizon=max(spec.integrator.horizon, t_end)))
-    ctrl = derive(build_model(spec))
-    code = emit(ctrl)
+    b = Build(spec)
+    ctrl, code = b.derivation, b.code
     simulate(ctrl, code, t_end=10 * h, progress=False)   # compile outside the timing
     t0 = time.perf_counter()
     res = simulate(ctrl, code, t_end=t_end, progress=False)

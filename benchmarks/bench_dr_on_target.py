@@ -29,13 +29,10 @@ import sympy as sp
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 sys.path.insert(0, ROOT)
 
-from fogen.codegen.binding import bind  # noqa: E402
-from fogen.codegen.emit import emit  # noqa: E402
+from fogen.codegen.binding import open_library  # noqa: E402
+from fogen.codegen.pipeline import Build  # noqa: E402
 from fogen.core.symbols import TIME, unit_step  # noqa: E402
 from fogen.fractional.caputo import reference_signal  # noqa: E402
-from fogen.toolchain.cbuild import compile_shared, load  # noqa: E402
-from fogen.design.derive import derive  # noqa: E402
-from fogen.design.model import build_model  # noqa: E402
 from fogen.frontend.spec import load_spec, simulation_overrides  # noqa: E402
 from fogen.simulation.metrics import last_quarter, max_abs, total_variation_rate  # noqa: E402
 from fogen.simulation.simulate import simulate  # noqa: E402
@@ -55,7 +52,7 @@ REFERENCES = (("sin(0.5 t)", sp.sin(TIME / 2), 100.0, None),
 def ref_step_errors(code) -> None:
     """max |<name>_ref_step - exact D^alpha r| over the samples t_k > 0 (a jump: before it,
     and from 10 samples after it)."""
-    lib = bind(load(compile_shared(code.files, f"{code.name}.c")), code.manifest)
+    lib = open_library(code)
     m = code.manifest
     print(f"## {code.name}_ref_step (alpha = {m.alpha:g}, h = {m.h:g}, window {m.sizes['REF_WINDOW']}, "
           f"{m.sizes['REF_MODES']} modes) vs the exact D^alpha r\n")
@@ -89,8 +86,8 @@ def main(argv=None):
         args.t_end = 1.0
     for label, file in SPECS[:1] if args.smoke else SPECS:
         spec = simulation_overrides(load_spec(os.path.join(ROOT, "examples", file)), t_end=args.t_end)
-        ctrl = derive(build_model(spec))
-        code = emit(ctrl)
+        b = Build(spec)
+        ctrl, code = b.derivation, b.code
         if file == SPECS[0][1]:
             ref_step_errors(code)
             print(f"## D^alpha r exact vs on-target: sampled mode, h = 0.01, {args.t_end:g} s\n")

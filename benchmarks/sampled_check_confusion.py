@@ -44,13 +44,11 @@ def _specs():
 
 
 def _build(spec):
-    from fogen.codegen.emit import emit
-    from fogen.design.derive import derive
-    from fogen.design.model import build_model
+    from fogen.codegen.pipeline import Build
 
     spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, runtime_gains=True))
-    ctrl = derive(build_model(spec))
-    return ctrl, emit(ctrl)
+    b = Build(spec)
+    return b.derivation, b.code
 
 
 def _case_gains(m, rng) -> dict[str, float]:

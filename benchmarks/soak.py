@@ -239,13 +239,10 @@ def main(argv=None) -> int:
     if args.smoke:
         args.steps = 1e4
 
-    from fogen.design.derive import derive
-    from fogen.codegen.emit import emit
-    from fogen.design.model import build_model
+    from fogen.codegen.pipeline import Build, BuildOptions
     from fogen.frontend.spec import load_spec
 
-    ctrl = derive(build_model(load_spec(args.spec)))
-    code = emit(ctrl, args.precision)
+    code = Build(load_spec(args.spec), BuildOptions(precision=args.precision)).code
     steps = int(args.steps)
     with tempfile.TemporaryDirectory(prefix="fogen-soak-") as tmp:
         exe = build_soak(code, Path(tmp), sanitize=not args.no_sanitize)

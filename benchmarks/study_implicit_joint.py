@@ -23,9 +23,8 @@ import sympy as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fogen.design.derive import derive  # noqa: E402
+from fogen.codegen.pipeline import Build  # noqa: E402
 from fogen.design.vocabulary import SmoothSign  # noqa: E402
-from fogen.design.model import build_model  # noqa: E402
 from fogen.fractional.caputo import reference_signal, signal_function  # noqa: E402
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme  # noqa: E402
 from fogen.fractional.implicit import ImplicitFixedMemoryIntegrator, NewtonStall  # noqa: E402
@@ -40,8 +39,8 @@ def closed_loop(spec_path: Path, eps_min: float = 0.0):
     spec = load_spec(str(spec_path))
     if eps_min > 0.0:
         spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, eps_min=sp.Rational(str(eps_min))))
-    m = build_model(spec)
-    ctrl = derive(m)
+    ctrl = Build(spec).derivation
+    m = ctrl.model
     sim = spec.simulation
     theta = {s.symbol: float(v) for s, v in zip(m.theta_slots, [v for vec in sim.theta for v in vec])}
     est = [s.symbol for s in m.estimates]

@@ -29,9 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fogen.codegen.emit import emit  # noqa: E402
-from fogen.design.derive import derive  # noqa: E402
-from fogen.design.model import build_model  # noqa: E402
+from fogen.codegen.pipeline import Build  # noqa: E402
 from fogen.frontend.noise import chain_rows, noise_on_zn, noise_slope  # noqa: E402
 from fogen.frontend.spec import load_spec, simulation_overrides, with_overrides  # noqa: E402
 from fogen.simulation import metrics as M  # noqa: E402
@@ -49,8 +47,7 @@ def fmt(v: float, digits: int = 4) -> str:
 
 
 def run(spec):
-    ctrl = derive(build_model(spec))
-    res = simulate(ctrl, emit(ctrl), mode="sampled", progress=False, samples_only=True)
+    res = simulate(Build(spec), mode="sampled", progress=False, samples_only=True)
     t, u = res.t, res.column("u")
     lq = M.last_quarter(t)
     D = res.column("D")
@@ -74,8 +71,7 @@ def section_warnings(out: list[str]) -> None:
         if path.stem.endswith(("_sweep", "_space")):
             continue
         spec = load_spec(path)
-        ctrl = derive(build_model(spec))
-        res = simulate(ctrl, emit(ctrl), mode="sampled", progress=False, samples_only=True)
+        res = simulate(Build(spec), mode="sampled", progress=False, samples_only=True)
         tv, threshold, spread = chatter_threshold(res.t, res.column("u"), res.h)
         design = "preset sampled" if spec.design.preset == "sampled" else "the paper's"
         out.append(f"| `{path.name}` | {design} | {fmt(tv)} | {fmt(spread)} | {fmt(tv * res.h / spread, 3)} | "

@@ -129,22 +129,16 @@ def _precision_override(args) -> tuple[dict, dict]:
     return {}, {}
 
 
-def _derive(ui: _Ui, spec, model=None):
-    from fogen.design.derive import derive
-    from fogen.design.model import build_model
+def _build(ui: _Ui, spec, precision: str | None = None, history: str | None = None, substeps: int | None = None):
+    """The spec through the pipeline (fogen.codegen.pipeline.Build), its stages shown as progress."""
+    from fogen.codegen.pipeline import Build, BuildOptions
 
-    with ui.stage(f"deriving the controller for {spec.name} (n = {spec.n})"):
-        return derive(model if model is not None else build_model(spec))
+    return Build(spec, BuildOptions(precision=precision, history=history, substeps=substeps), stage=ui.stage)
 
 
 # --- commands -----------------------------------------------------------------------------
 
 def cmd_build(args, ui: _Ui) -> int:
-    from fogen.checks.self_check import self_check
-    from fogen.codegen.emit import build_hash, emit, stamp_matches
-    from fogen.codegen.output import write
-    from fogen.design.model import build_model
-
     spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
     history = args.history or precision
     default_dir = Path("generated") / spec.name
@@ -152,29 +146,27 @@ def cmd_build(args, ui: _Ui) -> int:
         out_dir = Path(args.output) if args.output else default_dir
     else:
         out_dir = check_output_dir(args.output if args.output else default_dir)
-    model = build_model(spec)
-    stamp = build_hash(model, precision, history)
+    b = _build(ui, spec, precision, args.history)
+    stamp = b.build_hash
     ui.summary.update(command="build", name=spec.name, output=str(out_dir), precision=precision, history=history,
                       runtime_gains=spec.design.runtime_gains)
     if args.check:
-        return _check_build(ui, spec, model, out_dir, stamp, precision, args.history)
-    if stamp_matches(out_dir, spec.name, stamp) and not args.report and not args.force:
+        return _check_build(ui, b, out_dir)
+    if b.up_to_date(out_dir) and not args.report and not args.force:
         ui.result(f"{out_dir}: up to date (build {stamp[:12]}; nothing derived or written)")
         ui.summary.update(status="ok", build_hash=stamp, up_to_date=True, written=[])
         return EXIT_OK
-    ctrl = _derive(ui, spec, model)
-    check = self_check(ctrl)
+    check = b.self_check()
     ui.summary["self_check"] = dict(passed=check.passed, comparisons=check.comparisons, points=check.points,
                                     worst=check.worst)
     if not check.passed:
         raise _VerificationFailed(check.line())
     ui.progress(f"fogen: {check.line()}")
-    with ui.stage(f"emitting C ({precision})"):
-        code = emit(ctrl, precision, args.history)
-    if ctrl.model.h is None:
+    code = b.code
+    if b.model.h is None:
         ui.warn(f"{args.spec}: no sampling period (integrator.h or simulation.h): "
                 "the controller step and the simulation driver are not emitted")
-    changed = write(code, out_dir, force=args.force)
+    changed = b.write(out_dir, force=args.force)
     if not changed:
         ui.result(f"{out_dir}: up to date (build {code.build_hash[:12]})")
     for path in changed:
@@ -193,35 +185,27 @@ def cmd_build(args, ui: _Ui) -> int:
 
         with ui.stage("compiling for the size report (host and Cortex-M4F, double and float)"):
             with tempfile.TemporaryDirectory(prefix="fogen-report-") as tmp:
-                report = build_report(ctrl, Path(tmp), precisions=(precision, _other(precision)), emitted=code)
+                report = build_report(b.derivation, Path(tmp), precisions=(precision, _other(precision)),
+                                      emitted=code)
         ui.result(format_report(report))
         if dataclasses.is_dataclass(report):
             ui.summary["report"] = dataclasses.asdict(report)
     return EXIT_OK
 
 
-def _check_build(ui: _Ui, spec, model, out_dir: Path, stamp: str, precision: str, history: str | None) -> int:
+def _check_build(ui: _Ui, b, out_dir: Path) -> int:
     """build --check: exit 0 when out_dir holds exactly what build would write, 1 with the
-    files that differ or are missing; writes nothing. An intact folder of this build is
-    judged from its manifest's checksums alone; otherwise the code is emitted in memory
-    and compared file by file."""
-    from fogen.codegen.emit import emit
-    from fogen.codegen.output import compare, differences
-
-    found = differences(out_dir, spec.name, stamp)
-    if any(d.file == f"{spec.name}.json" and d.reason != "edited" for d in found):
-        ctrl = _derive(ui, spec, model)
-        with ui.stage(f"emitting C ({precision}) to compare"):
-            found = compare(emit(ctrl, precision, history), out_dir)
+    files that differ or are missing; writes nothing (Build.differences)."""
+    found = b.differences(out_dir)
     for d in found:
         ui.result(f"{d.line()} ({out_dir / d.file})")
-    ui.summary.update(status="ok" if not found else "differs", build_hash=stamp, up_to_date=not found,
+    ui.summary.update(status="ok" if not found else "differs", build_hash=b.build_hash, up_to_date=not found,
                       differences=[dict(file=d.file, reason=d.reason) for d in found], written=[])
     if not found:
-        ui.result(f"{out_dir}: up to date (build {stamp[:12]})")
+        ui.result(f"{out_dir}: up to date (build {b.build_hash[:12]})")
         return EXIT_OK
     ui.result(f"{out_dir}: {len(found)} file{'s' * (len(found) != 1)} differ{'s' * (len(found) == 1)} from what "
-              f"`fogen build {echo(spec.source, 120)}` writes: regenerate (or restore the edited files)")
+              f"`fogen build {echo(b.spec.source, 120)}` writes: regenerate (or restore the edited files)")
     return EXIT_VERIFY_FAILED
 
 
@@ -235,14 +219,12 @@ def _other(precision: str) -> str:
 
 def cmd_verify(args, ui: _Ui) -> int:
     from fogen.checks.verify import verify
-    from fogen.codegen.emit import emit
 
     spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
-    ctrl = _derive(ui, spec)
-    with ui.stage(f"emitting C ({precision})"):
-        code = emit(ctrl, precision)
+    b = _build(ui, spec, precision)
+    code = b.code
     with ui.stage(f"checking at {args.points} random points (seed {args.seed})"):
-        report = verify(ctrl, code, points=args.points, seed=args.seed)
+        report = verify(b.derivation, code, points=args.points, seed=args.seed)
     for check in report.checks:
         ui.result(check.line())
     strict_failure = args.strict and report.passed and bool(report.warned)
@@ -258,7 +240,6 @@ def cmd_verify(args, ui: _Ui) -> int:
 
 
 def cmd_simulate(args, ui: _Ui) -> int:
-    from fogen.codegen.emit import emit
     from fogen.frontend.schema import DEFAULT_SUBSTEPS, simulation_size_problem
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.sensor import check_mode as check_noise_mode
@@ -285,10 +266,8 @@ def cmd_simulate(args, ui: _Ui) -> int:
         if problem:
             raise FogenError(f"{echo(args.spec, 120)}: --substeps {args.substeps or DEFAULT_SUBSTEPS}, "
                              f"--log {args.log}: {problem}")
-    ctrl = _derive(ui, spec)
-    with ui.stage(f"emitting C ({spec.precision})"):
-        code = emit(ctrl, spec.precision, substeps=args.substeps)
-    result = simulate(ctrl, code, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode,
+    b = _build(ui, spec, substeps=args.substeps)
+    result = simulate(b, uncontrolled=args.uncontrolled, progress=not ui.quiet, mode=args.mode,
                       dr=args.dr, solver=args.solver, samples_only=args.mode == "sampled" and args.log == "samples")
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
@@ -319,22 +298,18 @@ def cmd_simulate(args, ui: _Ui) -> int:
 
 
 def cmd_fmu(args, ui: _Ui) -> int:
-    from fogen.codegen.emit import emit
-    from fogen.design.model import build_model
     from fogen.fmu.export import check_request, check_targets, export
 
     spec, precision = _load(ui, args.spec, args.precision, args.runtime_gains)
     out_dir = check_output_dir(args.output)
-    model = build_model(spec)
-    check_request(model, spec.source, args.fmi, args.dr, args.plant)
+    b = _build(ui, spec, precision)
+    check_request(b.model, spec.source, args.fmi, args.dr, args.plant)
     check_targets(out_dir, spec.name, args.plant, args.force)
     ui.summary.update(command="fmu", name=spec.name, output=str(out_dir), fmi=args.fmi, precision=precision,
                       plant=args.plant, dr=args.dr, runtime_gains=spec.design.runtime_gains)
-    ctrl = _derive(ui, spec, model)
-    with ui.stage(f"emitting C ({precision})"):
-        code = emit(ctrl, precision)
+    code = b.code
     with ui.stage(f"building the FMI {args.fmi}.0 co-simulation FMU{'s' if args.plant else ''}"):
-        written = export(ctrl, code, out_dir, fmi=args.fmi, dr=args.dr, plant=args.plant, force=args.force)
+        written = export(b.derivation, code, out_dir, fmi=args.fmi, dr=args.dr, plant=args.plant, force=args.force)
     for fmu in written:
         ui.result(f"wrote {fmu.path} ({fmu.interface.kind}, FMI {args.fmi}.0, {fmu.size / 1024:.1f} kB, "
                   f"token {fmu.token})")
@@ -361,8 +336,8 @@ def cmd_show(args, ui: _Ui) -> int:
     from fogen.design.show import render_latex, render_text
 
     spec, _precision = _load(ui, args.spec)
-    ctrl = _derive(_Ui(quiet=True), spec)
-    sys.stdout.write(render_latex(ctrl) if args.latex else render_text(ctrl))
+    derivation = _build(_Ui(quiet=True), spec).derivation
+    sys.stdout.write(render_latex(derivation) if args.latex else render_text(derivation))
     return EXIT_OK
 
 

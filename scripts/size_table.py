@@ -33,8 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 from fogen.checks.report import build_report  # noqa: E402
 from fogen.core.files import write_atomic  # noqa: E402
-from fogen.design.derive import derive  # noqa: E402
-from fogen.design.model import build_model  # noqa: E402
+from fogen.codegen.pipeline import Build  # noqa: E402
 from fogen.frontend.spec import load_spec  # noqa: E402
 from fogen.toolchain.compilers import CROSS_CC, host_cc  # noqa: E402
 
@@ -59,7 +58,7 @@ def table(examples=EXAMPLES) -> str:
     rows, firmware, steps = [], [], []
     with tempfile.TemporaryDirectory(prefix="fogen-sizes-") as tmp:
         for name in examples:
-            ctrl = derive(build_model(load_spec(ROOT / "examples" / f"{name}.yaml")))
+            ctrl = Build(load_spec(ROOT / "examples" / f"{name}.yaml")).derivation
             m = ctrl.model
             full = build_report(ctrl, Path(tmp) / name, precisions=("double", "float"))
             fw = build_report(ctrl, Path(tmp) / f"{name}-fw", precisions=("double", "float"), firmware=True)

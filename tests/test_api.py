@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 import fogen
-from fogen.api import _estimate_groups
+from fogen.codegen.controller import estimate_groups as _estimate_groups
 from fogen.simulation.simulate import read_csv
 from support.helpers import EXAMPLES, run
 

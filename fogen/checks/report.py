@@ -12,14 +12,14 @@ reads back
                 call tree (wrappers -> control_law -> static parts, step ->
                 integrator): frames from the .su file, edges from gcc
                 `-fcallgraph-info` (a compiler without it: own frames only,
-                `Build.callgraph` False), qualifier "static" unless some
+                `TargetBuild.callgraph` False), qualifier "static" unless some
                 frame allocates at run time. Callees outside the object (libm;
                 on the Cortex-M4 the soft-double helpers `__aeabi_d*`) are not
                 included: the QEMU tests measure them (tests/test_embedded.py; <name>_init
                 and <name>_step: tests/test_embedded_step.py);
     code        each public function's machine code in bytes (`nm -S`);
                 static functions gcc did not inline (parts, the integrator)
-                are summed apart (`Build.static_code`: several functions may
+                are summed apart (`TargetBuild.static_code`: several functions may
                 share them);
     undefined   the object's external references (libm, libgcc helpers);
     work        `<NAME>_WORK_SIZE * sizeof(real)`: the scratch memory the
@@ -58,7 +58,8 @@ from pathlib import Path
 from fogen.toolchain import target as tgt
 from fogen.toolchain.compilers import host_cc as find_cc
 from fogen.design.derive import Controller
-from fogen.codegen.emit import EmittedCode, emit
+from fogen.codegen.emit import EmittedCode
+from fogen.codegen.pipeline import Build, BuildOptions
 from fogen.codegen.signatures import STRUCTS
 from fogen.core.errors import FogenError
 
@@ -95,7 +96,7 @@ class FunctionBuild:
 
 
 @dataclass(frozen=True)
-class Build:
+class TargetBuild:
     """The object of one (target, precision)."""
 
     target: str
@@ -139,7 +140,7 @@ class SizeReport:
     ops: dict[str, int]                     # floating-point operations emitted (a wrapper: those it runs)
     work_size: int                          # <NAME>_WORK_SIZE [reals]
     work_bytes: dict[str, int]              # precision -> work_size * sizeof(real)
-    builds: dict[tuple[str, str], Build]    # (target, precision) -> build
+    builds: dict[tuple[str, str], TargetBuild]    # (target, precision) -> build
     skipped: tuple[str, ...] = ()           # targets that could not be built, with the reason
     step_ops: StepOps | None = None         # None: no controller step emitted (no sampling period)
     firmware: bool = False                  # built with -D<NAME>_NO_SIM
@@ -148,7 +149,7 @@ class SizeReport:
     def precisions(self) -> tuple[str, ...]:
         return tuple(self.work_bytes)
 
-    def build(self, target: str, precision: str) -> Build:
+    def build(self, target: str, precision: str) -> TargetBuild:
         return self.builds[(target, precision)]
 
     def dynamic_stack(self) -> list[tuple[str, str, str]]:
@@ -226,7 +227,8 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
         for p in precisions:
             if p not in PRECISIONS:
                 raise ValueError(f"unknown precision {p!r}")
-        codes = {p: emitted if emitted is not None and emitted.precision == p else emit(source, p)
+        codes = {p: emitted if emitted is not None and emitted.precision == p else
+                 Build(None, BuildOptions(precision=p), derivation=source).code
                  for p in precisions}
     for t in targets:
         if t not in TARGETS:
@@ -240,7 +242,7 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
             skipped.append(f"cortex-m4: {', '.join(missing)} not installed ({tgt.INSTALL_HINT})")
             targets = [t for t in targets if t != "cortex-m4"]
 
-    builds: dict[tuple[str, str], Build] = {}
+    builds: dict[tuple[str, str], TargetBuild] = {}
     for p in precisions:
         code = codes[p]
         for t in targets:
@@ -334,7 +336,7 @@ def driver_ops(code: EmittedCode) -> dict[str, int]:
     return out
 
 
-def _build(code: EmittedCode, target: str, d: Path, firmware: bool = False) -> Build:
+def _build(code: EmittedCode, target: str, d: Path, firmware: bool = False) -> TargetBuild:
     prefix = code.name
     src = d / f"{prefix}.c"
     obj = d / f"{prefix}.o"
@@ -384,7 +386,7 @@ def _build(code: EmittedCode, target: str, d: Path, firmware: bool = False) -> B
                                         code=symbols.get(f, ("?", 0))[1])
     static_code = sum(size_ for n, (kind, size_) in symbols.items() if kind == "t" and n.startswith(prefix + "_"))
     undefined = tuple(sorted(n for n, (kind, _) in symbols.items() if kind == "U"))
-    return Build(target, code.precision, berkeley_size(size, obj), functions, undefined,
+    return TargetBuild(target, code.precision, berkeley_size(size, obj), functions, undefined,
                  calls, static_code, obj, tuple(cmd), state_sizes(code, target, d, firmware), graph)
 
 

@@ -454,10 +454,10 @@ def check_runtime(ctrl: Controller, code: EmittedCode, points: int, seed: int) -
     (model.constant(): every gain replaced by its default), every output of every expression
     function at random points, the error relative to max(|f|, sum_j |v_j df/dv_j|) as in
     check_c; the note counts the outputs that are bitwise equal."""
-    from fogen.codegen.emit import emit
-    from fogen.design.derive import derive
+    from fogen.codegen.pipeline import Build, BuildOptions
 
-    const = emit(derive(ctrl.model.constant()), code.precision, code.manifest.history if code.manifest else None)
+    history = code.manifest.history if code.manifest else None
+    const = Build.of_model(ctrl.model.constant(), BuildOptions(code.precision, history)).code
     libs = [load(compile_shared(c.files, f"{c.name}.c")) for c in (code, const)]
     run_c, const_c = (CFunctions(lib, c.name, c.functions, c.precision, c.sizes["WORK_SIZE"])
                       for lib, c in zip(libs, (code, const)))

@@ -89,3 +89,11 @@ class Library:
 
 def bind(cdll: ctypes.CDLL, manifest: Manifest) -> Library:
     return Library(cdll, manifest)
+
+
+def open_library(code) -> Library:
+    """The emitted files of a build (EmittedCode or pipeline.EmittedFiles) compiled for this
+    host (the private compile cache: fogen.toolchain.cbuild) and bound from their manifest."""
+    from fogen.toolchain.cbuild import compile_shared, load
+
+    return bind(load(compile_shared(code.files, code.manifest.files["source"])), code.manifest)

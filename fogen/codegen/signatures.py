@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from fogen.codegen.ir import GraphFunction
+if TYPE_CHECKING:
+    from fogen.codegen.ir import GraphFunction
 
 _MACRO = re.compile(r"\b[A-Z][A-Z0-9_]*\b")
 

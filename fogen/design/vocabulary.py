@@ -11,11 +11,13 @@ from __future__ import annotations
 import enum
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Generic, TypeVar
+from typing import TYPE_CHECKING, Generic, TypeVar
 
-import casadi as ca
 import mpmath
 import sympy as sp
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 
 class SmoothSign(sp.Function):
@@ -57,6 +59,8 @@ class SmoothSign(sp.Function):
     @staticmethod
     def casadi(z: ca.SX, eps: ca.SX, floor: float) -> ca.SX:
         """z / hypot(z, max(eps, floor)): no overflow in z^2, 0 at z = 0 for any eps >= 0."""
+        import casadi as ca          # on first use: a cached build never needs it
+
         return z / ca.hypot(z, ca.fmax(eps, floor))
 
     @staticmethod

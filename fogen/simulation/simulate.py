@@ -28,21 +28,24 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fogen.codegen.binding import bind
+from fogen.codegen.binding import open_library
+from fogen.codegen.pipeline import Build, BuildOptions, run_graph
 from fogen.codegen.signatures import refused, status_codes
-from fogen.toolchain.cbuild import compile_shared, load
-from fogen.design.derive import Controller
-from fogen.codegen.emit import EmittedCode, emit
-from fogen.design.model import SimulationModel
+from fogen.design.model import PlantModel, SimulationModel
 from fogen.core.errors import FogenError
 from fogen.fractional.caputo import ReferenceSignal, reference_signal, signal_function
 from fogen.frontend.schema import simulation_size_problem
 from fogen.simulation.outputs import plot, read_csv, sidecar_path, write_csv  # noqa: F401  (re-exported)
 from fogen.simulation import sensor
 from fogen.simulation.diagnostics import run_warnings
+
+if TYPE_CHECKING:
+    from fogen.codegen.emit import EmittedCode
+    from fogen.design.derive import Controller
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
@@ -139,12 +142,21 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
+@dataclass(frozen=True)
+class _ModelOnly:
+    """What the emitted-C drivers read of a derivation: its model (a Build's, underived)."""
+
+    model: PlantModel
+
+
+def simulate(ctrl: Controller | Build, code: EmittedCode | None = None, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
              substeps: int | None = None, plant: SimulationModel | None = None,
              dr: str = "exact", solver: str = "pece", samples_only: bool = False,
              gains=None) -> SimulationResult:
-    """The closed loop of the model's simulation section through the emitted C.
+    """The closed loop of the model's simulation section through the emitted C: of a
+    fogen.codegen.pipeline.Build (code None: its emitted files; a cached build neither derives
+    nor emits), or of a derivation and its emitted code.
 
     mode "sampled": the shipped <name>_step with a held u and the plant on h / substeps
     (substeps: default the code's; another value re-emits the C with it); "joint": plant
@@ -170,6 +182,14 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         raise FogenError(f"unknown solver {solver!r} (one of {', '.join(SOLVERS)})")
     if solver != "pece" and mode != "joint":
         raise FogenError(f"solver {solver!r} integrates the joint continuous-time loop: it needs mode 'joint'")
+    if isinstance(ctrl, Build):
+        build = ctrl
+        if mode == "sampled" and substeps is not None and substeps != build.substeps:
+            build = build.with_options(substeps=substeps)
+        code = build.emitted
+        ctrl = build.derivation if solver != "pece" else _ModelOnly(build.model)
+    elif code is None:
+        raise FogenError("simulate: give a Build, or a derivation and its emitted code")
     if plant is not None:
         ctrl = dataclasses.replace(ctrl, model=dataclasses.replace(ctrl.model, simulation=plant))
     m = ctrl.model
@@ -184,7 +204,7 @@ def simulate(ctrl: Controller, code: EmittedCode, *, t_end: float | None = None,
         if problem:
             raise FogenError(f"{m.name}: {problem}")
     if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
-        code = emit(ctrl, code.precision, code.manifest.history, substeps=substeps)
+        code = Build(None, BuildOptions(code.precision, code.manifest.history, substeps), derivation=ctrl).code
     g = gain_vector(code, gains)
     if solver != "pece":
         if g is not None:
@@ -275,7 +295,7 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
     t0 = time.perf_counter()
     m = ctrl.model
     n = m.n
-    lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
+    lib = open_library(code)
     dtype = lib.dtype
     sim_struct = lib.struct("sim")
     ref, dist = _inputs(ctrl)
@@ -350,7 +370,7 @@ def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled
     m = ctrl.model
     n = m.n
     S = int(code.manifest.substeps)
-    lib = bind(load(compile_shared(code.files, f"{m.name}.c")), code.manifest)
+    lib = open_library(code)
     dtype = lib.dtype
     smp = lib.struct("smp")
     ref, dist = _inputs(ctrl)
@@ -475,11 +495,10 @@ def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mod
 
 def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None = None):
     """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
-    f = next(f for f in code.functions if f.name == "errors")
-    fn = f.function
+    graph = run_graph(code, "errors")
+    fn = graph.function
     rows = x.shape[0]
-    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] \
-        if any(p.name == "gains" for p in f.inputs) else []
+    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] if "gains" in graph.inputs else []
     out = _mapped(fn, rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
     out = out if isinstance(out, (list, tuple)) else [out]
     zs = np.array(out[0]).T
@@ -505,7 +524,7 @@ def _mapped(fn, rows: int):
 def node_times(code: EmittedCode, t_end: float, lib=None) -> np.ndarray:
     """The joint driver's nodes in [0, t_end], as the C computes them (<name>_sim_times):
     graded start-up substeps, then k h."""
-    lib = lib or bind(load(compile_shared(code.files, f"{code.name}.c")), code.manifest)
+    lib = lib or open_library(code)
     h = code.manifest.h
     sub = next(s for s in code.manifest.schemes if s.instance == "sim")
     n = int(np.floor(t_end / h * (1 + 1e-12))) + 64 + (16 if sub.graded_startup else 0)
@@ -520,6 +539,6 @@ def _below_g_min(code: EmittedCode, x) -> np.ndarray:
     g_min = code.manifest.g_min if code.manifest is not None else None
     if g_min is None or x.shape[0] == 0:
         return np.zeros(0, dtype=int)
-    fn = next(f for f in code.functions if f.name == "input_gain").function
+    fn = run_graph(code, "input_gain").function
     g = np.array(_mapped(fn, x.shape[0])(x.T)).ravel()
     return np.flatnonzero(~(np.abs(g) >= g_min))

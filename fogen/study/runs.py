@@ -235,11 +235,10 @@ def horizon(run: Run, spec, quick: bool) -> float:
 
 def prepare(run: Run):
     """(spec with overrides, derived controller)."""
-    from fogen.design.derive import derive
-    from fogen.design.model import build_model
+    from fogen.codegen.pipeline import Build
 
     spec = run_spec(run)
-    return spec, derive(build_model(spec))
+    return spec, Build(spec).derivation
 
 
 @dataclass
@@ -259,7 +258,7 @@ def simulate_runs(out_dir: Path, runs: Sequence[Run], quick: bool = False,
     runs log the sample nodes only) into out_dir/runs/<run>.csv; one controller build per
     distinct spec. quick cuts every horizon to QUICK_T_END. A run that fails is
     recorded in its RunOutcome (error) and the others go on."""
-    from fogen.codegen.emit import emit
+    from fogen.codegen.pipeline import Build
     from fogen.simulation.simulate import simulate, write_csv
 
     outcomes: dict[str, RunOutcome] = {}
@@ -270,14 +269,9 @@ def simulate_runs(out_dir: Path, runs: Sequence[Run], quick: bool = False,
         try:
             spec = run_spec(run)
             if spec not in builds:
-                from fogen.design.derive import derive
-                from fogen.design.model import build_model
-
-                ctrl = derive(build_model(spec))
-                builds[spec] = (ctrl, emit(ctrl))
-            ctrl, code = builds[spec]
+                builds[spec] = Build(spec)
             t_end = horizon(run, spec, quick)
-            res = simulate(ctrl, code, t_end=t_end, uncontrolled=run.uncontrolled, progress=progress,
+            res = simulate(builds[spec], t_end=t_end, uncontrolled=run.uncontrolled, progress=progress,
                            mode=run.mode, solver=run.solver, samples_only=run.mode == "sampled")
             path = write_csv(res, Path(out_dir) / "runs" / f"{run.id}.csv")
             outcomes[run.id] = RunOutcome(run, path, t_end, res.stopped, time.perf_counter() - t0,

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from fogen import __version__
+from fogen.codegen.pipeline import Build
 from fogen.core.errors import FogenError
 from fogen.frontend.spec import PlantSpec, parse_spec, read_text_file
 from fogen.simulation import metrics as M
@@ -171,13 +172,13 @@ class Evaluator:
             model = build_model(self.case_spec(case))
         except (FogenError, QuantityError) as exc:
             return error(str(exc))
-        ctrl, code = _controller((self.spec_hash, self.t_end, self.design_key(case)), lambda: self.build_spec(case))
+        build = _controller((self.spec_hash, self.t_end, self.design_key(case)), lambda: self.build_spec(case))
         gains = with_runtime_gains(model).gains
-        if [g.name for g in gains] != [g.name for g in ctrl.model.gains]:
+        if [g.name for g in gains] != [g.name for g in build.model.gains]:
             return error("internal: the case's gains do not fit the build's layout "
-                         f"({[g.name for g in gains]} vs {[g.name for g in ctrl.model.gains]})")
+                         f"({[g.name for g in gains]} vs {[g.name for g in build.model.gains]})")
         try:
-            result = simulate(ctrl, code, t_end=self.horizon, progress=False, plant=model.simulation,
+            result = simulate(build, t_end=self.horizon, progress=False, plant=model.simulation,
                               mode=self.mode, gains=[float(g.default) for g in gains])
         except FogenError as exc:
             return error(str(exc))
@@ -222,7 +223,7 @@ def run_cases(evaluator: Evaluator, cases: Sequence[Case]) -> list[Row]:
 
 _LOCK = threading.Lock()
 _SPECS: dict[str, PlantSpec] = {}
-_BUILDS: OrderedDict[tuple, tuple] = OrderedDict()
+_BUILDS: OrderedDict[tuple, Build] = OrderedDict()
 
 
 def _parsed(text: str, source: str) -> PlantSpec:
@@ -234,15 +235,12 @@ def _parsed(text: str, source: str) -> PlantSpec:
     return spec
 
 
-def _controller(key: tuple, build_spec):
-    """(Controller, EmittedCode) of a build, derived and emitted once per process (with runtime
+def _controller(key: tuple, build_spec) -> Build:
+    """The Build of a case's controller (fogen.codegen.pipeline), its files once per process (with runtime
     gains: once per h). key: what the build depends on, (spec hash, t_end, design_key) (the
     build spec follows from them); build_spec() gives the spec, called only on a miss, so a
-    hit costs no spec validation, model or build hash (a few ms per case)."""
-    from fogen.codegen.emit import emit
-    from fogen.design.derive import derive
-    from fogen.design.model import build_model
-
+    hit costs no spec validation, model or build hash (a few ms per case); a miss reads the
+    emitted-code cache before it derives."""
     with _LOCK:
         hit = _BUILDS.get(key)
         if hit is not None:
@@ -253,12 +251,12 @@ def _controller(key: tuple, build_spec):
         hit = _BUILDS.get(key)
         if hit is not None:
             return hit
-        ctrl = derive(build_model(spec))
-        code = emit(ctrl, spec.precision)
-        _BUILDS[key] = (ctrl, code)
+        build = Build(spec)
+        build.emitted                    # the files: the emitted-code cache's, or emitted now
+        _BUILDS[key] = build
         while len(_BUILDS) > _CACHE_SIZE:
             _BUILDS.popitem(last=False)
-    return ctrl, code
+    return build
 
 
 def build_count() -> int:
