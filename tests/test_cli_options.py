@@ -20,6 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from support.helpers import EXAMPLES
 
+import fogen.codegen.pipeline as pipeline_module
 import fogen.design.derive as derive_module
 from fogen.cli import main
 from fogen.core.errors import FogenError
@@ -53,6 +54,7 @@ def no_derivation(monkeypatch):
     def reached(*_a, **_k):
         raise _Reached("the derivation was reached")
     monkeypatch.setattr(derive_module, "derive", reached)
+    monkeypatch.setattr(pipeline_module, "_load", lambda *_a: None)    # no emitted-code cache hit
 
 
 # --- help and exit codes ------------------------------------------------------------------------
@@ -256,6 +258,7 @@ def test_fuzz_overrides_and_output_paths(capsys, tmp_path, monkeypatch, t_end, s
     argv += [] if out is None else [f"--output={out}"]
     with monkeypatch.context() as m:
         m.setattr(derive_module, "derive", reached)
+        m.setattr(pipeline_module, "_load", lambda *_a: None)    # no emitted-code cache hit
         m.chdir(work)
         code, stdout, err = run(capsys, *argv)
     assert code in (2, 99), (argv, code, err)

@@ -65,12 +65,12 @@ def test_size_limits_count_the_plant_steps_and_the_logged_rows():
 @pytest.mark.parametrize("options", [["--substeps", "1000000000"], ["--substeps", "250000"],
                                      ["--substeps", "2500", "--log", "nodes"]])
 def test_huge_substeps_are_refused_before_any_work(tmp_path, capsys, monkeypatch, options):
-    import fogen.cli as cli
+    import fogen.cli.commands as cli
 
     def no_work(*_args, **_kw):
         raise AssertionError("the controller was derived before the options were checked")
 
-    monkeypatch.setattr(cli, "_derive", no_work)
+    monkeypatch.setattr(cli, "_build", no_work)
     code, err = run_cli(capsys, "simulate", SPEC_PATH, "-o", tmp_path / "out", *options)
     line = one_error_line(err)
     assert code == 2 and f"--substeps {options[1]}" in line and "at most 1e+0" in line
@@ -78,16 +78,20 @@ def test_huge_substeps_are_refused_before_any_work(tmp_path, capsys, monkeypatch
 
 
 def test_simulate_checks_substeps_before_emitting_or_allocating(monkeypatch):
+    import fogen.codegen.emit as emit_module
     import fogen.simulation.simulate as sim
 
     b = fogen.build(SPEC_PATH)
+    derivation, code = b.derivation, b.code
 
     def no_emit(*_args, **_kw):
         raise AssertionError("emitted before the size was checked")
 
-    monkeypatch.setattr(sim, "emit", no_emit)
+    monkeypatch.setattr(emit_module, "emit", no_emit)     # what the pipeline's Build.code calls
     with pytest.raises(FogenError, match="plant steps"):
-        sim.simulate(b.derivation, b.code, mode="sampled", substeps=10**9, progress=False)
+        sim.simulate(derivation, code, mode="sampled", substeps=10**9, progress=False)
+    with pytest.raises(FogenError, match="plant steps"):
+        sim.simulate(fogen.build(SPEC_PATH), mode="sampled", substeps=10**9, progress=False)
 
 
 # --- 15: pool workers end with a killed sweep ---------------------------------------------

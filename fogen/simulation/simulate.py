@@ -182,11 +182,9 @@ def simulate(ctrl: Controller | Build, code: EmittedCode | None = None, *, t_end
         raise FogenError(f"unknown solver {solver!r} (one of {', '.join(SOLVERS)})")
     if solver != "pece" and mode != "joint":
         raise FogenError(f"solver {solver!r} integrates the joint continuous-time loop: it needs mode 'joint'")
-    if isinstance(ctrl, Build):
+    build = None
+    if isinstance(ctrl, Build):                 # its files are taken after the checks below
         build = ctrl
-        if mode == "sampled" and substeps is not None and substeps != build.substeps:
-            build = build.with_options(substeps=substeps)
-        code = build.emitted
         ctrl = build.derivation if solver != "pece" else _ModelOnly(build.model)
     elif code is None:
         raise FogenError("simulate: give a Build, or a derivation and its emitted code")
@@ -196,14 +194,18 @@ def simulate(ctrl: Controller | Build, code: EmittedCode | None = None, *, t_end
     if m.simulation is None:
         raise FogenError(f"{m.name}: the spec has no `simulation` section (theta, x0, t_end, h)")
     sensor.check_mode(m.simulation.noise, mode, solver, m.name)
-    if code.manifest is None or code.manifest.h is None:
+    if m.h is None or (code is not None and (code.manifest is None or code.manifest.h is None)):
         raise FogenError(f"{m.name}: the build has no controller step (no sampling period)")
     horizon = float(t_end if t_end is not None else m.simulation.t_end)
+    built_substeps = build.substeps if build is not None else code.manifest.substeps
     if mode == "sampled":                       # before anything is emitted or allocated
-        problem = simulation_size_problem(horizon, m.h, substeps or code.manifest.substeps, not samples_only)
+        problem = simulation_size_problem(horizon, m.h, substeps or built_substeps, not samples_only)
         if problem:
             raise FogenError(f"{m.name}: {problem}")
-    if mode == "sampled" and substeps is not None and substeps != code.manifest.substeps:
+    resubstep = mode == "sampled" and substeps is not None and substeps != built_substeps
+    if build is not None:
+        code = (build.with_options(substeps=substeps) if resubstep else build).emitted
+    elif resubstep:
         code = Build(None, BuildOptions(code.precision, code.manifest.history, substeps), derivation=ctrl).code
     g = gain_vector(code, gains)
     if solver != "pece":

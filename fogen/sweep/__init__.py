@@ -10,7 +10,7 @@
     plots.py      histograms, metric vs parameter, heat maps, summary.md
     run.py        the sweep driver;  tune.py  optuna TPE over design gains
     progress.py   progress line with ETA;  worker_init.py  one BLAS thread per worker
-    command.py    the `fogen sweep` / `fogen tune` commands (called lazily by fogen/cli.py)
+    command.py    the `fogen sweep` / `fogen tune` commands (called lazily by fogen/cli/commands.py)
 
 User guide: docs/sweep.md.
 

@@ -1,4 +1,4 @@
-"""The `fogen sweep` and `fogen tune` commands (fogen/cli.py calls these lazily)."""
+"""The `fogen sweep` and `fogen tune` commands (fogen/cli/commands.py calls these lazily)."""
 
 from __future__ import annotations
 
