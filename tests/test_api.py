@@ -74,7 +74,7 @@ def test_load_spec_dict_errors_name_the_key():
 
 def test_build_writes_only_with_out(second, tmp_path):
     assert second.out_dir is None and second.written == []
-    assert second.manifest is second.code.manifest and second.manifest.name == "paper_second_order"
+    assert second.manifest == second.code.manifest and second.manifest.name == "paper_second_order"
     b = fogen.build(SECOND, out=tmp_path / "g")
     assert {p.name for p in b.written} == set(b.code.files)
     for name, text in b.code.files.items():
