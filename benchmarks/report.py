@@ -61,6 +61,10 @@ BENCHES = (
     Bench("fmu", "bench_fmu.py", ("--runs", "5"), ("--runs", "2"),
           "fogen fmu: export time (fresh compile, cached, cold process) against fogen.build, FMU sizes, and the "
           "goals of the FMU export (<= 2 s warm, <= 100 kB)"),
+    Bench("sampled_run", "bench_sampled_run.py", (), ("--repeat", "3", "--cases", "5"),
+          "one sampled run in process (issue 21 item 2): fogen/simulation/sampled.py against the per-chunk Python "
+          "loop before it (tests/support/sampled_reference.py), per bundled example, warm and first run, and "
+          "whether the two agree bit for bit"),
     Bench("sweep", "bench_sweep.py", ("--cases", "48", "--mc", "200"), ("--cases", "12", "--mc", "24",
                                                                          "--noop-tasks", "200"),
           "fogen sweep executors (process pool, Dask LocalCluster) on the sampled design: runs/s and overhead"),
