@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+import fogen.simulation.sampled as sampled_mod
 import fogen.simulation.simulate as sim_mod
 from fogen.codegen.binding import bind
 from fogen.codegen.emit import emit
@@ -122,7 +123,7 @@ def test_ref_step_is_exact_for_a_ramp_up_to_the_kernel_bound(chain_builds):
 def _twin_fed(code, monkeypatch, run_kwargs):
     """The sampled loop in exact mode, with D^alpha r at the samples replaced by the
     twin's values on the same samples of r (what on-target mode must reproduce)."""
-    real_inputs = sim_mod._inputs
+    real_signals = sampled_mod.signals      # what the sampled driver takes r, D^alpha r and d from
     lib = library(code)
 
     class TwinReference:
@@ -144,15 +145,15 @@ def _twin_fed(code, monkeypatch, run_kwargs):
             dr = np.concatenate([[0.0], twin_run(twin_of(code), samples, np.float64)])
             return dr[np.searchsorted(sample_times, times, side="right") - 1]
 
-    def inputs(ctrl):
-        ref, dist = real_inputs(ctrl)
+    def signals(ctrl):
+        ref, dist = real_signals(ctrl)
         return TwinReference(ref), dist
 
-    monkeypatch.setattr(sim_mod, "_inputs", inputs)
+    monkeypatch.setattr(sampled_mod, "signals", signals)
     try:
         return sim_mod.simulate(*run_kwargs[0], **run_kwargs[1])
     finally:
-        monkeypatch.setattr(sim_mod, "_inputs", real_inputs)
+        monkeypatch.setattr(sampled_mod, "signals", real_signals)
 
 
 @pytest.fixture(scope="module")
