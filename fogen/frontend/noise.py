@@ -7,7 +7,8 @@
         quantum: 1e-4      # optional: a quantiser of this step (> 0) after the noise
 
 What the controller's step sees is quantum * floor((x + noise) / quantum + 1/2); the plant is
-never touched. Read by fogen.frontend.reader.
+never touched. Read by the spec reader (fogen.frontend.reader_simulation,
+reader_modifications, reader).
 """
 
 from __future__ import annotations

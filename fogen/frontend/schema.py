@@ -1,7 +1,7 @@
 """The spec's types and limits: the dataclasses stage 1 hands on (PlantSpec and its
 sections), the keys and values the reader accepts, and the limits of what fogen can
-build (integrator_design_problem). Read by fogen.frontend.reader; re-exported by
-fogen.frontend.spec, the stage's entry point.
+build (integrator_design_problem). Read by fogen.frontend.reader and its section modules
+(reader_*); re-exported by fogen.frontend.spec, the stage's entry point.
 """
 
 from __future__ import annotations
