@@ -187,6 +187,7 @@ def test_a_long_horizon_at_the_smallest_tolerance_is_rejected():
                                      "integrator:\n  horizon: 1e300\n"])
 def test_infeasible_designs_fail_before_any_work(section, monkeypatch, tmp_path):
     """The reader rejects the input; no kernel fit, derivation or emission runs."""
+    import fogen.codegen.context as context_module
     import fogen.codegen.emit as emit_module
     import fogen.design.derive as derive_module
     import fogen.fractional.fixed_memory as fixed_memory
@@ -197,7 +198,7 @@ def test_infeasible_designs_fail_before_any_work(section, monkeypatch, tmp_path)
         raise AssertionError("an expensive stage was reached")
 
     for module, name in ((kernel, "design_soe"), (kernel, "fit_unit"), (fixed_memory, "design_scheme"),
-                         (emit_module, "design_scheme"), (emit_module, "emit"), (derive_module, "derive")):
+                         (context_module, "design_scheme"), (emit_module, "emit"), (derive_module, "derive")):
         monkeypatch.setattr(module, name, reached)
     spec = tmp_path / "plant.yaml"
     spec.write_text(BASE + section)

@@ -13,7 +13,6 @@ that is not an FMU fogen wrote is refused unless `force`.
 from __future__ import annotations
 
 import os
-import secrets
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 from fogen.codegen.emit import EmittedCode
 from fogen.codegen.output import ForeignFileError
 from fogen.core.errors import FogenError, echo
+from fogen.core.files import replace_together
 from fogen.design.derive import Controller
 from fogen.design.model import PlantModel
 from fogen.fmu.interface import (
@@ -126,20 +126,10 @@ def written_by_fogen(path: Path) -> bool:
 
 
 def _write_all(out_dir: Path, items: list[tuple[Path, bytes]]) -> None:
-    """Every file or none: temporaries beside the targets first, then the renames."""
-    temps: list[Path] = []
+    """Every file or none (fogen.core.files.replace_together: temporaries beside the targets,
+    then the renames)."""
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        for target, data in items:
-            tmp = target.with_name(f".{target.name}.{secrets.token_hex(6)}")
-            temps.append(tmp)
-            with open(tmp, "xb") as fh:
-                fh.write(data)
-        for tmp, (target, _) in zip(temps, items):
-            os.replace(tmp, target)
+        replace_together([(target, lambda fh, data=data: fh.write(data)) for target, data in items])
     except OSError as exc:
         raise FogenError(f"cannot write {echo(os.fspath(out_dir), 120)}: {exc.strerror or exc}") from None
-    finally:
-        for tmp in temps:
-            if os.path.lexists(tmp):
-                tmp.unlink()

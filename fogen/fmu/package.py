@@ -24,6 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from fogen.core.errors import FogenError
+from fogen.core.files import write_atomic
 from fogen.fmu.sources import FmuFiles
 from fogen.toolchain.cbuild import LIBRARY, cached_library
 from fogen.toolchain.compilers import C_WARNINGS, WARNINGS, CompileError, host_cc
@@ -60,9 +61,9 @@ def compile_binary(files: FmuFiles, cc: str | None = None) -> bytes:
         (folder / "src").mkdir()
         (folder / "fmi").mkdir()
         for name, text in files.sources.items():
-            (folder / "src" / name).write_text(text)
+            write_atomic(folder / "src" / name, text)
         for name, data in files.fmi_headers.items():
-            (folder / "fmi" / name).write_bytes(data)
+            write_atomic(folder / "fmi" / name, data)
         with ThreadPoolExecutor(max(1, min(len(compiles), os.cpu_count() or 1))) as pool:
             list(pool.map(lambda cmd: _run(cmd, folder), compiles))
         _run(link, folder)
