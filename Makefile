@@ -31,7 +31,8 @@ lock:
 	rm -rf .lockenv
 
 ## demo: build and verify the paper's Example 1 (tracking) and its `sampled` preset, simulate both as they
-## ship (sampled mode), one comparison line each and an overlay plot of u (out/demo/demo_u_overlay.png)
+## ship (sampled mode), one comparison line each and an overlay figure of u, x1 against r and z1
+## (out/demo/demo_overlay.png)
 demo: $(STAMP)
 	$(BIN)/python scripts/demo.py -o out/demo
 
@@ -50,7 +51,8 @@ soak: $(STAMP)
 regen: $(STAMP)
 	for spec in $(EXAMPLES); do $(BIN)/fogen build --force $$spec || exit 1; done
 
-## paper: the paper's simulation study, figures and claims table into docs/paper/ (a few minutes)
+## paper: the paper's simulation study, figures and claims table into docs/paper/, and the real-plant page
+## docs/paper/real_plant.md (noise x actuator limit; a few minutes)
 paper: $(STAMP)
 	$(BIN)/fogen paper
 

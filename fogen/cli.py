@@ -11,7 +11,7 @@
                    [--precision double|float] [--no-plots]
     fogen fmu SPEC -o DIR [--fmi 2|3] [--precision double|float] [--plant] [--dr exact|on-target]
               [--runtime-gains] [--force]
-    fogen paper [-o DIR] [--quick] [--deployable]
+    fogen paper [-o DIR] [--quick] [--deployable | --real-plant]
     fogen examples [NAME]
     fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
     fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]
@@ -345,15 +345,28 @@ def cmd_fmu(args, ui: _Ui) -> int:
 
 
 def cmd_paper(args, ui: _Ui) -> int:
-    from fogen.study.paper import run_deployable, run_study
+    from fogen.study.paper import run_deployable, run_real_plant, run_study
 
+    if args.deployable and args.real_plant:
+        raise FogenError("--deployable and --real-plant are two separate studies: give one of them")
     if args.deployable:
         out_dir = check_output_dir(args.output if args.output else Path("docs/paper/deployable"))
         study = run_deployable(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    elif args.real_plant:
+        out_dir = check_output_dir(args.output if args.output else Path("docs/paper"))
+        study = run_real_plant(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
     else:
         out_dir = check_output_dir(args.output if args.output else Path("docs/paper"))
         study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
-    ui.result(f"wrote {out_dir / 'README.md'}")
+    plant = study if args.real_plant else getattr(study, "real_plant", None)
+    if plant is not None:                 # the real-plant goals, met / MISSED (fogen/study/real_plant.py)
+        from fogen.study.real_plant import goal_line
+
+        for g in plant.goals:
+            ui.result(f"real plant goal: {goal_line(g)}")
+        ui.result(f"wrote {plant.page}")
+    if not args.real_plant:
+        ui.result(f"wrote {out_dir / 'README.md'}")
     return EXIT_OK if study.ok else EXIT_VERIFY_FAILED
 
 
@@ -519,6 +532,9 @@ def make_parser() -> argparse.ArgumentParser:
     pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
     pp.add_argument("--deployable", action="store_true",
                     help="the long runs of the deployable-variant table (600 s) and the 1e4 s goal runs (minutes)")
+    pp.add_argument("--real-plant", action="store_true",
+                    help="only the real-plant runs (noise x actuator limit) into OUTPUT/real_plant.md (part of the "
+                         "full study; minutes, the 1e4 s runs most of it)")
     pp.set_defaults(func=cmd_paper)
 
     s = sub.add_parser("show", parents=[common], help="print the derived design", **kw)

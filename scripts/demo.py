@@ -3,7 +3,8 @@
 Builds (the C into <output>/<name>/) and verifies examples/paper_second_order_tracking.yaml
 (the paper's design) and examples/paper_second_order_sampled.yaml (preset: sampled), simulates both in sampled
 mode (the firmware's step every h, u held; the CLI's default), prints one comparison
-line each and draws one overlay plot of u.
+line each and draws one overlay figure (<output>/demo_overlay.png): u, x1 against r, and
+abs z1 (log scale) of both runs.
 
     python scripts/demo.py [-o out/demo] [--t-end T]     (default 120 s)
     python scripts/demo.py --smoke [-o DIR]             (3 s; into a temporary folder unless -o)
@@ -39,20 +40,38 @@ def comparison_line(label: str, res) -> str:
             f"final D_hat {res.column('D')[-1]:7.4g}, {diverged}")
 
 
+OVERLAY = "demo_overlay.png"
+PANELS = ("u", "x1", "z1")          # the rows of the overlay, top to bottom
+
+
 def overlay(results, path: Path) -> Path:
-    """One PNG: u of both runs against t."""
+    """One PNG, three panels over t: u of both runs; x1 of both runs against r; abs z1 of
+    both runs (log scale: the preset's residual and the paper's design's growth on one axis)."""
+    import numpy as np
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 4.2), layout="constrained")
-    ax = fig.add_subplot()
-    for (label, _), res, style in zip(SPECS, results, ({"lw": 0.4, "color": "tab:red"},
-                                                      {"lw": 1.4, "color": "tab:blue"})):
-        ax.plot(res.t, res.column("u"), label=f"{label}{' (diverged)' if res.stopped else ''}", **style)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("u")
-    ax.set_ylim(-30, 30)
-    ax.set_title("Example 1 tracking, sampled at h = 0.01 with u held: the paper's design vs preset sampled")
-    ax.legend(loc="upper right")
+    fig = Figure(figsize=(9, 8.4), layout="constrained")
+    axes = fig.subplots(len(PANELS), 1, sharex=True)
+    styles = ({"lw": 0.4, "color": "tab:red"}, {"lw": 1.4, "color": "tab:blue"})
+    for (label, _), res, style in zip(SPECS, results, styles):
+        name = f"{label}{' (diverged)' if res.stopped else ''}"
+        axes[0].plot(res.t, res.column("u"), label=name, **style)
+        axes[1].plot(res.t, res.column("x1"), label=f"x1, {name}", **style)
+        z1 = np.abs(res.column("z1"))
+        axes[2].plot(res.t, np.where(z1 > 0, z1, np.nan), label=name, **style)
+    ref = results[-1]
+    axes[1].plot(ref.t, ref.column("r"), color="black", lw=0.9, ls="--", label="r")
+    axes[0].set_ylabel("u")
+    axes[0].set_ylim(-30, 30)
+    axes[1].set_ylabel("x1, r")
+    axes[1].set_ylim(-2, 2)
+    axes[2].set_ylabel("abs z1 = abs(x1 - r)")
+    axes[2].set_yscale("log")
+    axes[2].set_ylim(1e-5, 10)            # the preset's residual; a diverging run leaves through the top
+    axes[2].set_xlabel("t [s]")
+    axes[0].set_title("Example 1 tracking, sampled at h = 0.01 with u held: the paper's design vs preset sampled")
+    for ax in axes:
+        ax.legend(loc="upper right", fontsize="small")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     return path
@@ -102,7 +121,7 @@ def run(out: Path, t_end: float) -> int:
     print()
     for (label, _), res in zip(SPECS, results):
         print(comparison_line(label, res))
-    print(f"\ndemo: wrote {overlay(results, out / 'demo_u_overlay.png')} and the CSV files in {out}")
+    print(f"\ndemo: wrote {overlay(results, out / OVERLAY)} and the CSV files in {out}")
     return 1 if failed else 0
 
 

@@ -57,6 +57,7 @@ class StudyResult:
     deployable: list[dict] = field(default_factory=list)   # the deployable-variant table
     goals: list[dict] = field(default_factory=list)        # the deployable design's goals
     kind: str = "paper"                                    # paper | deployable (which README)
+    real_plant: object = None                              # fogen.study.real_plant.RealPlantResult, if run
     readme: Path | None = None
     problems: list[str] = field(default_factory=list)
 
@@ -66,14 +67,23 @@ class StudyResult:
 
 
 def run_study(out_dir: Path = Path("docs/paper"), quick: bool = False, runs: Sequence[Run] | None = None,
-              progress: bool = True) -> StudyResult:
-    """Simulate every run (runs.simulate_runs: one CSV per run under out_dir/runs), then
-    analyse(): metrics, figures, claims, metrics.json, README.md. quick cuts every horizon
-    to QUICK_T_END (for tests: the verdicts are then not meaningful). A run that fails is
-    recorded (README and StudyResult.problems); the others go on."""
+              progress: bool = True, real_plant: bool | None = None) -> StudyResult:
+    """Simulate every run (runs.simulate_runs: one CSV per run under out_dir/runs), the
+    real-plant section (fogen.study.real_plant: out_dir/real_plant.md; by default only with
+    the default runs), then analyse(): metrics, figures, claims, metrics.json, README.md.
+    quick cuts every horizon to QUICK_T_END (for tests: the verdicts are then not
+    meaningful). A run that fails is recorded (README and StudyResult.problems); the others go on."""
+    from fogen.study.real_plant import run_real_plant
+
+    with_real_plant = runs is None if real_plant is None else real_plant
     runs = tuple(RUNS if runs is None else runs)
     outcomes = simulate_runs(Path(out_dir), runs, quick=quick, progress=progress)
-    return analyse(out_dir, runs, quick=quick, outcomes=outcomes)
+    plant = run_real_plant(Path(out_dir), quick=quick, progress=progress) if with_real_plant else None
+    study = analyse(out_dir, runs, quick=quick, outcomes=outcomes)
+    if plant is not None:
+        study.real_plant = plant
+        study.problems += [f"real plant: {p}" for p in plant.problems]
+    return study
 
 
 def run_deployable(out_dir: Path = Path("docs/paper/deployable"), quick: bool = False,

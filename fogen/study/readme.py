@@ -335,6 +335,22 @@ def section_deployable_header(study: StudyResult) -> list[str]:
     return L
 
 
+def section_real_plant(study: StudyResult) -> list[str]:
+    """The goal lines of real_plant.json (fogen.study.real_plant), with a link to its page."""
+    import json
+
+    L = ["## Real plant: measurement noise and actuator limits", ""]
+    path = study.out_dir / "real_plant.json"
+    if not path.exists():
+        return L + ["Not generated in this study run (`fogen paper --real-plant`).", ""]
+    data = json.loads(path.read_text())
+    L += ["The deployable design with measurement noise and actuator limits, sampled mode, h = 0.01: every run, "
+          "and how the goals were measured, in [real_plant.md](real_plant.md)"
+          + (" (**quick mode**: not meaningful)" if data.get("quick") else "") + ". The goals:", ""]
+    L += [f"- **{g['verdict']}**: {g['goal']}: {g['measured']}" for g in data.get("goals", [])]
+    return L + [""]
+
+
 def section_figures(study: StudyResult) -> list[str]:
     L = ["## Figures", ""]
     for f in study.figures:
@@ -347,8 +363,8 @@ def section_figures(study: StudyResult) -> list[str]:
 
 
 SECTIONS = (section_header, section_claims, section_differences, section_continuous, section_sampled,
-            section_deployable, section_goals, section_runs, section_metrics, section_sweep, section_remedy,
-            section_rho, section_chaos, section_figures)
+            section_deployable, section_goals, section_real_plant, section_runs, section_metrics, section_sweep,
+            section_remedy, section_rho, section_chaos, section_figures)
 DEPLOYABLE_SECTIONS = (section_deployable_header, section_deployable, section_goals, section_runs, section_metrics)
 
 

@@ -59,6 +59,11 @@ class Run:
     solver: str = "pece"           # one of SOLVERS
     spec: tuple = ()               # further spec overrides ((key, value), ...): the deployable modifications
     variant: str = ""              # deployable variant name (deployable table)
+    noise: float | None = None     # simulation.noise.std on every state (seed NOISE_SEED), sampled mode
+    u_max_of: str = ""             # actuator.u_max = U_MAX_FRACTION sup |u| of this run's CSV (resolve_actuator)
+    saturation: str = ""           # design.saturation with that u_max: clip | auxiliary
+    u_max: float | None = None     # the resolved actuator.u_max (resolve_actuator fills it in)
+    full_only: bool = False        # left out of --quick (the 1e4 s runs)
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -214,12 +219,46 @@ def run_spec(run: Run, examples: Path = EXAMPLES):
         extra["simulation.r"] = run.r
     if run.x0_shift is not None:
         extra["simulation.x0"] = [x + _rational(s) for x, s in zip(spec.simulation.x0, run.x0_shift, strict=True)]
+    if run.noise:
+        extra["simulation.noise.std"] = _rational(run.noise)
+        extra["simulation.noise.seed"] = NOISE_SEED
+    if run.u_max_of:
+        if run.u_max is None:
+            raise ValueError(f"run {run.id}: its actuator.u_max comes from run {run.u_max_of}'s CSV: "
+                             "resolve_actuator() first")
+        extra["actuator.u_max"] = _rational(run.u_max)
+        extra["design.saturation"] = run.saturation
     for key, value in run.spec:
         if value == PRESET_LAYER:
             value = preset_layer(run.h)
         extra[key] = _rational(value) if isinstance(value, float) else value
     return simulation_overrides(spec, t_end=None if run.t_end is None else _rational(run.t_end),
                                 h=None if run.h is None else _rational(run.h), robust=run.robust, extra=extra)
+
+
+NOISE_SEED = 0                  # simulation.noise.seed of every noisy run
+U_MAX_FRACTION = 0.5            # actuator.u_max of the saturated runs: this fraction of the unsaturated peak |u|
+
+
+def resolve_actuator(run: Run, csv_dir: Path, tables: dict | None = None) -> Run:
+    """The run with its actuator.u_max: U_MAX_FRACTION times sup |u| of run.u_max_of's CSV in
+    csv_dir, to 4 significant digits (the same value whenever it is read again from that file).
+    tables: run id -> Table already loaded from csv_dir (the reference's is then not read again)."""
+    if not run.u_max_of:
+        return run
+    from dataclasses import replace
+
+    from fogen.study.tables import Table
+
+    if tables is not None and run.u_max_of in tables:
+        reference = tables[run.u_max_of]
+    else:
+        path = Path(csv_dir) / f"{run.u_max_of}.csv"
+        if not path.exists():
+            raise FileNotFoundError(f"run {run.id}: actuator.u_max comes from {path}, which does not exist")
+        reference = Table.load(path)
+    peak = float(max(abs(reference.col("u"))))
+    return replace(run, u_max=float(f"{U_MAX_FRACTION * peak:.4g}"))
 
 
 def preset_layer(h: float | None):
@@ -268,6 +307,7 @@ def simulate_runs(out_dir: Path, runs: Sequence[Run], quick: bool = False,
         print(f"fogen paper: [{k}/{len(runs)}] {run.id}: {run.label} ...", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         try:
+            run = resolve_actuator(run, Path(out_dir) / "runs")
             spec = run_spec(run)
             if spec not in builds:
                 from fogen.design.derive import derive
