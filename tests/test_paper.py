@@ -6,9 +6,14 @@ verdict functions. The L1 scheme itself is tested in test_fractional_l1.py."""
 
 from __future__ import annotations
 
+import builtins
+import collections
+import contextlib
 import csv
+import io
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -30,7 +35,7 @@ from fogen.fractional.stability import onset_time
 from fogen.study.metrics import chattering_onset, deployable_rows
 from fogen.study.runs import (
     DEPLOYABLE_RUNS, EPS_MIN_MORE, EX1, MODES, OUTSIDE_THEOREM_1, QUICK_T_END, REFINE_H, RUNS, SOLVERS, VARIANTS,
-    Run, prepare, preset_layer, run_by_id, run_spec,
+    Run, RunOutcome, prepare, preset_layer, run_by_id, run_spec,
 )
 from fogen.study.tables import Table, sha256_file
 from fogen.study.thresholds import (
@@ -397,11 +402,86 @@ def test_rho_resolution_rule_at_its_edge():
 
 # --- figures and README --------------------------------------------------------------------
 
+@contextlib.contextmanager
+def csv_opens(folder: Path):
+    """Counts every open of a CSV file under folder, by file name: io.open is what open(),
+    Path.open, Path.read_bytes and Path.read_text call."""
+    counts: collections.Counter = collections.Counter()
+    real = io.open
+
+    def counting(file, *args, **kwargs):
+        if isinstance(file, (str, bytes, os.PathLike)):
+            path = Path(os.fsdecode(file))
+            if path.suffix == ".csv" and folder in path.parents:
+                counts[path.name] += 1
+        return real(file, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(io, "open", counting)
+        mp.setattr(builtins, "open", counting)
+        yield counts
+
+
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def study_opens(tmp_path_factory):
+    """The synthetic study (runs planned to T_SYN, as simulate_runs records them) and how
+    often analyse() opened each CSV."""
     out = tmp_path_factory.mktemp("paper")
-    scenario(out, "paper")
-    return analyse(out, RUNS)
+    runs_dir = scenario(out, "paper")
+    outcomes = {r.id: RunOutcome(r, runs_dir / f"{r.id}.csv", planned_t_end=T_SYN) for r in RUNS}
+    with csv_opens(out) as opens:
+        study = analyse(out, RUNS, outcomes=outcomes)
+    return study, dict(opens)
+
+
+@pytest.fixture(scope="module")
+def study(study_opens):
+    return study_opens[0]
+
+
+def test_the_study_reads_every_csv_once(study_opens):
+    """One LoadedRun per run: metrics, rho, chaos check, the 24 figures and the tables all
+    work from the one read of each file (before: 180 opens for 52 files)."""
+    study, opens = study_opens
+    assert study.ok, study.problems
+    assert opens == {f"{r.id}.csv": 1 for r in RUNS}
+    assert set(study.loaded) == {r.id for r in RUNS}
+    assert all(lr.metrics is study.metrics[run_id] for run_id, lr in study.loaded.items())
+    assert {lr.status for lr in study.loaded.values()} == {"complete"}
+
+
+def _runs_status(study) -> dict[str, str]:
+    return {row[0]: row[7] for row in readme_tables(study.readme.read_text())["Runs"][1:]}
+
+
+def test_analyse_alone_reports_a_run_cut_before_its_horizon_as_stopped(tmp_path):
+    """From the files alone (no RunOutcome): the planned horizon is the spec's (QUICK_T_END in
+    quick mode); a CSV that ends before it is a stopped run, with the time it stopped."""
+    runs = [run_by_id("ex1_uncontrolled"), run_by_id("ex1_stab")]
+    runs_dir = tmp_path / "runs"
+    write_run(runs_dir / "ex1_uncontrolled.csv", 2, t=time_grid(QUICK_T_END), x1=decay, x2=decay)
+    stab = write_run(runs_dir / "ex1_stab.csv", 2, t=time_grid(1.0), x1=decay, z1=decay, z2=decay, u=smooth_u)
+    study = analyse(tmp_path, runs, quick=True)
+    done, cut = study.loaded["ex1_uncontrolled"], study.loaded["ex1_stab"]
+    assert (done.status, done.t_stop, done.planned_t_end) == ("complete", None, QUICK_T_END)
+    assert (cut.status, cut.t_stop, cut.planned_t_end) == ("stopped", 1.0, QUICK_T_END)
+    assert cut.stopped == study.outcomes["ex1_stab"].stopped == f"ended at t = 1 before its t_end = {QUICK_T_END:g}"
+    assert (study.metrics["ex1_uncontrolled"]["stopped_early"], study.metrics["ex1_stab"]["stopped_early"]) == (0, 1)
+    stored = json.loads((tmp_path / "metrics.json").read_text())["metrics"]
+    assert stored["ex1_stab"]["stopped_early"] == 1.0 and stored["ex1_stab"]["t_last"] == 1.0
+    assert _runs_status(study) == {"ex1_uncontrolled": "complete",
+                                   "ex1_stab": f"stopped: ended at t = 1 before its t_end = {QUICK_T_END:g}"}
+    # not quick: the spec's 40 s, which neither file reaches
+    study = analyse(tmp_path, runs)
+    assert {k: (lr.status, lr.t_stop) for k, lr in study.loaded.items()} == {
+        "ex1_uncontrolled": ("stopped", QUICK_T_END), "ex1_stab": ("stopped", 1.0)}
+    # the simulator's reason from the sidecar when it describes this file; a stale one is ignored
+    side = Path(f"{stab}.json")
+    side.write_text(json.dumps({"rows": time_grid(1.0).size, "t_end": 1.0, "stopped": "x1 beyond 1e+08 at t = 1"}))
+    study = analyse(tmp_path, runs, quick=True)
+    assert (study.loaded["ex1_stab"].stopped, study.loaded["ex1_stab"].t_stop) == ("x1 beyond 1e+08 at t = 1", 1.0)
+    side.write_text(json.dumps({"rows": time_grid(QUICK_T_END).size, "t_end": QUICK_T_END, "stopped": None}))
+    assert analyse(tmp_path, runs, quick=True).loaded["ex1_stab"].status == "stopped"
 
 
 def test_every_figure_is_a_png_naming_its_csv_files(study):
@@ -747,3 +827,15 @@ def test_quick_study_through_the_simulator(tmp_path):
     assert not errors, errors
     assert study.metrics["ex1_stab"]["t_last"] == pytest.approx(QUICK_T_END, abs=0.02)
     assert "Quick mode" in study.readme.read_text()
+    assert {k: lr.status for k, lr in study.loaded.items()} == {"ex1_stab": "complete", "ex1_uncontrolled": "complete"}
+    # the files alone give the same numbers as the simulation's outcomes
+    assert analyse(tmp_path, runs, quick=True).metrics == study.metrics
+    # the CSV cut to its first half (its sidecar, written by the simulator, now stale): stopped there
+    csv_path = tmp_path / "runs" / "ex1_stab.csv"
+    lines = csv_path.read_text().splitlines(keepends=True)
+    csv_path.write_text("".join(lines[:len(lines) // 2]))
+    t_cut = float(lines[len(lines) // 2 - 1].split(",")[0])
+    again = analyse(tmp_path, runs, quick=True)
+    assert (again.loaded["ex1_stab"].status, again.loaded["ex1_stab"].t_stop) == ("stopped", t_cut)
+    assert again.metrics["ex1_stab"]["stopped_early"] == 1.0 and again.loaded["ex1_uncontrolled"].status == "complete"
+    assert _runs_status(again)["ex1_stab"].startswith(f"stopped: ended at t = {t_cut:.6g} before")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -42,7 +43,13 @@ def sidecar_path(csv_path: Path) -> Path:
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
     with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+        return parse_csv(fh)
+
+
+def parse_csv(lines: Iterable[str]) -> tuple[list[str], np.ndarray]:
+    """(header, rows) of a CSV that write_csv wrote, from its lines (a file or io.StringIO
+    opened with newline="")."""
+    rows = list(csv.reader(lines))
     return rows[0], np.array([[float(v) for v in r] for r in rows[1:]])
 
 

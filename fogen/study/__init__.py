@@ -4,6 +4,7 @@ Data flows one way, one module per stage:
 
     runs.py        RUNS (data) --simulate_runs--> <out>/runs/<run>.csv
     tables.py      CSV files --read back--> Table (with the sha256 of the bytes read)
+    loaded.py      Table --> LoadedRun: each CSV read once, complete or stopped (and when), its metrics once
     metrics.py     Table --> run_metrics, chaos check, sweep rows
     rho.py         Table + derived controller --> rho_{i-1} = CR_{i-1} - D^a alpha_{i-1}, resolved or not
     verdicts.py    metrics --> claims table (thresholds.py: the constants that decide)
@@ -11,7 +12,8 @@ Data flows one way, one module per stage:
     readme.py      all of it --> <out>/README.md (generated, never typed)
 
 run_study() simulates and then calls analyse(); analyse() works from the CSV files on
-disk only, so no figure and no number can come from stale data, and it also writes
+disk only, so no figure and no number can come from stale data; it reads each file once
+(one LoadedRun per run, whose table and metrics the figures and tables share), and it also writes
 <out>/metrics.json (the numbers the README prints). fogen/study/paper.py re-exports
 the public names (the CLI imports run_study from there).
 """
@@ -28,8 +30,9 @@ import numpy as np
 
 from fogen.core.files import write_atomic
 from fogen.study.figures import FIGURES, FigureOut, draw_figure, drawable
+from fogen.study.loaded import LoadedRun, load_run
 from fogen.study.metrics import (
-    ChaosCheck, chaos_check, chaos_metrics, deployable_rows, run_metrics, sampled_rows, sweep_rows,
+    ChaosCheck, chaos_check, chaos_metrics, deployable_rows, sampled_rows, sweep_rows,
 )
 from fogen.study.readme import render_readme
 from fogen.study.rho import RHO_RUNS, rho_analysis, theta_values
@@ -59,6 +62,7 @@ class StudyResult:
     kind: str = "paper"                                    # paper | deployable (which README)
     readme: Path | None = None
     problems: list[str] = field(default_factory=list)
+    loaded: dict[str, LoadedRun] = field(default_factory=dict)   # run id -> its CSV read once, status, metrics
 
     @property
     def ok(self) -> bool:
@@ -104,19 +108,37 @@ def _collect(csv_dir: Path, runs: tuple[Run, ...], outcomes: dict[str, RunOutcom
     return csv_paths
 
 
-def _rho(tables: dict[str, Table], runs: tuple[Run, ...], problems: list[str]) -> tuple[dict, dict]:
-    """(run id -> (controller, true theta), run id -> rho summaries) for the RHO_RUNS present."""
-    ctrls, rho = {}, {}
+def _rho(tables: dict[str, Table], runs: tuple[Run, ...], problems: list[str]) -> tuple[dict, dict, dict]:
+    """(run id -> (controller, true theta), run id -> rho summaries, run id -> RhoSeries list)
+    for the RHO_RUNS present; the series are computed once (the rho figures draw them)."""
+    ctrls, rho, series = {}, {}, {}
     for run_id in RHO_RUNS:
         if run_id not in tables:
             continue
         try:
             spec, ctrl = prepare(run_by_id(run_id, runs))
-            ctrls[run_id] = (ctrl, theta_values(spec.simulation))
-            rho[run_id] = [s.summary() | {"index": s.index} for s in rho_analysis(ctrl, ctrls[run_id][1], tables[run_id])]
+            theta = theta_values(spec.simulation)
+            series[run_id] = rho_analysis(ctrl, theta, tables[run_id])
+            ctrls[run_id] = (ctrl, theta)
+            rho[run_id] = [s.summary() | {"index": s.index} for s in series[run_id]]
         except Exception as exc:          # reported, the rest of the study goes on
+            series.pop(run_id, None)
             problems.append(f"rho analysis of {run_id}: {type(exc).__name__}: {exc}")
-    return ctrls, rho
+    return ctrls, rho, series
+
+
+def _load(runs: tuple[Run, ...], csv_paths: dict[str, Path], outcomes: dict[str, RunOutcome], quick: bool,
+          problems: list[str]) -> dict[str, LoadedRun]:
+    """One LoadedRun per run with a CSV (loaded.load_run: the file read once); a file that
+    cannot be read is reported and left out."""
+    loaded = {}
+    for run in runs:
+        if run.id in csv_paths:
+            try:
+                loaded[run.id] = load_run(run, csv_paths[run.id], outcomes[run.id], quick)
+            except Exception as exc:      # reported, the rest of the study goes on
+                problems.append(f"{run.id}: {csv_paths[run.id].name}: {type(exc).__name__}: {exc}")
+    return loaded
 
 
 def _json_default(v):
@@ -131,19 +153,18 @@ def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
             outcomes: dict[str, RunOutcome] | None = None, kind: str = "paper") -> StudyResult:
     """Everything after the simulations, from the CSV files in out_dir/runs: metrics,
     chaos check, rho analysis, figures (out_dir/figures), claims, metrics.json, README.md.
-    Runs without a CSV are reported as missing."""
+    Runs without a CSV are reported as missing. Each CSV is read once (loaded.load_run);
+    without outcomes (the files alone), a run that ended before its horizon (runs.horizon,
+    quick as given) is reported as stopped, with the time it stopped."""
     out_dir = Path(out_dir)
     runs = tuple(runs)
     outcomes = dict(outcomes or {})
     problems: list[str] = []
     csv_paths = _collect(out_dir / "runs", runs, outcomes, problems)
 
-    tables = {run_id: Table.load(p) for run_id, p in csv_paths.items()}
-    metrics = {}
-    for run_id, tab in tables.items():
-        metrics[run_id] = run_metrics(tab, outcomes[run_id].planned_t_end)
-        if outcomes[run_id].stopped:
-            metrics[run_id]["stopped_early"] = 1.0
+    loaded = _load(runs, csv_paths, outcomes, quick, problems)
+    tables = {run_id: lr.table for run_id, lr in loaded.items()}
+    metrics = {run_id: lr.metrics for run_id, lr in loaded.items()}
 
     chaos = None
     if "chua_uncontrolled" in tables and "chua_uncontrolled_perturbed" in tables:
@@ -151,15 +172,16 @@ def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
         chaos = chaos_check(a.t, a.X, b.t, b.X)
         metrics["chua_uncontrolled"].update(chaos_metrics(chaos))
 
-    ctrls, rho = _rho(tables, runs, problems)
+    ctrls, rho, rho_series = _rho(tables, runs, problems)
+    sweep = sweep_rows(tables, runs)
 
     figures = []
-    ctx = {"ctrl": ctrls, "runs": runs}
+    ctx = {"ctrl": ctrls, "rho_series": rho_series, "sweep": sweep, "runs": runs}
     for fig_def in FIGURES:
-        if not drawable(fig_def, set(csv_paths), set(ctrls)):
+        if not drawable(fig_def, set(tables), set(ctrls)):
             continue                      # its runs are missing: reported above
         try:
-            figures.append(draw_figure(fig_def, csv_paths, out_dir / "figures" / f"{fig_def.id}.png", ctx))
+            figures.append(draw_figure(fig_def, tables, out_dir / "figures" / f"{fig_def.id}.png", ctx))
         except Exception as exc:          # reported, the other figures go on
             problems.append(f"figure {fig_def.id}: {type(exc).__name__}: {exc}")
 
@@ -175,9 +197,9 @@ def analyse(out_dir: Path, runs: Sequence[Run] = RUNS, quick: bool = False,
             spec_d_max = run_spec(by_id[run_id]).design.D_max
             d_max[run_id] = None if spec_d_max is None else float(spec_d_max)
     study = StudyResult(out_dir, quick, runs, outcomes, metrics, claims_table(metrics, runs),
-                        sweep_rows(tables, runs), rho, chaos, figures, sampled=sampled,
+                        sweep, rho, chaos, figures, sampled=sampled,
                         deployable=deployable_rows(metrics, runs), goals=goal_rows(metrics, d_max), kind=kind,
-                        problems=problems)
+                        problems=problems, loaded=loaded)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(out_dir / "metrics.json", json.dumps(
         {"quick": quick, "kind": kind, "thresholds": {k: v for k, (v, _) in THRESHOLDS.items()}, "metrics": metrics,

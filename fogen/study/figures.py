@@ -1,10 +1,12 @@
 """The study's figures: what each one shows, how it is drawn, and its PNG metadata.
 
 FIGURES lists every figure: the paper's 15 (named by the paper's labels) and ours
-(rho, chaos check, sweep, eps_min remedy). draw_figure() reads the figure's CSV
-files back from disk, draws on a matplotlib Figure with an Agg canvas (no pyplot,
-no global backend switch) and saves a PNG whose text chunk "Source" names every
-CSV with its sha256; png_text() and parse_source() read it back.
+(rho, chaos check, sweep, eps_min remedy). draw_figure() draws from the tables the
+study loaded once (fogen.study.loaded; a path given instead is read here), on a
+matplotlib Figure with an Agg canvas (no pyplot, no global backend switch), and saves
+a PNG whose text chunk "Source" names every CSV with its sha256; png_text() and
+parse_source() read it back. ctx carries what the study computed once and a figure
+shows: the rho series ("rho_series") and the sweep rows ("sweep").
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import re
 import struct
 import textwrap
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,8 +114,11 @@ def _draw_phase(run_id):
 
 def _draw_rho(run_id):
     def draw(fig, tables, ctx):
-        ctrl, theta = ctx["ctrl"][run_id]
-        series = rho_analysis(ctrl, theta, tables[run_id])
+        if "rho_series" in ctx:           # the study's, computed once
+            series = ctx["rho_series"][run_id]
+        else:
+            ctrl, theta = ctx["ctrl"][run_id]
+            series = rho_analysis(ctrl, theta, tables[run_id])
         axes = fig.subplots(len(series), 2, squeeze=False)
         for row, s in zip(axes, series):
             k = s.index
@@ -146,7 +151,10 @@ def _draw_chaos(fig, tables, ctx):
 
 
 def _draw_sweep(fig, tables, ctx):
-    rows = sweep_rows(tables, ctx.get("runs", RUNS))
+    if "sweep" in ctx:                    # the study's rows, computed once: those of the runs drawn
+        rows = [r for r in ctx["sweep"] if r["id"] in tables]
+    else:
+        rows = sweep_rows(tables, ctx.get("runs", RUNS))
     axes = fig.subplots(1, 2)
     for ax, key, thr, name in ((axes[0], "u_tv_lq", SMOOTH_TV, "total variation of u per second"),
                                (axes[1], "z1_lq", ZERO_TOL, "max |z1|")):
@@ -240,13 +248,16 @@ def _wrap(text: str, width: int = 110) -> str:
     return "\n".join(textwrap.wrap(text, width))
 
 
-def draw_figure(fig_def: FigureDef, csv_paths: dict[str, Path], out_path: Path, ctx: dict | None = None) -> FigureOut:
-    """Read the figure's CSV files back from disk, draw it, and save a PNG whose text
-    chunk "Source" names every CSV with its sha256."""
+def draw_figure(fig_def: FigureDef, tables: Mapping[str, Table | Path], out_path: Path,
+                ctx: dict | None = None) -> FigureOut:
+    """Draw the figure from its runs' tables (run id -> Table as loaded by the study, or the
+    path of its CSV, read here) and save a PNG whose text chunk "Source" names every CSV
+    with its sha256."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    tables = {run_id: Table.load(csv_paths[run_id]) for run_id in fig_def.runs if run_id in csv_paths}
+    tables = {run_id: tab if isinstance(tab, Table) else Table.load(tab)
+              for run_id, tab in ((r, tables[r]) for r in fig_def.runs if r in tables)}
     missing = [r for r in fig_def.runs if r not in tables]
     if missing and fig_def.id != "sweep":
         raise ValueError(f"{fig_def.id}: no CSV for {', '.join(missing)}")

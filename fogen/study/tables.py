@@ -4,11 +4,13 @@ Every number and figure of the study comes from these tables, read with the
 simulator's own reader (fogen.simulation.simulate.read_csv), never from in-memory
 arrays of the simulation, so nothing can come from stale data. Each table keeps the
 sha256 of the bytes it was read from: the figures record it in their PNG metadata.
+Table.load reads the file once: the sha256 and the parsed rows come from the same bytes.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +23,13 @@ def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
     from fogen.simulation.simulate import read_csv as reader
 
     return reader(Path(path))
+
+
+def parse_csv(raw: bytes) -> tuple[list[str], np.ndarray]:
+    """The simulator's own parser (`fogen.simulation.outputs.parse_csv`) on a CSV file's bytes."""
+    from fogen.simulation.outputs import parse_csv as parser
+
+    return parser(io.StringIO(raw.decode(), newline=""))
 
 
 def sha256_file(path: Path) -> str:
@@ -40,8 +49,9 @@ class Table:
     @classmethod
     def load(cls, path: Path) -> Table:
         path = Path(path)
-        digest = sha256_file(path)
-        columns, data = read_csv(path)
+        raw = path.read_bytes()              # the one read of the file: sha256 and rows from these bytes
+        digest = hashlib.sha256(raw).hexdigest()
+        columns, data = parse_csv(raw)
         data = np.atleast_2d(np.asarray(data, dtype=float))
         if data.shape[1] != len(columns):
             raise ValueError(f"{path}: {data.shape[1]} values per row for {len(columns)} columns")
