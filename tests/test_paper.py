@@ -707,18 +707,20 @@ def test_verdict_split_continuous_time_against_discretisation():
 
 def test_chattering_onset_and_the_sampled_rows(study):
     t = time_grid(12.0)
-    assert chattering_onset(t, smooth_u(t)) is None
-    onset = chattering_onset(t, onset_u(t))
-    # 3 per step at h = 0.01 is 600/s: past SMOOTH_TV within the first few steps after ONSET_T
-    assert ONSET_T <= onset <= ONSET_T + 0.05
+    assert chattering_onset(t, smooth_u(t), H_SYN) is None
+    onset = chattering_onset(t, onset_u(t), H_SYN)
+    # the run warnings' test on the trailing second: TV(u)/s above 0.05 R/h, R the window's range
+    # (about 6 + 4 here), so TV/s must pass 0.05 (6 + 4)/h = 50/s: 6 per step after ONSET_T, i.e.
+    # within the first ten steps
+    assert ONSET_T <= onset <= ONSET_T + 10 * H_SYN
     # a burst that calms down again is not the onset; chattering that stops before the end is none
     burst = onset_u(t) + np.where((t > 1.5) & (t < 2.5), 2 * (-1.0) ** np.arange(t.size), 0.0)
-    assert chattering_onset(t, burst) == onset
-    assert chattering_onset(t, np.where(t < 10.0, onset_u(t), smooth_u(t))) is None
+    assert chattering_onset(t, burst, H_SYN) == onset
+    assert chattering_onset(t, np.where(t < 10.0, onset_u(t), smooth_u(t)), H_SYN) is None
     rows = {r["id"]: r for r in study.sampled}
     assert set(rows) == {r.id for r in RUNS if r.group == "sampled"}
     for r in rows.values():
-        assert r["onset"] == pytest.approx(chattering_onset(time_grid(), onset_u(time_grid())))
+        assert r["onset"] == pytest.approx(chattering_onset(time_grid(), onset_u(time_grid()), r["h"]))
         assert r["D_at_onset"] == pytest.approx(1 + r["onset"], rel=1e-3)
         assert r["t_star_D_onset"] == pytest.approx(onset_time(0.95, r["h"], r["D_at_onset"], 1.0, 31.0))
 

@@ -147,30 +147,60 @@ def sweep_rows(tables: dict[str, Table], runs: Sequence[Run] = RUNS) -> list[dic
     return rows
 
 
-ONSET_WINDOW = 1.0      # s: the rolling window of the measured chattering onset
+ONSET_WINDOW = 1.0      # s: the trailing window of the measured chattering onset
 
 
-def chattering_onset(t: np.ndarray, u: np.ndarray, window: float = ONSET_WINDOW) -> float | None:
-    """The measured onset of sustained chattering: the first t_k >= t_0 + window from which
-    on the total variation of u over the preceding `window` seconds, per second, exceeds
-    SMOOTH_TV at every sample to the end of the run (a transient that calms down again is
-    not an onset); None if it is not above SMOOTH_TV at the end."""
-    from fogen.study.thresholds import SMOOTH_TV
+def _rolling_extremes(u: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(max, min) of u[start[k] .. k] for every k (start[k] <= k): a sparse table of maxima and
+    minima over power-of-two blocks, two overlapping blocks per query."""
+    n = u.size
+    tops, bots = [u], [u]
+    width = 1
+    while 2 * width <= n:
+        tops.append(np.maximum(tops[-1][:-width], tops[-1][width:]))
+        bots.append(np.minimum(bots[-1][:-width], bots[-1][width:]))
+        width *= 2
+    k = np.arange(n)
+    length = k - start + 1
+    level = np.floor(np.log2(length)).astype(int)
+    hi, lo = np.empty(n), np.empty(n)
+    for j in np.unique(level):
+        sel = level == j
+        a, b = start[sel], k[sel] - (1 << j) + 1
+        hi[sel] = np.maximum(tops[j][a], tops[j][b])
+        lo[sel] = np.minimum(bots[j][a], bots[j][b])
+    return hi, lo
+
+
+def chattering_onset(t: np.ndarray, u: np.ndarray, h: float, window: float = ONSET_WINDOW) -> float | None:
+    """The measured onset of sustained chattering: the first t_k >= t_0 + window from which on the
+    run warnings' chattering test (fogen.simulation.diagnostics.chatter_threshold, there over the
+    last quarter) holds on the trailing window (t_k - window, t_k] at every sample to the end of
+    the run: TV(u)/s over the window above CHATTER_FRACTION R / h, R the range of u over the
+    window, at least CHATTER_RANGE_FLOOR times its sup |u| (a transient that calms down again is
+    not an onset). None if the test does not hold at the end."""
+    from fogen.simulation.diagnostics import CHATTER_FRACTION, CHATTER_RANGE_FLOOR
 
     t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
     rate = rolling_variation_rate(t, u, window)
+    # the samples the window's increments touch: u_{j0 - 1} .. u_k, t_{j0} the first > t_k - window
+    start = np.maximum(np.searchsorted(t, t - window, side="right") - 1, 0)
+    hi, lo = _rolling_extremes(u, start)
+    spread = np.maximum(hi - lo, CHATTER_RANGE_FLOOR * np.maximum(np.abs(hi), np.abs(lo)))
+    chatters = (spread > 0) & (rate > CHATTER_FRACTION * spread / h)
     eligible = t >= t[0] + window
-    calm = np.flatnonzero(eligible & ~(rate > SMOOTH_TV))
+    calm = np.flatnonzero(eligible & ~chatters)
     last_eligible = np.flatnonzero(eligible)
-    if last_eligible.size == 0 or not rate[last_eligible[-1]] > SMOOTH_TV:
+    if last_eligible.size == 0 or not chatters[last_eligible[-1]]:
         return None
-    start = calm[-1] + 1 if calm.size else last_eligible[0]
-    return float(t[start])
+    start_k = calm[-1] + 1 if calm.size else last_eligible[0]
+    return float(t[start_k])
 
 
 def sampled_rows(tables: dict[str, Table], metrics: dict[str, dict], runs: Sequence[Run] = RUNS) -> list[dict]:
-    """The paper's design run sampled (group 'sampled'): measured chattering onset and
-    divergence time, and the predicted onset t* = ln((lambda* - k0 h^a)/(D_hat h^a))/a
+    """The paper's design run sampled (group 'sampled'): measured chattering onset
+    (chattering_onset: the run warnings' test on a trailing window) and divergence time, and the predicted onset t* = ln((lambda* - k0 h^a)/(D_hat h^a))/a
     (fogen.fractional.stability.onset_time, lambda* = min(lambda*_ZOH, lambda*_PECE),
     k0 = c_1 + ... + c_n) for D_hat = 1 (the convention of fogen verify's sampled-data
     check) and for the measured D_hat at the measured onset."""
@@ -185,7 +215,7 @@ def sampled_rows(tables: dict[str, Table], metrics: dict[str, dict], runs: Seque
         spec = run_spec(run)
         alpha, h, a = float(spec.alpha), float(spec.simulation.h), float(spec.design.a)
         k0 = float(sum(spec.design.c))
-        onset = chattering_onset(tab.t, tab.col("u"))
+        onset = chattering_onset(tab.t, tab.col("u"), h)
         D_onset = float(np.interp(onset, tab.t, tab.col("D"))) if onset is not None else None
         rows.append(dict(id=run.id, h=h, alpha=alpha, a=a, k0=k0, lambda_star=sampled_limit(alpha),
                          onset=onset, D_at_onset=D_onset,

@@ -14,7 +14,7 @@ from fogen.simulation.metrics import RIPPLE_WINDOW
 from fogen.study.figures import parse_source
 from fogen.study.runs import CHUA_T_UNCONTROLLED, OUTSIDE_THEOREM_1, PROPOSED, QUICK_T_END, VARIANT, Run, preset_layer
 from fogen.study.thresholds import CHAOS_DELTA, GOAL_TV, GOAL_Z1, RHO_RESOLVED, SMOOTH_TV, THRESHOLDS, ZERO_TOL
-from fogen.study.verdicts import HOLDS, fmt
+from fogen.study.verdicts import HOLDS, fmt, fmt_time
 
 if TYPE_CHECKING:
     from fogen.study import StudyResult
@@ -137,7 +137,7 @@ def section_metrics(study: StudyResult) -> list[str]:
     for run in study.runs:
         m = study.metrics.get(run.id)
         if m is not None:
-            L.append(md_row([run.id] + [fmt(m.get(k)) for k, _ in METRIC_COLUMNS]))
+            L.append(md_row([run.id] + [(fmt_time if k == "t_last" else fmt)(m.get(k)) for k, _ in METRIC_COLUMNS]))
     L += ["", "Boundedness, sup abs of every estimate over the whole run:", ""]
     for run in study.runs:
         m = study.metrics.get(run.id)
@@ -264,7 +264,7 @@ def section_continuous(study: StudyResult) -> list[str]:
         if not m:
             continue
         status = f"stopped: {out.stopped}" if out and out.stopped else "complete"
-        L.append(md_row([run.id, run.solver, fmt(m["t_last"]), status, fmt(m["u_tv_lq"]), fmt(m["z1_lq"]),
+        L.append(md_row([run.id, run.solver, fmt_time(m["t_last"]), status, fmt(m["u_tv_lq"]), fmt(m["z1_lq"]),
                          fmt(m["z2_lq"]), fmt(m["x_lq"]), fmt(m["u_sup"]), fmt(m["D_final"])]))
     return L + [""]
 
@@ -272,9 +272,15 @@ def section_continuous(study: StudyResult) -> list[str]:
 def section_sampled(study: StudyResult) -> list[str]:
     L = ["## The paper's design, sampled", "",
          "The paper's Example 1 tracking design run the way it ships (mode sampled: `<name>_step` every h, u held, "
-         "plant on h/10; the CSV keeps the sample nodes). Measured onset: the first t from which on the total "
-         "variation of u over the preceding second exceeds SMOOTH_TV per second at every sample to the end of the "
-         "run (sustained chattering; the start-up transient is not counted). Predicted: "
+         "plant on h/10; the CSV keeps the sample nodes). Measured onset: the first t from which on the chattering "
+         "test of `fogen simulate`'s run warnings (fogen/simulation/diagnostics.py, docs/method.md#run-warnings: "
+         "TV(u)/s above 0.05 R/h, R the range of u, at least 1e-3 sup abs u), applied to the preceding second "
+         "instead of the last quarter, holds at every sample to the end of the run (sustained chattering; the "
+         "start-up transient and bursts that calm down are not counted; '-': the test does not hold over the last "
+         "second, as at the end of a run that diverged, whose last second is its escape, u growing by orders of "
+         "magnitude with a total variation close to its range). Diverged at: the time of the node at "
+         "which the simulator stopped the run, the first with some abs x_i > 1e8 (DIVERGENCE_BOUND, "
+         "fogen/simulation/simulate.py) or a value not finite, as in the run's status. Predicted: "
          "t* = (1/a) ln((lambda* - k0 h^a)/(D_hat h^a)), lambda* = min(lambda*_ZOH, lambda*_PECE), k0 = c1 + c2 "
          "(the formula of `fogen verify`'s sampled-data check, docs/method.md#sampled-data-check), for "
          "D_hat = 1 (verify's convention when D_hat(0) = 0) and for the measured D_hat at the measured onset.", "",
@@ -283,7 +289,8 @@ def section_sampled(study: StudyResult) -> list[str]:
     for r in study.sampled:
         L.append(md_row([r["id"], f"{r['h']:g}", fmt(r["lambda_star"]), fmt(r["k0"] * r["h"] ** r["alpha"]),
                          fmt(r["onset"]), fmt(r["D_at_onset"]), fmt(r["t_star_D1"]), fmt(r["t_star_D_onset"]),
-                         fmt(r["diverged_at"]) if r["diverged_at"] is not None else "no (capped)", fmt(r["t_last"])]))
+                         fmt_time(r["diverged_at"]) if r["diverged_at"] is not None else "no (capped)",
+                         fmt_time(r["t_last"])]))
     return L + [""]
 
 
@@ -295,7 +302,9 @@ def section_deployable(study: StudyResult) -> list[str]:
          "(examples/paper_second_order_sampled.yaml); `layer + sigma-leakage` = the layer and "
          "`design.leakage` sigma_theta = sigma_rho = sigma_D = 1e-3; `layer + dead zone` = the layer and "
          "`design.dead_zone: true`. joint: the continuous-time loop on the emitted PECE; sampled: as it ships. "
-         "LQ: the last quarter.", ""]
+         "LQ: the last quarter. Diverged at: the time of the node at which the simulator stopped the run, the "
+         "first with some abs x_i > 1e8 (DIVERGENCE_BOUND, fogen/simulation/simulate.py) or a value not finite, "
+         "as in the run's status (section Runs).", ""]
     if study.kind == "paper":
         L += ["The 600 s cells are in [deployable/README.md](deployable/README.md) (`fogen paper --deployable`, "
               "`make paper-deployable`: they take minutes, mostly the h = 0.001 sampled runs).", ""]
@@ -304,7 +313,7 @@ def section_deployable(study: StudyResult) -> list[str]:
     for r in study.deployable:
         L.append(md_row([r["variant"], f"{r['h']:g}", r["mode"], f"{r['t_end']:g}", fmt(r["u_tv_lq"]),
                          fmt(r["z1_lq"]), fmt(r["u_sup"]), fmt(r["D_final"]), fmt(r["D_sup"]),
-                         fmt(r["diverged_at"]) if r["diverged_at"] is not None else "-"]))
+                         fmt_time(r["diverged_at"])]))
     return L + [""]
 
 

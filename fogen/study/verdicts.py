@@ -51,7 +51,7 @@ def split(discretised: str, continuous: str) -> str:
 
 
 def _reached(m: dict) -> str:
-    return f" (run ended at t = {fmt(m['t_last'])})" if m.get("stopped_early") else ""
+    return f" (run ended at t = {fmt_time(m['t_last'])})" if m.get("stopped_early") else ""
 
 
 def fmt(v) -> str:
@@ -61,6 +61,13 @@ def fmt(v) -> str:
     if isinstance(v, float) and not math.isfinite(v):
         return str(v)
     return f"{v:.3g}"
+
+
+def fmt_time(v) -> str:
+    """A time as the study prints it: 6 significant digits (as the runs' status lines), '-' for None."""
+    if v is None:
+        return "-"
+    return f"{v:.6g}"
 
 
 def _combine(results: list[bool]) -> str:
@@ -82,7 +89,7 @@ def claim_unstable(metrics: dict, present: dict[str, Run]) -> ClaimRow:
         ok = m["growth"] >= UNSTABLE_GROWTH
         value = (f"max |x|/|x(0)| = {fmt(m['growth'])}" + (f", |x| passed {UNSTABLE_GROWTH:g} |x(0)| at t = "
                  f"{fmt(m['t_div'])}" if m.get("t_div") is not None else "")
-                 + (f", run stopped (diverged) at t = {fmt(m['t_last'])}" if m.get("stopped_early") else ""))
+                 + (f", run stopped (diverged) at t = {fmt_time(m['t_last'])}" if m.get("stopped_early") else ""))
         verdict = HOLDS if ok else FAILS
     else:
         value, verdict = "run missing", NOT_MEASURED
