@@ -6,14 +6,9 @@ verdict functions. The L1 scheme itself is tested in test_fractional_l1.py."""
 
 from __future__ import annotations
 
-import builtins
-import collections
-import contextlib
 import csv
-import io
 import json
 import math
-import os
 import re
 import subprocess
 import sys
@@ -44,7 +39,7 @@ from fogen.study.thresholds import (
 from fogen.study.verdicts import (
     BOTH, FAILS, HOLDS, NOT_CONTINUOUS, NOT_MEASURED, NOT_SURVIVING, SOME, claims_table, goal_rows,
 )
-from support.helpers import ROOT, graded_time_grid
+from support.helpers import ROOT, csv_opens, graded_time_grid
 
 EST = {2: ["theta_v1_1", "theta_v2_1", "theta_v2_2", "rho1", "D"],
        3: ["theta_v1_1", "theta_v2_1", "theta_v2_2", "theta_v3_1", "theta_v3_2", "theta_v3_3", "rho1", "rho2", "D"]}
@@ -401,26 +396,6 @@ def test_rho_resolution_rule_at_its_edge():
 
 
 # --- figures and README --------------------------------------------------------------------
-
-@contextlib.contextmanager
-def csv_opens(folder: Path):
-    """Counts every open of a CSV file under folder, by file name: io.open is what open(),
-    Path.open, Path.read_bytes and Path.read_text call."""
-    counts: collections.Counter = collections.Counter()
-    real = io.open
-
-    def counting(file, *args, **kwargs):
-        if isinstance(file, (str, bytes, os.PathLike)):
-            path = Path(os.fsdecode(file))
-            if path.suffix == ".csv" and folder in path.parents:
-                counts[path.name] += 1
-        return real(file, *args, **kwargs)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(io, "open", counting)
-        mp.setattr(builtins, "open", counting)
-        yield counts
-
 
 @pytest.fixture(scope="module")
 def study_opens(tmp_path_factory):

@@ -21,11 +21,11 @@ from fogen.simulation.outputs import sidecar_path
 from fogen.study.readme import section_real_plant
 from fogen.study.real_plant import (
     LONG_T, MET, MISSED, NOISE_1E2_TV, NOISE_1E3_TV, NOISE_1E3_Z1, NOISE_STDS, PLANTS, REAL_PLANT_H,
-    REAL_PLANT_RUNS, RUN_COLUMNS, SATURATIONS, base_id, long_id, row_cells, run_real_plant,
+    REAL_PLANT_RUNS, RUN_COLUMNS, SATURATIONS, analyse_real_plant, base_id, long_id, row_cells, run_real_plant,
 )
 from fogen.study.runs import QUICK_T_END, U_MAX_FRACTION, run_spec
 from fogen.study.tables import Table
-from support.helpers import ROOT
+from support.helpers import ROOT, csv_opens
 
 
 @pytest.fixture(scope="module")
@@ -146,3 +146,12 @@ def test_committed_real_plant_page_agrees_with_its_json():
     assert [g[:3] + [g[3].strip("*")] for g in tables["Goals"][1:]] == [
         [g["goal"], ", ".join(g["runs"]), g["measured"], g["verdict"]] for g in data["goals"]]
     assert {r["id"] for r in data["rows"]} == {r.id for r in REAL_PLANT_RUNS} or data["quick"]
+
+
+def test_the_analysis_reads_every_csv_once(plant):
+    """analyse_real_plant from the files: each CSV opened once (the saturated runs' u_max
+    from their reference's table as loaded, fogen.study.loaded for the metrics), the same rows."""
+    with csv_opens(plant.out_dir) as opens:
+        again = analyse_real_plant(plant.out_dir, plant.runs, quick=True)
+    assert dict(opens) == {f"{r.id}.csv": 1 for r in plant.runs}
+    assert again.ok and [{**r, "wall_time": None} for r in again.rows] == [{**r, "wall_time": None} for r in plant.rows]

@@ -22,14 +22,14 @@ from pathlib import Path
 
 from fogen.core.files import write_atomic
 from fogen.simulation.outputs import sidecar_path
-from fogen.study.metrics import run_metrics
+from fogen.study.loaded import LoadedRun, load_run
 from fogen.study.runs import (
     CHUA, CHUA_SAMPLED, CHUA_SAMPLED_D_MAX, EX1_SAMPLED, NOISE_SEED, QUICK_T_END, U_MAX_FRACTION, Run, RunOutcome,
     _num, resolve_actuator, simulate_runs,
 )
 from fogen.study.tables import Table
 from fogen.study.thresholds import BOUNDED_MAX
-from fogen.study.verdicts import fmt
+from fogen.study.verdicts import fmt, fmt_time
 
 REAL_PLANT_H = 0.01
 NOISE_STDS = (0.0, 1e-3, 1e-2)
@@ -107,30 +107,25 @@ def run_real_plant(out_dir: Path = Path("docs/paper"), quick: bool = False, runs
     return analyse_real_plant(out_dir, runs, quick=quick, outcomes=outcomes)
 
 
-def _planned(run: Run, quick: bool) -> float:
-    return min(run.t_end, QUICK_T_END) if quick else run.t_end
-
-
 def _sidecar(csv: Path) -> dict:
     path = sidecar_path(csv)
     return json.loads(path.read_text()) if path.exists() else {}
 
 
-def run_row(run: Run, table: Table, sidecar: dict, planned: float, outcome: RunOutcome | None) -> dict:
-    """One run's row: the study's run metrics (fogen.simulation.metrics), the saturated time
-    fraction of the run warning `saturated` (0 without one), the warnings' kinds, diverged at
-    (the last sample of a run that stopped early) and bounded (reached its horizon with every
-    estimate's sup abs at most BOUNDED_MAX)."""
-    m = run_metrics(table, planned)
+def run_row(loaded: LoadedRun, sidecar: dict, outcome: RunOutcome | None) -> dict:
+    """One run's row: the study's run metrics (fogen.study.loaded: computed once), the saturated
+    time fraction of the run warning `saturated` (0 without one), the warnings' kinds, diverged at
+    (the last sample of a run that stopped before its horizon) and bounded (reached its horizon
+    with every estimate's sup abs at most BOUNDED_MAX)."""
+    run, m = loaded.run, loaded.metrics
     warnings = sidecar.get("warnings", [])
     sat = next((w["value"] for w in warnings if w["kind"] == "saturated"), 0.0)
-    est = [[name, m[f"est_sup_{name}"]] for name in table.est_names]      # in the CSV's column order
-    diverged = bool(m.get("stopped_early"))
+    est = [[name, m[f"est_sup_{name}"]] for name in loaded.table.est_names]      # in the CSV's column order
     return dict(id=run.id, plant=run.variant, noise=run.noise or 0.0, u_max=run.u_max, saturation=run.saturation,
-                t_end=planned, t_last=m["t_last"], u_tv_lq=m["u_tv_lq"], z1_lq=m["z1_lq"], u_sup=m["u_sup"],
-                est_sup=est, saturated=sat if run.u_max is not None else None,
-                warnings=[w["kind"] for w in warnings], diverged_at=m["t_last"] if diverged else None,
-                bounded=not diverged and all(v <= BOUNDED_MAX for _, v in est),
+                t_end=loaded.planned_t_end, t_last=m["t_last"], u_tv_lq=m["u_tv_lq"], z1_lq=m["z1_lq"],
+                u_sup=m["u_sup"], est_sup=est, saturated=sat if run.u_max is not None else None,
+                warnings=[w["kind"] for w in warnings], diverged_at=loaded.t_stop,
+                bounded=loaded.stopped is None and all(v <= BOUNDED_MAX for _, v in est),
                 wall_time=outcome.wall_time if outcome is not None and outcome.wall_time else None)
 
 
@@ -142,8 +137,8 @@ def _goal(goal: str, runs: list[str], measured: str, ok: bool | None, why: str =
 def _measured(r: dict) -> str:
     return (f"TV(u)/s {fmt(r['u_tv_lq'])}, max abs z1 {fmt(r['z1_lq'])}, sup abs u {fmt(r['u_sup'])}, "
             f"sup abs estimate {fmt(max((v for _, v in r['est_sup']), default=None))}, "
-            + (f"diverged at t = {fmt(r['diverged_at'])}" if r["diverged_at"] is not None
-               else "bounded" if r["bounded"] else "not bounded") + f" ({fmt(r['t_last'])} s)")
+            + (f"diverged at t = {fmt_time(r['diverged_at'])}" if r["diverged_at"] is not None
+               else "bounded" if r["bounded"] else "not bounded") + f" ({fmt_time(r['t_last'])} s)")
 
 
 def goal_rows(rows: list[dict], quick: bool) -> list[dict]:
@@ -211,9 +206,10 @@ def analyse_real_plant(out_dir: Path, runs: Sequence[Run] = REAL_PLANT_RUNS, qui
             problems.append(f"{run.id}: no CSV ({path})")
             continue
         try:
-            tables[run.id] = Table.load(path)
             run = resolve_actuator(run, csv_dir, tables)
-            rows.append(run_row(run, tables[run.id], _sidecar(path), _planned(run, quick), out))
+            loaded = load_run(run, path, out if out is not None else RunOutcome(run, path), quick)
+            tables[run.id] = loaded.table
+            rows.append(run_row(loaded, _sidecar(path), out))
         except Exception as exc:          # reported, the other rows go on
             problems.append(f"{run.id}: {type(exc).__name__}: {exc}")
     result = RealPlantResult(out_dir, quick, tuple(runs), rows, goal_rows(rows, quick), problems=problems)
@@ -246,7 +242,7 @@ def row_cells(r: dict) -> list[str]:
     return [r["id"], r["plant"], f"{r['noise']:g}", "-" if r["u_max"] is None else f"{r['u_max']:g}",
             r["saturation"] or "-", f"{r['t_end']:g}", fmt(r["u_tv_lq"]), fmt(r["z1_lq"]), fmt(r["u_sup"]),
             _estimates(r["est_sup"]), "-" if r["saturated"] is None else f"{100 * r['saturated']:.3g} %",
-            fmt(r["diverged_at"]) if r["diverged_at"] is not None else "bounded" if r["bounded"] else "not bounded",
+            fmt_time(r["diverged_at"]) if r["diverged_at"] is not None else "bounded" if r["bounded"] else "not bounded",
             ", ".join(r["warnings"]) or "none", "-" if r["wall_time"] is None else f"{r['wall_time']:.1f}"]
 
 
@@ -288,7 +284,8 @@ def render_page(result: RealPlantResult) -> str:
           "LQ: over the last quarter of the run. TV(u)/s: total variation of u per second. sup abs: over the whole "
           "run. Saturated (time): the fraction of the run with abs u at u_max, the value of the run warning "
           "`saturated` (`Result.warnings`, the CSV's sidecar; docs/method.md#run-warnings), 0 without it. Diverged at: "
-          f"the last sample of a run that stopped (abs x beyond 1e8 or a non-finite value); bounded: the run reached "
+          "the time of the last sample of a run that stopped before its horizon (`fogen/study/loaded.py`: the "
+          "simulator stops a run at the first node with some abs x_i > 1e8 or a value not finite); bounded: the run reached "
           f"its horizon with every estimate's sup abs at most {BOUNDED_MAX:g} (`BOUNDED_MAX`). Warnings: the kinds of "
           "the run warnings.", "",
           "## Goals", "",

@@ -7,7 +7,11 @@ inspections behind the embedded-C memory rules.
 
 from __future__ import annotations
 
+import builtins
+import collections
+import contextlib
 import dataclasses
+import io
 import os
 import re
 import shutil
@@ -221,3 +225,23 @@ def banner_build_hashes(name: str, text: str) -> set[str]:
 
         return {json.loads(text)["build_hash"]}
     return set(m.group(2) for m in _BUILD_LINE.finditer(text))
+
+
+@contextlib.contextmanager
+def csv_opens(folder: Path):
+    """Counts every open of a CSV file under folder, by file name: io.open is what open(),
+    Path.open, Path.read_bytes and Path.read_text call."""
+    counts: collections.Counter = collections.Counter()
+    real = io.open
+
+    def counting(file, *args, **kwargs):
+        if isinstance(file, (str, bytes, os.PathLike)):
+            path = Path(os.fsdecode(file))
+            if path.suffix == ".csv" and folder in path.parents:
+                counts[path.name] += 1
+        return real(file, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(io, "open", counting)
+        mp.setattr(builtins, "open", counting)
+        yield counts
