@@ -11,7 +11,7 @@
                    [--precision double|float] [--no-plots]
     fogen fmu SPEC -o DIR [--fmi 2|3] [--precision double|float] [--plant] [--dr exact|on-target]
               [--runtime-gains] [--force]
-    fogen paper [-o DIR] [--quick] [--deployable]
+    fogen paper [-o DIR] [--quick] [--deployable | --real-plant]
     fogen examples [NAME]
     fogen sweep SPEC --over SWEEP.yaml -o DIR [--workers N | --dask-local N | --scheduler ADDR] [--resume]
     fogen tune SPEC --space SPACE.yaml --trials N -o DIR [--workers N | --dask-local N | --scheduler ADDR]

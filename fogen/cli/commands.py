@@ -275,15 +275,28 @@ def cmd_fmu(args, ui: Ui) -> int:
 
 
 def cmd_paper(args, ui: Ui) -> int:
-    from fogen.study.paper import run_deployable, run_study
+    from fogen.study.paper import run_deployable, run_real_plant, run_study
 
+    if args.deployable and args.real_plant:
+        raise FogenError("--deployable and --real-plant are two separate studies: give one of them")
     if args.deployable:
         out_dir = check_output_dir(args.output if args.output else Path("docs/paper/deployable"))
         study = run_deployable(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
+    elif args.real_plant:
+        out_dir = check_output_dir(args.output if args.output else Path("docs/paper"))
+        study = run_real_plant(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
     else:
         out_dir = check_output_dir(args.output if args.output else Path("docs/paper"))
         study = run_study(out_dir=out_dir, quick=args.quick, progress=not ui.quiet)
-    ui.result(f"wrote {out_dir / 'README.md'}")
+    plant = study if args.real_plant else getattr(study, "real_plant", None)
+    if plant is not None:                 # the real-plant goals, met / MISSED (fogen/study/real_plant.py)
+        from fogen.study.real_plant import goal_line
+
+        for g in plant.goals:
+            ui.result(f"real plant goal: {goal_line(g)}")
+        ui.result(f"wrote {plant.page}")
+    if not args.real_plant:
+        ui.result(f"wrote {out_dir / 'README.md'}")
     return EXIT_OK if study.ok else EXIT_VERIFY_FAILED
 
 

@@ -140,6 +140,9 @@ def make_parser() -> argparse.ArgumentParser:
     pp.add_argument("--quick", action="store_true", help="short horizons (a smoke test, not the study)")
     pp.add_argument("--deployable", action="store_true",
                     help="the long runs of the deployable-variant table (600 s) and the 1e4 s goal runs (minutes)")
+    pp.add_argument("--real-plant", action="store_true",
+                    help="only the real-plant runs (noise x actuator limit) into OUTPUT/real_plant.md (part of the "
+                         "full study; minutes, the 1e4 s runs most of it)")
     pp.set_defaults(func=cmd_paper)
 
     s = sub.add_parser("show", parents=[common], help="print the derived design", **kw)
