@@ -49,6 +49,9 @@ BENCHES = (
     Bench("integrator", "bench_integrator.py", ("--nmax", "1000000"), ("--nmax", "100000"),
           "the fixed-memory integrator on D^a y = -y against Mittag-Leffler, the full-memory reference "
           "and the ABM (memory, error, ns per step)"),
+    Bench("kernel_modes", "kernel_modes.py", (), (),
+          "modes of the kernel fit (issue 21 item 1) against the Braess-Hackbusch and the issue's estimates, and a "
+          "free-node minimax probe of the best M exponentials (docs/figures/kernel_modes.png)"),
     Bench("differentiator", "bench_differentiator.py", ("--repeat", "3"), ("--repeat", "1"),
           "the on-target Caputo differentiator of a sampled reference (<name>_ref_step) against the exact "
           "derivative: error vs h, memory, time per sample"),
