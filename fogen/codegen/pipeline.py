@@ -21,8 +21,8 @@ of every build this user emitted, under the build hash (fogen.codegen.emit.build
 resolved model, the options, fogen's version, its templates and the source that shapes the
 output) and the versions of the libraries that shape the bytes (CasADi's cse, sympy, jinja2,
 numpy, mpmath). A warm `fogen simulate` of an unchanged spec reads the files from there and the
-library from the compile cache: it neither derives nor emits, and imports neither CasADi nor
-jinja2.
+library from the compile cache: it neither derives nor emits (tests/test_pipeline.py). It still
+imports sympy (the spec reader) and CasADi (z and alpha over the run, from the cached graphs).
 """
 
 from __future__ import annotations
