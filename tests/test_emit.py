@@ -223,9 +223,40 @@ def test_build_hash_covers_the_printer_source(tmp_path):
 
     def edit_flags(package):
         p = package / "toolchain" / "compilers.py"
-        p.write_text(p.read_text() + "\n# a comment\n")
+        p.write_text(p.read_text() + "\nEXTRA_FLAG = 1\n")
 
     assert _hash_with(tmp_path / "c", edit_flags) != base                 # the Makefile's flags
+
+    def edit_prose(package):          # comments, docstrings and blank lines only
+        p = package / "codegen" / "cprinter.py"
+        text = p.read_text()
+        p.write_text('"""Another module docstring."""\n' + text.split('"""', 2)[2].replace(
+            "PART_SIZE = 400", "\n\nPART_SIZE = 400   # a new comment") + "\n# the end\n")
+
+    assert _hash_with(tmp_path / "d", edit_prose) == base                 # prose does not change the code
+
+
+def test_code_text_keeps_the_code_and_drops_the_prose():
+    """code_text: the module's AST with each docstring replaced by `...`, nothing else changed,
+    for every shaping source; comments (not # inside strings) and blank lines gone."""
+    import ast
+
+    from fogen.codegen.emit import code_text, shaping_sources
+
+    def without_docstrings(tree):
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                    and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):
+                body[0] = ast.Expr(ast.Constant(Ellipsis))
+        return ast.dump(tree)
+
+    for name, src in shaping_sources():
+        text = src.read_text()
+        assert ast.dump(ast.parse(code_text(text))) == without_docstrings(ast.parse(text)), name
+    sample = 'def f(x):\n    """Doc."""\n\n    return "#not a comment"  # a comment\n'
+    assert code_text(sample) == 'def f(x):\n    ...\n    return "#not a comment"\n'
 
 
 def test_header_opens_with_the_firmware_capsule(ctrl2):

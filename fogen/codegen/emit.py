@@ -101,9 +101,76 @@ def build_hash(m: PlantModel, precision: str, history: str, substeps: int = SUBS
     h.update(_canonical(m).encode())
     for src in sorted(Path(templates or TEMPLATE_DIR).glob("*.j2")):
         h.update(src.name.encode() + b"\n" + src.read_bytes())
-    for name, src in shaping_sources(package):
-        h.update(name.encode() + b"\n" + src.read_bytes())
+    h.update(code_digest(shaping_sources(package)).encode())
     return h.hexdigest()
+
+
+_CODE_DIGESTS: dict[str, str] = {}
+
+
+def code_digest(sources: list[tuple[str, Path]]) -> str:
+    """SHA-256 over (name, code_text) of the sources: a change of code changes it, an edit of
+    a comment or docstring does not. Cached by the files' bytes, in the process and in
+    $FOGEN_CACHE/code (stripping a hundred modules costs about a second)."""
+    from fogen.fractional.scheme_cache import json_entry_path, load_json, store_json
+
+    texts = [(name, src.read_bytes()) for name, src in sources]
+    raw = hashlib.sha256(b"".join(name.encode() + b"\n" + data + b"\0" for name, data in texts)).hexdigest()
+    hit = _CODE_DIGESTS.get(raw)
+    if hit is not None:
+        return hit
+    key = {"format": 1, "sources": raw}
+    try:
+        path = json_entry_path("code", key)
+        hit = load_json(path, key)
+    except FogenError:               # an unusable cache folder: compute as if nothing were cached
+        path, hit = None, None
+    if not isinstance(hit, str):
+        h = hashlib.sha256()
+        for name, data in texts:
+            h.update(name.encode() + b"\n" + code_text(data.decode("utf-8")).encode() + b"\0")
+        hit = h.hexdigest()
+        if path is not None:
+            try:
+                store_json(path, key, hit)
+            except (OSError, FogenError):
+                pass
+    _CODE_DIGESTS[raw] = hit
+    return hit
+
+
+def code_text(text: str) -> str:
+    """A module's source as code only: comments and blank lines removed, each docstring
+    replaced by `...` at its indent, trailing spaces stripped (positions from tokenize and
+    ast, which do not depend on the Python version; the text is the file's own)."""
+    import ast
+    import io
+    import tokenize
+
+    drop: set[int] = set()                 # 0-based lines of docstrings
+    stub: dict[int, str] = {}              # first line of each: `...` at its indent (the body stays valid)
+    for node in ast.walk(ast.parse(text)):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)
+                and body[0].lineno > getattr(node, "lineno", 0)):      # not on the def line itself
+            drop.update(range(body[0].lineno - 1, body[0].end_lineno))
+            stub[body[0].lineno - 1] = " " * body[0].col_offset + "..."
+    cut: dict[int, int] = {}               # 0-based line -> column where a comment starts
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type == tokenize.COMMENT:
+            cut[tok.start[0] - 1] = tok.start[1]
+    kept = []
+    for k, line in enumerate(text.splitlines()):
+        if k in drop:
+            if k in stub:
+                kept.append(stub[k])
+            continue
+        line = line[:cut[k]] if k in cut else line
+        if line.strip():
+            kept.append(line.rstrip())
+    return "\n".join(kept) + "\n"
 
 
 def _canonical(value) -> str:
