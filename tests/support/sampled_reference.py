@@ -2,8 +2,8 @@
 9418b5f, unchanged through c7076af: fogen/simulation/simulate.py _run_sampled; the loop of
 d71b9d7 but for open_library and run_graph), kept verbatim as the reference the fast path
 (fogen/simulation/sampled.py) must reproduce: tests/test_sampled_fast_path.py compares the two.
-Only its name, the imports and the uncached signals (_inputs) differ; _result, _errors and
-_mapped are the old ones too (z_i, alpha_i through the CasADi map of the run graph).
+Only its name, the imports and the uncached signals (_inputs) differ; _result is
+fogen.simulation.simulate's (z_i, alpha_i through the CasADi map of the run graph, as before).
 """
 
 from __future__ import annotations
@@ -14,13 +14,12 @@ import numpy as np
 
 from fogen.codegen.binding import open_library
 from fogen.codegen.emit import EmittedCode
-from fogen.codegen.pipeline import run_graph
 from fogen.codegen.signatures import refused, status_codes
 from fogen.core.errors import FogenError
 from fogen.design.derive import Controller
 from fogen.fractional.caputo import reference_signal, signal_function
 from fogen.simulation import sensor
-from fogen.simulation.simulate import (DIVERGENCE_BOUND, SimulationResult, _gain_args, _Progress, _start,
+from fogen.simulation.simulate import (DIVERGENCE_BOUND, SimulationResult, _gain_args, _Progress, _result, _start,
                                        _status_name, _stop_reason, reference_values)
 
 
@@ -132,46 +131,3 @@ def run_sampled_reference(ctrl: Controller, code: EmittedCode, t_end: float, unc
         res.notes.append(f"{m.name}_step returned {name} at {hits.size} samples from t = {sample_t[hits[0]]:.6g} "
                          f"({meaning})")
     return res
-
-
-def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver,
-            gains: np.ndarray | None = None):
-    m = ctrl.model
-    n = m.n
-    zs, alphas = _errors(code, x, inputs[:, 0], inputs[:, 1], est, n, gains)
-    est_names = [s.name for s in m.estimates]
-    columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
-               + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
-    data = np.column_stack([times, x, u, inputs, zs, alphas, est])
-    return SimulationResult(
-        name=m.name, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
-        dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""),
-        notes=notes, mode=mode, h=float(m.h), substeps=substeps, solver=solver)
-
-
-def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None = None):
-    """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
-    graph = run_graph(code, "errors")
-    fn = graph.function
-    rows = x.shape[0]
-    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] if "gains" in graph.inputs else []
-    out = _mapped(fn, rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
-    out = out if isinstance(out, (list, tuple)) else [out]
-    zs = np.array(out[0]).T
-    alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
-    return zs, alphas
-
-
-_MAPPED: dict[tuple[int, int], tuple] = {}
-
-
-def _mapped(fn, rows: int):
-    """fn.map(rows), remembered for the last few (function, rows): building the map of a
-    40001-node run costs about as much as evaluating it, and a sweep repeats it per case."""
-    key = (id(fn), rows)
-    hit = _MAPPED.get(key)
-    if hit is None or hit[0] is not fn:
-        if len(_MAPPED) >= 8:
-            _MAPPED.pop(next(iter(_MAPPED)))
-        hit = _MAPPED[key] = (fn, fn.map(rows))
-    return hit[1]
