@@ -131,13 +131,12 @@ def export_fmu(spec: SpecLike, out: str | os.PathLike[str], fmi: int = 2, precis
     "on-target": the FMU computes D^alpha r from the samples of r (no dr input). Checks the
     request before the derivation; writes all files or none. Returns what was written (path,
     interface, token, size)."""
-    from fogen.design.model import build_model
     from fogen.fmu.export import check_request, check_targets, export
 
     spec = _with_runtime_gains(load_spec(spec), runtime_gains)
-    check_request(build_model(spec), spec.source, fmi, dr, plant)
+    b = Build(spec, BuildOptions(precision=precision))      # its model serves the checks and the export
+    check_request(b.model, spec.source, fmi, dr, plant)
     check_targets(out, spec.name, plant, force)
-    b = build(spec, precision=precision)
     return export(b.derivation, b.code, out, fmi=fmi, dr=dr, plant=plant, force=force)
 
 
