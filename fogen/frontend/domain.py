@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import mpmath
 import sympy as sp
@@ -67,9 +68,11 @@ def first_domain_problem(expr: sp.Expr, box: dict[sp.Symbol, tuple[float, float]
     return None
 
 
+@lru_cache(maxsize=64)
 def sampled_range(expr: sp.Expr, symbol: sp.Symbol, lo: float, hi: float, n: int = 2001) -> tuple[float, float]:
     """(min, max) of expr(symbol) over n equispaced points of [lo, hi] (where finite): a range
-    for messages, not a bound."""
+    for messages, not a bound. Kept per process (a spec read evaluates r(t) here twice, and a
+    sweep reads the spec again for every case, with the same r)."""
     values = [v for k in range(n) if (v := _value(expr, {symbol: lo + (hi - lo) * k / (n - 1)})) is not None]
     return (min(values), max(values)) if values else (math.nan, math.nan)
 

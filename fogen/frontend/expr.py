@@ -19,6 +19,7 @@ import math
 import re
 import warnings
 from collections.abc import Callable, Mapping
+from functools import lru_cache
 
 import sympy as sp
 
@@ -102,9 +103,18 @@ def parse_expression(text: str, names: Mapping[str, sp.Symbol], allow_step: bool
     """
     if len(text) > MAX_LENGTH:
         raise ExprError(f"expression is too long ({len(text)} characters; at most {MAX_LENGTH})")
+    return _parsed(text, tuple(sorted(names.items())), allow_step)
+
+
+@lru_cache(maxsize=4096)
+def _parsed(text: str, names: tuple[tuple[str, sp.Symbol], ...], allow_step: bool) -> sp.Expr:
+    """parse_expression, kept per process by (text, names, allow_step): a sympy expression is
+    immutable, and a spec is read again with the same texts (overrides, every sweep case);
+    a refusal is not kept (it raises again)."""
     if not text.strip():
         raise ExprError("expression is empty")
     tree = _parse_ast(text)
+    names = dict(names)
     builder = _Builder(text, names, allow_step)
     try:
         expr = builder.build(tree.body, 0)

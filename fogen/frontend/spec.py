@@ -112,7 +112,8 @@ def _validate(data: Any, source: str, lines: dict[str, int], root_line: int,
               overridden: Mapping[str, str] | None = None) -> PlantSpec:
     digest = hashlib.sha256(canonical_json(data).encode("utf-8")).hexdigest()
     spec = _Reader(source, lines, root_line, overridden).plant(data, digest)
-    return dataclasses.replace(spec, tree=copy.deepcopy(data), overridden=dict(overridden or {}))
+    # data is the caller's own (a fresh tree, or with_overrides' copy) and the reader only reads it
+    return dataclasses.replace(spec, tree=data, overridden=dict(overridden or {}))
 
 
 def with_overrides(spec: PlantSpec, overrides: Mapping[str, Any], origin: str = "override",
