@@ -36,9 +36,11 @@ lock:
 demo: $(STAMP)
 	$(BIN)/python scripts/demo.py -o out/demo
 
-## test: the whole test suite
+## test: the whole test suite, on TEST_WORKERS pytest-xdist workers (default 2; each test file on one
+## worker, in its order: module fixtures are built once; 1 runs it in this process)
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(if $(filter 1,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
 ## soak: the long checks kept out of `make test` (CI runs them after it): 10^7 controller steps under
 ## ASan + UBSan in double and 10^6 in float, and 1.2e6 samples of the on-target differentiator

@@ -13,8 +13,8 @@ Data flows one way, one module per stage:
 
     spec.py      YAML text      -> PlantSpec        (validated, exact numbers; expr.py parses)
     model.py     PlantSpec      -> PlantModel       (symbols, sizes, layouts)
-    derive.py    PlantModel     -> Controller       (sympy DAG, dag.py: z, alpha, laws, u)
-    emit.py      Controller     -> C sources        (casadi_graph.py, cprinter.py, context.py,
+    derive.py    PlantModel     -> Derivation       (sympy DAG, dag.py: z, alpha, laws, u)
+    emit.py      Derivation     -> C sources        (casadi_graph.py, cprinter.py, context.py,
                                                      integrator_c.py, differentiator_c.py; templates/)
     simulate.py  C sources      -> closed-loop runs (ctypes; reference.py gives D^alpha r)
 

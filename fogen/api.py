@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
@@ -254,6 +255,17 @@ class Result:
         end = f"stopped at t = {t[-1]:.6g}" if self.stopped else self.status
         return (f"<fogen.Result {self.name}: {self.raw.mode}, {len(t)} rows, t = {t[0]:g}..{t[-1]:.6g}, "
                 f"{len(self.columns)} columns, {end}>")
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """The run's table and its sidecar, as `fogen simulate` writes them, in the format of the
+        path's suffix: .csv, .npz or .parquet (fogen.simulation.outputs). Returns the path."""
+        from fogen.simulation.outputs import LOG_FORMATS, write_log
+
+        path = Path(path)
+        fmt = path.suffix.lstrip(".")
+        if fmt not in LOG_FORMATS:
+            raise ValueError(f"Result.save: the suffix of {path.name!r} names no format (.csv, .npz or .parquet)")
+        return write_log(self.raw, path, fmt)
 
     def to_pandas(self):
         """The run as a pandas DataFrame (the CSV's columns; needs pandas: the `pandas` extra)."""

@@ -298,6 +298,18 @@ def test_to_pandas():
     assert np.array_equal(frame.to_numpy(), res.data)
 
 
+def test_save_writes_the_format_of_the_suffix(tmp_path):
+    from fogen.simulation.outputs import read_log
+
+    res = fogen.simulate(SECOND, t_end=0.2)
+    for suffix in ("csv", "npz", "parquet"):
+        path = res.save(tmp_path / f"run.{suffix}")
+        columns, data = read_log(path)
+        assert columns == res.columns and np.array_equal(data, res.data)
+    with pytest.raises(ValueError, match="names no format"):
+        res.save(tmp_path / "run.xlsx")
+
+
 def test_plot_returns_figures_without_pyplot(tmp_path):
     """In a fresh process: Figures come back, pyplot is never imported, the backend setting is
     untouched (read raw: matplotlib.get_backend() itself imports pyplot to resolve it)."""

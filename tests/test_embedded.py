@@ -32,7 +32,7 @@ from support import qemu as target
 from support.helpers import (ALL_MODIFICATIONS, COMPILERS, MATH_FUNCTIONS, chain_spec, make_spec, memory_violations,
                              parallel, require_toolchain, run, with_modifications)
 from fogen.toolchain.compilers import CXX_WARNINGS, WARNINGS
-from fogen.toolchain.cbuild import CFunctions, compile_shared, load
+from fogen.codegen.binding import open_library
 from fogen.design.derive import derive
 from fogen.codegen.emit import emit
 from fogen.design.model import build_model
@@ -181,12 +181,11 @@ def test_header_works_from_cpp(precision, sources, tmp_path):
         assert p.returncode == 0 and not p.stderr, f"{' '.join(map(str, cmd))}\n{p.stdout}{p.stderr}"
     u_cpp, last_cpp = (float.fromhex(v) for v in p.stdout.split())
 
-    lib = load(compile_shared(code.files, f"{name}.c"))
-    fns = CFunctions(lib, name, code.functions, precision, code.sizes["WORK_SIZE"])
+    fns = open_library(code)
     x = [0.5, -0.25]
     est = [0.25 * (k - 2) for k in range(code.sizes["NEST"])]
-    (u,) = fns("control", 0.5, x, 0.25, -0.125, est)
-    (dest,) = fns("adaptive_law", 0.5, x, 0.25, -0.125, est)
+    (u,) = fns.evaluate("control", 0.5, x, 0.25, -0.125, est)
+    (dest,) = fns.evaluate("adaptive_law", 0.5, x, 0.25, -0.125, est)
     assert math.isfinite(u_cpp) and u_cpp != 0.0
     assert u_cpp == pytest.approx(float(u[0]), rel=1e-15 if precision == "double" else 1e-6)
     assert last_cpp == pytest.approx(float(dest[-1]), rel=1e-15 if precision == "double" else 1e-6)

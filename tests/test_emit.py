@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from support.helpers import ALL_MODIFICATIONS, chain_spec, make_spec, with_modifications
-from fogen.toolchain.cbuild import STRICT_FLAGS, CFunctions, compile_shared, find_cc, load
+from fogen.codegen.binding import open_library
+from fogen.toolchain.cbuild import STRICT_FLAGS, find_cc
 from fogen.codegen.emit import emit, write
 from fogen.core.symbols import states
 
@@ -74,13 +75,12 @@ def test_c_matches_casadi_graph(ctrl2, ctrl_modified, which):
     """The printer writes what the CasADi instruction list computes."""
     ctrl = {"chain2": ctrl2, "allmods": ctrl_modified}[which]
     code = emit(ctrl)
-    cf = CFunctions(load(compile_shared(code.files, f"{which}.c")), which, code.functions,
-                    "double", code.sizes["WORK_SIZE"])
+    cf = open_library(code)
     rng = np.random.default_rng(0)
     for f in code.functions:
         for _ in range(20):
             args = [rng.uniform(-1, 1) if p.scalar else rng.uniform(-1, 1, p.size) for p in f.inputs]
-            got = cf(f.name, *args)
+            got = cf.evaluate(f.name, *args)
             ref = f.function(*[np.atleast_1d(a) for a in args])
             ref = ref if isinstance(ref, (list, tuple)) else [ref]
             for g, r in zip(got, ref):
@@ -119,12 +119,11 @@ def test_sg_is_finite_when_epsilon_underflows(controller_of):
     """t far past 745/a: exp(-a t) = 0 in double, and sg(0, 0) must not be NaN."""
     ctrl = controller_of(make_spec([[x1]], a=10))
     code = emit(ctrl)
-    cf = CFunctions(load(compile_shared(code.files, "plant.c")), "plant", code.functions, "double",
-                    code.sizes["WORK_SIZE"])
+    cf = open_library(code)
     est = np.zeros(ctrl.model.n_est)
     for x in (0.0, 1e-300, -1e-310, 0.5):
-        (u,) = cf("control", 1e4, np.array([x]), 0.0, 0.0, est + 1)
-        (dest,) = cf("adaptive_law", 1e4, np.array([x]), 0.0, 0.0, est + 1)
+        (u,) = cf.evaluate("control", 1e4, np.array([x]), 0.0, 0.0, est + 1)
+        (dest,) = cf.evaluate("adaptive_law", 1e4, np.array([x]), 0.0, 0.0, est + 1)
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(dest))
 
 
@@ -341,3 +340,16 @@ def test_d_max_clamp_uses_the_law_s_literal_and_no_macro(controller_of):
     clamps = re.findall(r"_fi_clamp\(&\w+, \w->fi_nodes,\s+&\w->fi\[0\]\[0\], [^,]+,\s+0\.0, ([^,]+), ", src)
     assert law == {"20.0"} and clamps == ["20.0", "20.0"]
     assert "_D_MAX" not in hdr + src and "#define PAPER_SECOND_ORDER_SAMPLED_C1" not in hdr
+
+
+def test_evaluate_takes_the_manifest_inputs_at_their_sizes(ctrl2):
+    """Library.evaluate: the inputs of the manifest in order, each array at its exact size."""
+    code = emit(ctrl2)
+    lib = open_library(code)
+    est = np.zeros(code.sizes["NEST"])
+    z, alpha = lib.evaluate("errors", np.array([0.5, -0.25]), 0.1, 0.0, est)
+    assert z.shape == (2,) and alpha.shape == (1,) and z[0] == 0.5 - 0.1
+    with pytest.raises(TypeError, match="takes 4 inputs"):
+        lib.evaluate("errors", np.zeros(2), 0.0, 0.0)
+    with pytest.raises(ValueError, match="x must have 2 values"):
+        lib.evaluate("errors", np.zeros(3), 0.0, 0.0, est)

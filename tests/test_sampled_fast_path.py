@@ -179,7 +179,7 @@ def test_first_order():
 
 @pytest.mark.parametrize("sparse", [False, True])
 def test_errors_graph_in_blocks_and_sparse_results(monkeypatch, sparse):
-    """sampled.errors against the map called as before (fogen.simulation.simulate._errors) on
+    """sampled.errors against the map called as before (the reference's _errors) on
     a small graph: in blocks with a padded last one, NaN rows included, and with a
     structurally zero result entry (a sparse result: the map called as before)."""
     from types import SimpleNamespace
@@ -187,7 +187,7 @@ def test_errors_graph_in_blocks_and_sparse_results(monkeypatch, sparse):
     import casadi as ca
 
     from fogen.codegen.pipeline import RunGraph
-    from fogen.simulation.simulate import _errors
+    from support.sampled_reference import _errors
 
     x, r, dr, est, gains = ca.SX.sym("x", 2), ca.SX.sym("r"), ca.SX.sym("dr"), ca.SX.sym("est", 3), ca.SX.sym("g", 2)
     z = ca.vertcat(x[0] - r, ca.SX(1, 1) if sparse else x[1] * est[0] - dr * gains[1])

@@ -253,3 +253,35 @@ def test_refused_samples_make_the_run_exit_3(tmp_path, capsys):
     assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.5",
                  "--no-plots", "-q"]) == 0
     assert json.loads((out / "paper_second_order.csv.json").read_text())["status"] == "ok"
+
+
+def test_every_log_format_holds_the_same_doubles(tmp_path, monkeypatch):
+    """--format csv | npz | parquet: the same columns and bit-identical values read back; the npz
+    bytes depend on the run only (two writes, equal bytes); the sidecar is beside each."""
+    from fogen.cli import main
+    from fogen.core.errors import FogenError
+    from fogen.simulation.outputs import read_log, write_log
+
+    _, ctrl, code = _setup("paper_second_order.yaml", 0.5)
+    res = simulate(ctrl, code, t_end=0.5, progress=False)
+    tables = {fmt: write_log(res, tmp_path / f"run.{fmt}", fmt) for fmt in ("csv", "npz", "parquet")}
+    for fmt, path in tables.items():
+        columns, data = read_log(path)
+        assert columns == res.columns, fmt
+        assert data.dtype == np.float64 and data.tobytes() == np.ascontiguousarray(res.data).tobytes(), fmt
+        assert json.loads((tmp_path / f"run.{fmt}.json").read_text()) == json.loads(json.dumps(res.sidecar()))
+    first = tables["npz"].read_bytes()
+    assert write_log(res, tmp_path / "again.npz", "npz").read_bytes() == first
+    with np.load(tables["npz"]) as z:                    # what a numpy user types
+        assert list(z["columns"]) == res.columns
+    with pytest.raises(FogenError, match="unknown log format"):
+        write_log(res, tmp_path / "run.txt", "txt")
+    # the CLI: <name>.npz and the summary names it; no pyarrow: a one-line error before any work
+    out = tmp_path / "cli"
+    assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(out), "--t-end", "0.2",
+                 "--no-plots", "--format", "npz"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["paper_second_order.npz", "paper_second_order.npz.json"]
+    monkeypatch.setitem(__import__("sys").modules, "pyarrow.parquet", None)
+    assert main(["simulate", str(EXAMPLES / "paper_second_order.yaml"), "-o", str(tmp_path / "none"),
+                 "--t-end", "0.2", "--no-plots", "--format", "parquet"]) == 2
+    assert not (tmp_path / "none" / "paper_second_order.parquet").exists()

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fogen.core.errors import SpecError
+from fogen.frontend import expr as expr_module
 from fogen.frontend.expr import FUNCTIONS
 from fogen.frontend.spec import ROBUST_TERMS, PlantSpec, load_spec, parse_spec
 from fogen.core.symbols import TIME, state, unit_step
@@ -558,6 +559,7 @@ def test_expression_safety_net(monkeypatch: pytest.MonkeyPatch) -> None:
         raise ValueError("boom")
 
     monkeypatch.setitem(FUNCTIONS, "sin", broken)
+    expr_module._parsed.cache_clear()           # parse results are kept per process
     error(edit('g: "1"', 'g: "2 + sin(x1)"  ' + MARK), "g", "cannot evaluate expression: boom")
 
 

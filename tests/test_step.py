@@ -7,7 +7,7 @@ import sympy as sp
 
 from support.helpers import c_source, chain_spec, make_spec
 from fogen.codegen.binding import bind
-from fogen.toolchain.cbuild import CFunctions, compile_shared, load
+from fogen.toolchain.cbuild import compile_shared, load
 from fogen.codegen.emit import emit
 from fogen.codegen.signatures import STATUS
 from fogen.fractional.fixed_memory import FixedMemoryIntegrator, design_scheme
@@ -24,7 +24,6 @@ class Step:
         cdll = load(compile_shared(code.files, f"{code.name}.c"))
         self.lib = bind(cdll, code.manifest)
         self.mem = self.lib.struct("ctrl")
-        self.cf = CFunctions(cdll, code.name, code.functions, "double", code.sizes["WORK_SIZE"])
         self.n_est = code.sizes["NEST"]
 
     def init(self, h, est0):
@@ -52,7 +51,7 @@ def test_step_integrates_the_laws_like_the_python_twin(controller_of):
     est0 = np.linspace(-0.5, 0.5, m.n_est)
     x, r, dr = np.array([0.3, -0.2]), 0.1, 0.05
     assert st.init(h, est0) == 0
-    law = lambda t, e: st.cf("adaptive_law", t, x, r, dr, e)[0]
+    law = lambda t, e: st.lib.evaluate("adaptive_law", t, x, r, dr, e)[0]
     scheme = design_scheme(m.alpha, h, m.horizon, m.tol, graded_startup=True)
     twin = FixedMemoryIntegrator(scheme, est0, law(0.0, est0), graded_startup=False)
     est = est0
@@ -60,7 +59,7 @@ def test_step_integrates_the_laws_like_the_python_twin(controller_of):
         t = k * h
         status, u = st.step(t, x, r, dr)
         assert status == 0
-        (u_ref,) = st.cf("control", t, x, r, dr, est)
+        (u_ref,) = st.lib.evaluate("control", t, x, r, dr, est)
         assert u == pytest.approx(float(u_ref[0]), rel=1e-12, abs=1e-14)
         # the twin: predict, evaluate, correct, evaluate, commit -> estimates at sample k+1
         tn = twin.next_time()
@@ -86,7 +85,7 @@ def test_d_max_is_a_hard_bound_through_the_history(controller_of):
     est0 = np.zeros(m.n_est)
     x, r, dr = np.array([0.8, -0.6]), 0.0, 0.0
     assert st.init(h, est0) == 0
-    law = lambda t, e: st.cf("adaptive_law", t, x, r, dr, e)[0]
+    law = lambda t, e: st.lib.evaluate("adaptive_law", t, x, r, dr, e)[0]
     scheme = design_scheme(m.alpha, h, m.horizon, m.tol, graded_startup=True)
     twin = FixedMemoryIntegrator(scheme, est0, law(0.0, est0), graded_startup=False)
     est_c = np.zeros(m.n_est)

@@ -91,7 +91,7 @@ def test_robust_variants_differ_only_in_the_robust_term_in_c(controller_of):
     variants differ exactly by the robust term s(z_n) (sg / sign / atan(10 z))."""
     import numpy as np
 
-    from fogen.toolchain.cbuild import CFunctions, compile_shared, load
+    from fogen.codegen.binding import open_library
 
     spec = lambda robust: make_spec([[x[0] ** 2], [x[0] * x[1]]], eta=2, robust=robust, name=f"v_{robust}")
     built = {}
@@ -99,14 +99,13 @@ def test_robust_variants_differ_only_in_the_robust_term_in_c(controller_of):
         ctrl = controller_of(spec(robust))
         code = emit(ctrl)
         assert verify(ctrl, code, points=100).passed
-        built[robust] = CFunctions(load(compile_shared(code.files, f"{code.name}.c")), code.name,
-                                   code.functions, "double", code.sizes["WORK_SIZE"])
+        built[robust] = open_library(code)
     rng = np.random.default_rng(4)
     for _ in range(50):
         t, xs, r, dr = rng.uniform(0, 3), rng.uniform(-1, 1, 2), rng.uniform(-1, 1), rng.uniform(-1, 1)
         est = rng.uniform(-1, 1, 5)
-        out = {k: cf("control_law", t, xs, r, dr, est) for k, cf in built.items()}
-        z = built["sg"]("errors", xs, r, dr, est)[0][1]          # z_2 (the same in every variant)
+        out = {k: cf.evaluate("control_law", t, xs, r, dr, est) for k, cf in built.items()}
+        z = built["sg"].evaluate("errors", xs, r, dr, est)[0][1]          # z_2 (the same in every variant)
         D_hat, eps = est[-1], np.exp(-t)
         s = {"sg": z / np.hypot(z, eps), "sign": np.sign(z), "atan10": np.arctan(10 * z)}
         for k in ("sign", "atan10"):

@@ -37,7 +37,7 @@ import casadi as ca
 import numpy as np
 
 from fogen.codegen.numeric import casadi_function
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.design.model import OperatingRegion
 from fogen.fractional import stability
 
@@ -82,7 +82,7 @@ class _Loop:
     """J_s (2) and alpha_{n-1} as CasADi functions of one point [x; est; r] and the parameters
     q = [theta; gains] (the true parameters and, with runtime gains, the gains)."""
 
-    def __init__(self, ctrl: Controller):
+    def __init__(self, ctrl: Derivation):
         m = ctrl.model
         self.m = m
         n = m.n
@@ -154,7 +154,7 @@ def _ratios(eig: np.ndarray, h_alpha: float, zoh, pece) -> tuple[np.ndarray, np.
     return ratio.max(axis=1), ratio.argmax(axis=1), (~inside & ~slow).any(axis=1)
 
 
-def region_verdict(ctrl: Controller, margin: float, region: OperatingRegion | None = None,
+def region_verdict(ctrl: Derivation, margin: float, region: OperatingRegion | None = None,
                    gains: dict[str, float] | None = None, loop: _Loop | None = None) -> RegionVerdict:
     """The frozen-Jacobian test of the module docstring over `region` (default ctrl.model.region),
     at `gains` (runtime-gain builds; default the defaults). `loop`: a _Loop of ctrl to reuse."""

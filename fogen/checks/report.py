@@ -71,7 +71,7 @@ from fogen.checks.report_types import (  # noqa: F401  (all re-exported)
 )
 from fogen.toolchain import target as tgt
 from fogen.toolchain.compilers import host_cc as find_cc
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.codegen.emit import EmittedCode
 from fogen.codegen.pipeline import Build, BuildOptions
 from fogen.codegen.signatures import STRUCTS
@@ -88,17 +88,17 @@ CALLGRAPH_FLAG = "-fcallgraph-info=su"   # gcc >= 10: the call graph, next to th
 # building
 
 
-def build_report(source: Controller | EmittedCode, work_dir: Path,
+def build_report(source: Derivation | EmittedCode, work_dir: Path,
                  precisions: Sequence[str] | None = None,
                  targets: Sequence[str] = TARGETS, firmware: bool = False,
                  emitted: EmittedCode | None = None) -> SizeReport:
     """Compile the emitted C of `source` per (target, precision) and measure it.
 
-    `source` is a Controller (every precision can be emitted; default: the
+    `source` is a Derivation (every precision can be emitted; default: the
     spec's precision, then the other one) or an EmittedCode (its own
     precision only). Files go to `work_dir/<target>-<precision>/`.
     firmware: build with -D<NAME>_NO_SIM (no simulation drivers).
-    emitted: with a Controller, the code already emitted for one precision (e.g. what
+    emitted: with a Derivation, the code already emitted for one precision (e.g. what
     `fogen build` wrote, with its --history): measured as it is, not emitted again.
     """
     work_dir = Path(work_dir)
@@ -108,7 +108,7 @@ def build_report(source: Controller | EmittedCode, work_dir: Path,
         other = [p for p in precisions if p != source.precision]
         if other:
             raise ValueError(f"an EmittedCode has only precision {source.precision!r}; "
-                             f"pass the Controller to report {', '.join(other)}")
+                             f"pass the Derivation to report {', '.join(other)}")
     else:
         own = source.model.precision
         precisions = tuple(precisions or (own, *(p for p in PRECISIONS if p != own)))

@@ -17,7 +17,7 @@ from functools import lru_cache
 
 from fogen.checks.loop_jacobian import region_verdict
 from fogen.checks.results import SampledCheck
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.fractional import stability
 from fogen.fractional.fixed_memory import design_scheme
 
@@ -44,7 +44,7 @@ def sampled_limits(alpha, h: float, horizon: float, tol: float,
     return zoh, pece
 
 
-def check_sampled(ctrl: Controller) -> SampledCheck:
+def check_sampled(ctrl: Derivation) -> SampledCheck:
     """The sampled-data check (docs/method.md#sampled-data-check). The fast mode of the loop at
     z_n = 0 is D^a z_n = -(k0 + slope) z_n, k0 = c_1 + ... + c_n (-du/dx_n at zero estimates),
     slope = D_hat/eps for sg (10 D_hat for atan10); sampled at h it is stable for

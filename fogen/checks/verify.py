@@ -42,8 +42,8 @@ from fogen.checks.sampled_check import check_sampled
 from fogen.codegen.numeric import casadi_function
 from fogen.core.functions import SPEC_FUNCTIONS
 from fogen.design.vocabulary import SmoothSign
-from fogen.toolchain.cbuild import CFunctions, compile_shared, load
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
+from fogen.codegen.binding import open_library
 from fogen.codegen.emit import EmittedCode
 from fogen.core.errors import FogenError
 
@@ -80,7 +80,7 @@ class _Sampler:
     """Random points in the space of controller inputs and plant parameters (and, with
     runtime gains, of the gains: `random_gains`; else the defaults)."""
 
-    def __init__(self, ctrl: Controller, seed: int, random_gains: bool = True):
+    def __init__(self, ctrl: Derivation, seed: int, random_gains: bool = True):
         self.m = ctrl.model
         self.rng = np.random.default_rng(seed)
         self.random_gains = random_gains
@@ -132,7 +132,7 @@ def _value(expr, gains: dict) -> float:
 _NON_SMOOTH = (sp.Abs, sp.sign, sp.Heaviside, sp.Max, sp.Min)
 
 
-def _switches(ctrl: Controller, exprs: list[sp.Expr]) -> list[sp.Expr]:
+def _switches(ctrl: Derivation, exprs: list[sp.Expr]) -> list[sp.Expr]:
     """The switching functions of the non-smooth pieces `exprs` contain (the e-modification's
     |z_i|, ...): the argument of Abs, sign and U; every pairwise difference of the arguments of
     Max and Min. The expressions are smooth wherever none of these changes sign."""
@@ -146,7 +146,7 @@ def _switches(ctrl: Controller, exprs: list[sp.Expr]) -> list[sp.Expr]:
     return out
 
 
-def check_partials(ctrl: Controller, points: int, seed: int) -> CheckResult:
+def check_partials(ctrl: Derivation, points: int, seed: int) -> CheckResult:
     m = ctrl.model
     cases = []   # (k of alpha_k, variable, derived partial, label)
     for (k, j), e in ctrl.dalpha_dx.items():
@@ -216,7 +216,7 @@ class _MpEvaluator:
                 "sign": mpmath.sign,
                 **{f.sympy.__name__: f.mp for f in SPEC_FUNCTIONS.values()}}, "mpmath"]
 
-    def __init__(self, ctrl: Controller, exprs: list[sp.Expr], digits: int = 40):
+    def __init__(self, ctrl: Derivation, exprs: list[sp.Expr], digits: int = 40):
         self.digits = digits
         self.steps = []
         for s in ctrl.dag.needed(exprs):
@@ -245,13 +245,12 @@ def _condition_scales(f) -> ca.Function:
     return ca.Function("scale", ins, [ca.mtimes(ca.fabs(jac), ca.fabs(v))])
 
 
-def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> CheckResult:
+def check_c(ctrl: Derivation, code: EmittedCode, points: int, seed: int) -> CheckResult:
     """Error of each output relative to max(|f|, sum_j |v_j df/dv_j|): an output
     that is a small difference of large terms is judged against those terms,
     since no evaluation in floating point can do better. The plain relative
     error is reported alongside."""
-    lib = load(compile_shared(code.files, f"{code.name}.c"))
-    cf = CFunctions(lib, code.name, code.functions, code.precision, code.sizes["WORK_SIZE"])
+    cf = open_library(code)
     tol = REL_TOL_C[code.precision]
     per_fn = [(f, _MpEvaluator(ctrl, list(f.spec.flat_exprs)), _condition_scales(f))
               for f in code.functions]
@@ -263,7 +262,7 @@ def check_c(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> Chec
         pt = {k: float(np.asarray(v, dtype=cf.dtype)) for k, v in pt.items()}
         for f, ev, scale_fn in per_fn:
             args = [pt[p.symbols[0]] if p.scalar else np.array([pt[s] for s in p.symbols]) for p in f.inputs]
-            got = np.concatenate(cf(f.name, *args)) if f.outputs else np.zeros(0)
+            got = np.concatenate(cf.evaluate(f.name, *args)) if f.outputs else np.zeros(0)
             ref = ev(pt)
             scales = np.array(scale_fn(*[np.atleast_1d(a) for a in args])).ravel()
             for k, (g, r) in enumerate(zip(got, ref)):
@@ -321,7 +320,7 @@ class _Modifications:
         return f
 
 
-def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
+def check_identity(ctrl: Derivation, points: int, seed: int) -> CheckResult:
     """The design identity of D^a z_i (with D_bar where u uses the projected D_hat) and the
     Lyapunov identity of the laws, both against values the check computes itself from the
     model's parameters (docs/method.md#design-identity, docs/method.md#lyapunov-identity)."""
@@ -449,7 +448,7 @@ def check_identity(ctrl: Controller, points: int, seed: int) -> CheckResult:
                       REL_TOL_IDENTITY)
 
 
-def check_runtime(ctrl: Controller, code: EmittedCode, points: int, seed: int) -> CheckResult:
+def check_runtime(ctrl: Derivation, code: EmittedCode, points: int, seed: int) -> CheckResult:
     """The runtime-gain C at the default gains against the constant-gain C of the same design
     (model.constant(): every gain replaced by its default), every output of every expression
     function at random points, the error relative to max(|f|, sum_j |v_j df/dv_j|) as in
@@ -458,9 +457,7 @@ def check_runtime(ctrl: Controller, code: EmittedCode, points: int, seed: int) -
 
     history = code.manifest.history if code.manifest else None
     const = Build.of_model(ctrl.model.constant(), BuildOptions(code.precision, history)).code
-    libs = [load(compile_shared(c.files, f"{c.name}.c")) for c in (code, const)]
-    run_c, const_c = (CFunctions(lib, c.name, c.functions, c.precision, c.sizes["WORK_SIZE"])
-                      for lib, c in zip(libs, (code, const)))
+    run_c, const_c = open_library(code), open_library(const)
     scales = {f.name: _condition_scales(f) for f in const.functions}
     sampler = _Sampler(ctrl, seed, random_gains=False)
     acc, equal, total = _Worst(), 0, 0
@@ -469,8 +466,8 @@ def check_runtime(ctrl: Controller, code: EmittedCode, points: int, seed: int) -
         for f, fc in zip(code.functions, const.functions):
             def args(fn):
                 return [pt[p.symbols[0]] if p.scalar else np.array([pt[s] for s in p.symbols]) for p in fn.inputs]
-            got = np.concatenate(run_c(f.name, *args(f)))
-            ref = np.concatenate(const_c(fc.name, *args(fc)))
+            got = np.concatenate(run_c.evaluate(f.name, *args(f)))
+            ref = np.concatenate(const_c.evaluate(fc.name, *args(fc)))
             scale = np.array(scales[fc.name](*[np.atleast_1d(a) for a in args(fc)])).ravel()
             for k, (g, r) in enumerate(zip(got, ref)):
                 total += 1
@@ -482,7 +479,7 @@ def check_runtime(ctrl: Controller, code: EmittedCode, points: int, seed: int) -
                       REL_TOL_RUNTIME[code.precision], note=f"{equal} of {total} outputs bitwise equal")
 
 
-def verify(ctrl: Controller, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
+def verify(ctrl: Derivation, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
     if points < 1 or seed < 0:
         raise FogenError(f"verify needs points >= 1 and seed >= 0, got points = {points}, seed = {seed}")
     checks = (

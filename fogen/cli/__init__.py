@@ -8,7 +8,7 @@
                    [--substeps M] [--log samples|nodes] [--dr exact|on-target] [--uncontrolled]
                    [--t-end T] [--step H] [--noise STD] [--noise-seed S]
                    [--robust sg|sign|atan10]
-                   [--precision double|float] [--no-plots]
+                   [--precision double|float] [--no-plots] [--format csv|npz|parquet]
     fogen fmu SPEC -o DIR [--fmi 2|3] [--precision double|float] [--plant] [--dr exact|on-target]
               [--runtime-gains] [--force]
     fogen paper [-o DIR] [--quick] [--deployable | --real-plant]

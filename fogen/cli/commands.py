@@ -198,7 +198,8 @@ def cmd_simulate(args, ui: Ui) -> int:
     from fogen.frontend.schema import DEFAULT_SUBSTEPS, simulation_size_problem
     from fogen.frontend.spec import simulation_overrides
     from fogen.simulation.sensor import check_mode as check_noise_mode
-    from fogen.simulation.simulate import plot, simulate, write_csv
+    from fogen.simulation.outputs import check_format, write_log
+    from fogen.simulation.simulate import plot, simulate
 
     if args.dr == "on-target" and args.mode != "sampled":
         raise FogenError("option --dr on-target needs --mode sampled (the joint driver has no samples of r)")
@@ -214,6 +215,7 @@ def cmd_simulate(args, ui: Ui) -> int:
     line = spec.lines.get("simulation.noise")
     check_noise_mode(spec.simulation.noise, args.mode, args.solver, f"{spec.source}:{line}" if line else spec.source)
     out_dir = check_output_dir(args.output if args.output else Path("out") / spec.name)
+    check_format(args.log_format)
     if args.mode == "sampled" and spec.simulation is not None:      # before any work: the sampled loop's size
         h = spec.integrator.h if spec.integrator is not None else spec.simulation.h
         problem = simulation_size_problem(spec.simulation.t_end, h, args.substeps or DEFAULT_SUBSTEPS,
@@ -226,7 +228,7 @@ def cmd_simulate(args, ui: Ui) -> int:
                       dr=args.dr, solver=args.solver, samples_only=args.mode == "sampled" and args.log == "samples")
     tag = "_uncontrolled" if args.uncontrolled else (f"_{args.robust}" if args.robust else "")
     try:
-        csv_path = write_csv(result, out_dir / f"{spec.name}{tag}.csv")
+        csv_path = write_log(result, out_dir / f"{spec.name}{tag}.{args.log_format}", args.log_format)
         plots = [] if args.no_plots else plot(result, out_dir, suffix=tag)
     except OSError as exc:
         raise FogenError(f"cannot write {echo(out_dir, 120)}: {exc.strerror or exc}") from None
@@ -242,7 +244,8 @@ def cmd_simulate(args, ui: Ui) -> int:
 
     ui.summary.update(
         command="simulate", name=spec.name, status=result.outcome, stopped=result.stopped,
-        step_errors=result.sidecar()["step_errors"], csv=str(csv_path), plots=[str(p) for p in plots],
+        step_errors=result.sidecar()["step_errors"], table=str(csv_path), format=args.log_format,
+        csv=str(csv_path) if args.log_format == "csv" else None, plots=[str(p) for p in plots],
         rows=len(result.data),
         t_end=float(result.t[-1]), final_abs_z1=float(abs(result.column("z1")[-1])),
         sup_abs_u=float(np.max(np.abs(result.column("u")))), wall_time=result.wall_time,

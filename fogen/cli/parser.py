@@ -99,7 +99,10 @@ def make_parser() -> argparse.ArgumentParser:
     m.add_argument("--robust", choices=("sg", "sign", "atan10"),
                    help="robust-term variant replacing sg(z_n, eps) in u and the D_hat law")
     m.add_argument("--precision", choices=("double", "float"), help="scalar type (default: the spec's)")
-    m.add_argument("--no-plots", action="store_true", help="write the CSV only")
+    m.add_argument("--no-plots", action="store_true", help="write the table only")
+    m.add_argument("--format", choices=("csv", "npz", "parquet"), default="csv", dest="log_format",
+                   help="the run's table: csv (default; exact text, slow for long runs), npz (numpy, the exact "
+                        "doubles, fast) or parquet (pyarrow: the `sweep` extra)")
     m.add_argument("--mode", choices=("sampled", "joint"), default="sampled",
                    help="sampled: the shipped step with u held, plant on h/substeps (default); "
                         "joint: plant and controller integrated together")

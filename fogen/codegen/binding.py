@@ -2,6 +2,7 @@
 
     lib = bind(ctypes.CDLL(path), manifest)
     lib.step(ctrl_buffer, t, x_array, r, dr, u_out)     # argtypes/restype from the manifest
+    z, alpha = lib.evaluate("errors", x, r, dr, est)    # inputs only; outputs and work allocated
 
 Scalars go by value (float), arrays and struct pointers as addresses
 (numpy arrays are converted: `as_array`), so no caller copies sizes,
@@ -68,6 +69,7 @@ class Library:
                                                    self.dtype.type, manifest.sizes)
                            for sig in manifest.functions}
         self._cdll = cdll
+        self._work_memory = np.zeros(0, dtype=self.dtype)      # evaluate's `work`, grown to what it needs
 
     def __getattr__(self, name: str) -> BoundFunction:
         try:
@@ -81,6 +83,44 @@ class Library:
     def as_array(self, values: Any) -> np.ndarray:
         """values as a C-contiguous array of the build's scalar type."""
         return np.ascontiguousarray(values, dtype=self.dtype)
+
+    def evaluate(self, name: str, *inputs: Any) -> list[np.ndarray]:
+        """An emitted function called with its inputs only (the manifest's `in` parameters, in
+        order; scalars as numbers, arrays as anything numpy reads, checked to their exact
+        size): returns one array per `out` parameter (a scalar output as one value), the
+        `work` memory being this Library's own. For the expression functions and their
+        wrappers (errors, control_law, control, adaptive_law, input_gain, plant_rhs)."""
+        fn = getattr(self, name)
+        ins = [p for p in fn.sig.params if p.direction == "in"]
+        if len(inputs) != len(ins):
+            raise TypeError(f"{name} takes {len(ins)} inputs ({', '.join(p.name for p in ins)}), got {len(inputs)}")
+        values = iter(inputs)
+        args, outs = [], []
+        for p, size in zip(fn.sig.params, fn.sizes):
+            if p.kind in STRUCTS:
+                raise TypeError(f"{name} takes a struct ({p.name}): call lib.{name} with lib.struct(...)")
+            if p.direction == "in":
+                value = next(values)
+                if size is None and p.size is None:
+                    args.append(float(value))
+                    continue
+                arr = self.as_array(value)
+                if size is not None and arr.shape != (size,):
+                    raise ValueError(f"{name}: {p.name} must have {size} values, got shape {arr.shape}")
+                args.append(arr)
+            elif p.name == "work":
+                args.append(self._work(size))
+            else:
+                out = np.zeros(1 if size is None else size, dtype=self.dtype)
+                outs.append(out)
+                args.append(out)
+        fn(*args)
+        return outs
+
+    def _work(self, size: int) -> np.ndarray:
+        if self._work_memory.size < size:
+            self._work_memory = np.zeros(size, dtype=self.dtype)
+        return self._work_memory
 
     def struct(self, kind: str) -> ctypes.Array:
         """Zeroed caller-owned memory for a <name>_ctrl, _sim or _smp (size from <kind>_size())."""

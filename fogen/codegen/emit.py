@@ -1,4 +1,4 @@
-"""Stage 4: Controller -> C sources (`generated/<name>/`).
+"""Stage 4: Derivation -> C sources (`generated/<name>/`).
 
 The derived expressions are compiled to CasADi SX graphs (casadi_graph.py),
 printed as straight-line C in the chosen precision (cprinter.py) and placed
@@ -43,7 +43,7 @@ from fogen.codegen.signatures import (
 )
 from fogen.codegen.cprinter import CPrinter
 from fogen.codegen.templates import TEMPLATE_DIR, fields_of, template_env
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.design.model import PlantModel
 from fogen.core.errors import FogenError
 from fogen.frontend.schema import DEFAULT_SUBSTEPS
@@ -69,7 +69,7 @@ class EmittedCode:
     manifest: Manifest | None = None                      # what <name>.json says
 
 
-def controller_functions(ctrl: Controller, precision: str) -> tuple[GraphFunction, ...]:
+def controller_functions(ctrl: Derivation, precision: str) -> tuple[GraphFunction, ...]:
     """The expression functions of the table, compiled."""
     return tuple(compile_function(ctrl.dag, fs, precision) for fs in function_table(ctrl))
 
@@ -233,7 +233,7 @@ class CBackend:
                    _make_flags(), _cmake_flags())
 
 
-def emit(ctrl: Controller, precision: str | None = None, history: str | None = None,
+def emit(ctrl: Derivation, precision: str | None = None, history: str | None = None,
          substeps: int | None = None) -> EmittedCode:
     """Render the C of `ctrl`. precision: scalar type (default the spec's);
     history: type of the integrator history (default = precision); substeps:

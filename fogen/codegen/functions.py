@@ -10,10 +10,10 @@ from __future__ import annotations
 import sympy as sp
 
 from fogen.codegen.ir import FunctionSpec, Port
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 
 
-def function_table(ctrl: Controller) -> tuple[FunctionSpec, ...]:
+def function_table(ctrl: Derivation) -> tuple[FunctionSpec, ...]:
     """The expression functions every build emits: the one table emit, the checks and
     the manifest read."""
     m = ctrl.model

@@ -4,7 +4,7 @@
     GraphFunction  the same function compiled by CasADi to an instruction list
     Port           one C argument (scalar by value, array by pointer)
 
-functions.py builds the FunctionSpec table from the derived Controller,
+functions.py builds the FunctionSpec table from the Derivation,
 casadi_graph.py compiles each one, cprinter.py prints the instructions and
 emit.py renders the files; checks read the same table (no second copy).
 """

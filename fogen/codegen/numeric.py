@@ -16,12 +16,12 @@ import casadi as ca
 import sympy as sp
 
 from fogen.codegen.casadi_graph import SympyToCasadi
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 
 __all__ = ["casadi_function"]
 
 
-def casadi_function(ctrl: Controller, exprs: list[sp.Expr]) -> tuple[ca.Function, list[sp.Symbol]]:
+def casadi_function(ctrl: Derivation, exprs: list[sp.Expr]) -> tuple[ca.Function, list[sp.Symbol]]:
     """(f, base): f a CasADi function of one vector argument, the values of `base` in
     that order (the controller's base variables sorted by sympy.default_sort_key),
     returning the column vector of `exprs`."""

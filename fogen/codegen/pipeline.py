@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from fogen.codegen.emit import EmittedCode
     from fogen.codegen.output import Difference
     from fogen.codegen.self_check import SelfCheck
-    from fogen.design.derive import Controller as Derivation
+    from fogen.design.derive import Derivation
     from fogen.design.model import PlantModel
     from fogen.frontend.spec import PlantSpec
 

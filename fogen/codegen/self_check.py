@@ -20,7 +20,7 @@ import numpy as np
 import sympy as sp
 
 from fogen.codegen.casadi_graph import SympyToCasadi
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 
 REL_TOL = 1e-6
 POINTS = 4
@@ -48,7 +48,7 @@ class SelfCheck:
                 "this is a bug in fogen's derivation, nothing was written")
 
 
-def self_check(ctrl: Controller, points: int = POINTS, seed: int = SEED) -> SelfCheck:
+def self_check(ctrl: Derivation, points: int = POINTS, seed: int = SEED) -> SelfCheck:
     m = ctrl.model
     cases = [(k, m.x[j - 1], e, f"d alpha{k}/d x{j}") for (k, j), e in ctrl.dalpha_dx.items()]
     cases += [(k, s, e, f"d alpha{k}/d {s}") for (k, j), vec in ctrl.dalpha_dtheta.items()

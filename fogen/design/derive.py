@@ -1,4 +1,4 @@
-"""Stage 3: PlantModel -> Controller (sympy derivation of the paper's design).
+"""Stage 3: PlantModel -> Derivation (sympy derivation of the paper's design).
 
 The recursion of Li, Wen, Zou, section 3, with the open points of docs/method.md#open-points:
 
@@ -46,7 +46,7 @@ from fogen.design.vocabulary import ChainRule, Label, OneBased, RobustTerm
 
 
 @dataclass(frozen=True)
-class Controller:
+class Derivation:
     """The derived design. Every field is a sympy expression over the DAG's
     base variables and intermediates; `dag.expand` gives the tree form."""
 
@@ -72,7 +72,7 @@ class Controller:
         return (m.t, *m.x, m.r, m.dr, *(s.symbol for s in m.estimates))
 
 
-def derive(model: PlantModel) -> Controller:
+def derive(model: PlantModel) -> Derivation:
     m = model
     n = m.n
     est_syms = [s.symbol for s in m.estimates]
@@ -191,7 +191,7 @@ def derive(model: PlantModel) -> Controller:
     rhs = [m.x[i] + (m.phi[i - 1].T * m.theta[i - 1])[0] for i in range(1, n)]
     rhs.append(m.g * m.u + (m.phi[n - 1].T * m.theta[n - 1])[0] + m.d)                 # eq:eqPro
 
-    return Controller(
+    return Derivation(
         model=m, dag=dag, z=OneBased(z), virtual_control=OneBased(alpha), phi_v=OneBased(phi_v),
         zeta=OneBased(zeta, first=2), dalpha_dx=dalpha_dx, dalpha_dtheta=dalpha_dtheta,
         adaptive_law=laws, eps=eps, robust=s_n, u=u, plant_rhs=tuple(rhs), D_used=D_used, u_free=v,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sympy as sp
 from sympy.printing.latex import LatexPrinter
 
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.design.model import PlantModel
 from fogen.design.vocabulary import Label
 
@@ -66,7 +66,7 @@ class _DesignLatex(LatexPrinter):
         return tex if exp is None else rf"{tex}^{{{exp}}}"
 
 
-def render_text(ctrl: Controller) -> str:
+def render_text(ctrl: Derivation) -> str:
     m = ctrl.model
     out = [f"# {m.name}: n = {m.n}, alpha = {m.alpha}, p = {list(m.p)}, q = {list(m.q)}, "
            f"{m.n_est} estimates, robust term {m.robust}, chain rule {m.chain_rule}",
@@ -84,7 +84,7 @@ def render_text(ctrl: Controller) -> str:
     return "\n".join(out) + "\n"
 
 
-def render_latex(ctrl: Controller) -> str:
+def render_latex(ctrl: Derivation) -> str:
     dag = ctrl.dag
     names = {s: dag.label(s).latex for s in (*dag.defs, *dag.base)}
     latex = _DesignLatex(dict(symbol_names=names)).doprint

@@ -21,7 +21,7 @@ from fogen.codegen.emit import EmittedCode
 from fogen.codegen.output import ForeignFileError
 from fogen.core.errors import FogenError, echo
 from fogen.core.files import replace_together
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.design.model import PlantModel
 from fogen.fmu.interface import (
     Interface,
@@ -85,7 +85,7 @@ def fingerprint() -> str:
     return exporter_fingerprint(texts)
 
 
-def interfaces(ctrl: Controller, code: EmittedCode, fmi: int = 2, dr: str = "exact",
+def interfaces(ctrl: Derivation, code: EmittedCode, fmi: int = 2, dr: str = "exact",
                plant: bool = False) -> list[Interface]:
     """The Interface of each FMU an export writes (controller first)."""
     sim = ctrl.model.simulation
@@ -96,13 +96,13 @@ def interfaces(ctrl: Controller, code: EmittedCode, fmi: int = 2, dr: str = "exa
     return out
 
 
-def build_fmu(ctrl: Controller, code: EmittedCode, fmu: Interface) -> tuple[FmuFiles, bytes]:
+def build_fmu(ctrl: Derivation, code: EmittedCode, fmu: Interface) -> tuple[FmuFiles, bytes]:
     """The files of one FMU and its archive (binary compiled for this host)."""
     files = render(fmu, code, ctrl.model.simulation.d if fmu.kind == "plant" else None)
     return files, archive(files, fmu.fmi, compile_binary(files))
 
 
-def export(ctrl: Controller, code: EmittedCode, out_dir: str | os.PathLike, fmi: int = 2, dr: str = "exact",
+def export(ctrl: Derivation, code: EmittedCode, out_dir: str | os.PathLike, fmi: int = 2, dr: str = "exact",
            plant: bool = False, force: bool = False) -> list[ExportedFmu]:
     """Write the FMU(s) of the build `code` of `ctrl` into out_dir (see the module doc)."""
     check_request(ctrl.model, ctrl.model.name, fmi, dr, plant)

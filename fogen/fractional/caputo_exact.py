@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 import sympy as sp
-from scipy import special
 
 from fogen.core.symbols import TIME
 
@@ -35,6 +34,8 @@ def mittag_leffler(z, a: float, b: float) -> np.ndarray:
     out = np.empty_like(zc)
     small = np.abs(zc) <= 1.0
     if small.any():
+        from scipy import special          # here, not at import: scipy.special costs a warm run 0.3 s
+
         zs = zc[small]
         acc = np.full_like(zs, special.rgamma(a * _SERIES_TERMS + b))
         for k in range(_SERIES_TERMS - 1, -1, -1):
@@ -101,6 +102,8 @@ def _exp_poly(g: sp.Expr) -> dict[tuple[sp.Expr, sp.Expr], sp.Expr] | None:
 
 
 def _binom(alpha: float, m: int) -> float:
+    from scipy import special
+
     return float(special.binom(alpha, m))
 
 

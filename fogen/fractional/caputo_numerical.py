@@ -11,7 +11,6 @@ from typing import Callable
 
 import numpy as np
 import sympy as sp
-from scipy import special
 
 from fogen.core.errors import FogenError
 from fogen.core.symbols import TIME
@@ -168,6 +167,8 @@ class _Panels:
                 lim = (self.q[j:j1] * _N)[:, None, None]
                 d = np.where(np.arange(L)[None, None, :] < lim, d, np.inf)
                 self.Phi[j:j1] = np.power(d, -a) @ WFf[:L]
+        from scipy import special          # here: scipy.special costs every warm run 0.3 s at import
+
         self.xj, self.wj = special.roots_jacobi(_M_GJ, -a, 0.0)
 
     def _gj(self, p: np.ndarray, start: np.ndarray, t: np.ndarray) -> np.ndarray:

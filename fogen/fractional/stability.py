@@ -57,6 +57,7 @@ k h^a <= margin lambda* (margin 1/2).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable
 
@@ -239,12 +240,15 @@ def zoh_stability_limit(alpha: float, substeps: int | None = None, *, steps: int
 
 # -- design rules of the sampled loop -------------------------------------------------
 
+@functools.lru_cache(maxsize=64)
 def sampled_limit(alpha: float) -> float:
     """The limit the sampled controller must respect: the smaller of lambda*_ZOH (the
-    target: plant continuous, u held) and lambda*_PECE (the joint simulation)."""
+    target: plant continuous, u held) and lambda*_PECE (the joint simulation). Kept per
+    process (30-digit zeta and gamma: the reader asks for it at every spec read)."""
     return min(zoh_limit_closed_form(alpha), pece_limit_closed_form(alpha))
 
 
+@functools.lru_cache(maxsize=256)
 def _h_alpha(h: float, alpha: float) -> float:
     """h^alpha from mpmath, rounded once (the C library's pow has CPU-dependent variants)."""
     with mpmath.workdps(30):

@@ -40,13 +40,14 @@ from fogen.codegen.signatures import refused, status_codes
 from fogen.core.errors import FogenError
 from fogen.fractional.caputo import reference_signal, signal_function
 from fogen.simulation import sensor
+from fogen.simulation.graph_rows import RowProgram
 from fogen.simulation.simulate import (DIVERGENCE_BOUND, SimulationResult, _gain_args, _mapped, _Progress, _result,
                                        _start, _status_name, _stop_reason, reference_values)
 
 if TYPE_CHECKING:
     from fogen.codegen.emit import EmittedCode
     from fogen.codegen.pipeline import EmittedFiles
-    from fogen.design.derive import Controller
+    from fogen.design.derive import Derivation
 
 #: plant nodes per call of the C loop when only the samples are logged (the buffer: this many rows)
 SAMPLES_ONLY_BUFFER = 16384
@@ -82,7 +83,7 @@ def library(code: EmittedCode | EmittedFiles) -> Library:
     return _remember(_LIBRARIES, id(code.files), (code.files, open_library(code)))[1]
 
 
-def signals(ctrl: Controller):
+def signals(ctrl: Derivation):
     """(r and D^alpha r: a ReferenceSignal, d: a vectorised function of t) of the model's
     simulation section, built once per (r, alpha, d) and process. Found by the identity of
     the three expressions first (the entry holds them, so their ids are not reused while it
@@ -129,9 +130,21 @@ def _grid(lib: Library, files: dict, nodes: int, S: int, ref, dist) -> _Grid:
     return _remember(_GRIDS, key, (files, ref, dist, _Grid(lib, nodes, S, ref, dist)))[3]
 
 
+_PROGRAMS: OrderedDict[int, tuple] = OrderedDict()
+
+
+def _row_program(fn) -> RowProgram | None:
+    hit = _PROGRAMS.get(id(fn))
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    return _remember(_PROGRAMS, id(fn), (fn, RowProgram.of(fn)))[1]
+
+
 def errors(code: EmittedCode | EmittedFiles, x, r, dr, est, n: int, gains: np.ndarray | None = None):
-    """z_i and alpha_i of every row through the `errors` graph (CasADi map), as
-    fogen.simulation.simulate._errors computes them: the graph mapped over ERRORS_BLOCK
+    """z_i and alpha_i of every row through the `errors` graph, CasADi's values bit for bit (the
+    map of the graph over the rows: tests/support/sampled_reference.py), for both drivers: a graph of
+    exactly rounded operations as one numpy program over all rows
+    (fogen.simulation.graph_rows); any other graph mapped over ERRORS_BLOCK
     rows, evaluated in place on row-major (rows, k) arrays, which are the column-major
     (k, rows) arguments of the map; the last block padded with copies of the last row (its
     extra rows are dropped). Sparse arguments or results: the map called as before."""
@@ -139,9 +152,14 @@ def errors(code: EmittedCode | EmittedFiles, x, r, dr, est, n: int, gains: np.nd
     rows = x.shape[0]
     args = [np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(r, dtype=np.float64)[:, None],
             np.ascontiguousarray(dr, dtype=np.float64)[:, None], np.ascontiguousarray(est, dtype=np.float64)]
-    if "gains" in graph.inputs:
-        args.append(np.ascontiguousarray(np.broadcast_to(np.asarray(gains, dtype=np.float64), (rows, len(gains)))))
     fn = graph.function
+    program = _row_program(fn)
+    if "gains" in graph.inputs:
+        every_row = np.broadcast_to(np.asarray(gains, dtype=np.float64), (rows, len(gains)))
+        args.append(every_row if program is not None else np.ascontiguousarray(every_row))
+    if program is not None and rows:                 # the same bits, without CasADi's per-row loop
+        out = program(args, rows)
+        return out[0], out[1] if n > 1 else np.zeros((rows, 0))
     wanted = 2 if n > 1 else 1
     dense = (all(fn.sparsity_in(i).is_dense() for i in range(fn.n_in()))
              and all(fn.sparsity_out(i).is_dense() for i in range(wanted)))
@@ -172,7 +190,7 @@ def errors(code: EmittedCode | EmittedFiles, x, r, dr, est, n: int, gains: np.nd
     return results[0], results[1] if n > 1 else np.zeros((rows, 0))
 
 
-def run_sampled(ctrl: Controller, code: EmittedCode | EmittedFiles, t_end: float, uncontrolled: bool,
+def run_sampled(ctrl: Derivation, code: EmittedCode | EmittedFiles, t_end: float, uncontrolled: bool,
                 progress: bool, gains: np.ndarray | None = None, samples_only: bool = False,
                 on_target: bool = False) -> SimulationResult:
     """The sampled closed loop (fogen.simulation.simulate, mode "sampled")."""

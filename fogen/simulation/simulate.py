@@ -36,7 +36,7 @@ from fogen.codegen.binding import open_library
 from fogen.codegen.pipeline import Build, BuildOptions, run_graph
 from fogen.design.model import PlantModel, SimulationModel
 from fogen.core.errors import FogenError
-from fogen.fractional.caputo import ReferenceSignal, reference_signal, signal_function
+from fogen.fractional.caputo import ReferenceSignal
 from fogen.frontend.schema import simulation_size_problem
 from fogen.simulation.outputs import plot, read_csv, sidecar_path, write_csv  # noqa: F401  (re-exported)
 from fogen.simulation import sensor
@@ -44,7 +44,7 @@ from fogen.simulation.diagnostics import run_warnings
 
 if TYPE_CHECKING:
     from fogen.codegen.emit import EmittedCode
-    from fogen.design.derive import Controller
+    from fogen.design.derive import Derivation
 
 DIVERGENCE_BOUND = 1e8      # |state| beyond this stops the run
 MODES = ("sampled", "joint")
@@ -148,7 +148,7 @@ class _ModelOnly:
     model: PlantModel
 
 
-def simulate(ctrl: Controller | Build, code: EmittedCode | None = None, *, t_end: float | None = None,
+def simulate(ctrl: Derivation | Build, code: EmittedCode | None = None, *, t_end: float | None = None,
              uncontrolled: bool = False, progress: bool = True, mode: str = "joint",
              substeps: int | None = None, plant: SimulationModel | None = None,
              dr: str = "exact", solver: str = "pece", samples_only: bool = False,
@@ -241,14 +241,15 @@ def gain_vector(code: EmittedCode, gains=None) -> np.ndarray | None:
     return out
 
 
-def _inputs(ctrl: Controller):
-    m = ctrl.model
-    sim = m.simulation
-    ref = reference_signal(sim.r, m.alpha)
-    return ref, signal_function(sim.d)
+def _signals(ctrl: Derivation):
+    """r (with D^alpha r) and d of the model's simulation section: the sampled driver's cache
+    (fogen.simulation.sampled.signals), so both drivers build them once per process."""
+    from fogen.simulation.sampled import signals     # it imports this module
+
+    return signals(ctrl)
 
 
-def _start(ctrl: Controller, dtype):
+def _start(ctrl: Derivation, dtype):
     sim = ctrl.model.simulation
     return (np.array([float(v) for v in sim.x0], dtype=dtype), np.array([float(v) for v in sim.est0], dtype=dtype),
             np.array([float(v) for v in sim.theta], dtype=dtype))
@@ -291,7 +292,7 @@ def _stop_reason(row_vals, names, n: int, t: float) -> str:
     return f"{', '.join(which)} beyond {DIVERGENCE_BOUND:g} at t = {t:.6g} (diverged)"
 
 
-def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+def _run_joint(ctrl: Derivation, code: EmittedCode, t_end: float, uncontrolled: bool,
                progress: bool, gains: np.ndarray | None = None) -> SimulationResult:
     t0 = time.perf_counter()
     m = ctrl.model
@@ -299,7 +300,7 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
     lib = open_library(code)
     dtype = lib.dtype
     sim_struct = lib.struct("sim")
-    ref, dist = _inputs(ctrl)
+    ref, dist = _signals(ctrl)
     x0, est0, theta = _start(ctrl, dtype)
 
     times = node_times(code, t_end, lib)
@@ -345,13 +346,13 @@ def _run_joint(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: 
                    f"fixed-memory product-trapezoidal PECE of [x; est], step h = {m.h:g}, graded start-up", gains)
 
 
-def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+def _run_joint_implicit(ctrl: Derivation, code: EmittedCode, t_end: float, uncontrolled: bool,
                         solver: str) -> SimulationResult:
     from fogen.simulation.implicit import RULES, describe, run_joint_implicit
 
     t0 = time.perf_counter()
     rule = RULES[solver]
-    ref, dist = _inputs(ctrl)
+    ref, dist = _signals(ctrl)
 
     def signals(times):
         return np.column_stack([*reference_values(ref, times), dist(times)])
@@ -364,7 +365,7 @@ def _run_joint_implicit(ctrl: Controller, code: EmittedCode, t_end: float, uncon
     return res
 
 
-def _run_sampled(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+def _run_sampled(ctrl: Derivation, code: EmittedCode, t_end: float, uncontrolled: bool,
                  progress: bool, gains: np.ndarray | None = None, samples_only: bool = False,
                  on_target: bool = False) -> SimulationResult:
     from fogen.simulation.sampled import run_sampled     # it imports this module's helpers
@@ -385,10 +386,12 @@ def _gain_args(lib, gains: np.ndarray | None) -> tuple:
 def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mode, substeps, solver,
             gains: np.ndarray | None = None, errors: tuple | None = None):
     """The SimulationResult of a run's arrays; errors: (z, alpha) of the rows if computed
-    already, else through _errors."""
+    already, else through fogen.simulation.sampled.errors (the one evaluation of the graph)."""
+    from fogen.simulation.sampled import errors as row_errors     # it imports this module
+
     m = ctrl.model
     n = m.n
-    zs, alphas = errors if errors is not None else _errors(code, x, inputs[:, 0], inputs[:, 1], est, n, gains)
+    zs, alphas = errors if errors is not None else row_errors(code, x, inputs[:, 0], inputs[:, 1], est, n, gains)
     est_names = [s.name for s in m.estimates]
     columns = (["t"] + [f"x{i}" for i in range(1, n + 1)] + ["u", "r", "dr", "d"]
                + [f"z{i}" for i in range(1, n + 1)] + [f"alpha{i}" for i in range(1, n)] + est_names)
@@ -397,19 +400,6 @@ def _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, notes, mod
         name=m.name, columns=columns, data=data, n=n, est_names=est_names, stopped=stopped, wall_time=wall,
         dr_method=f"D^alpha r: {ref.method}" + (f" (tolerance {ref.tolerance:g})" if ref.method != "exact" else ""),
         notes=notes, mode=mode, h=float(m.h), substeps=substeps, solver=solver)
-
-
-def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None = None):
-    """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
-    graph = run_graph(code, "errors")
-    fn = graph.function
-    rows = x.shape[0]
-    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] if "gains" in graph.inputs else []
-    out = _mapped(fn, rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
-    out = out if isinstance(out, (list, tuple)) else [out]
-    zs = np.array(out[0]).T
-    alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
-    return zs, alphas
 
 
 _MAPPED: dict[tuple[int, int], tuple] = {}

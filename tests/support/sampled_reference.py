@@ -3,7 +3,8 @@
 d71b9d7 but for open_library and run_graph), kept verbatim as the reference the fast path
 (fogen/simulation/sampled.py) must reproduce: tests/test_sampled_fast_path.py compares the two.
 Only its name, the imports and the uncached signals (_inputs) differ; _result is
-fogen.simulation.simulate's (z_i, alpha_i through the CasADi map of the run graph, as before).
+fogen.simulation.simulate's, given z_i and alpha_i from _errors below: the CasADi map of the
+run graph, as before (the product evaluates the graph in fogen.simulation.sampled.errors).
 """
 
 from __future__ import annotations
@@ -14,21 +15,22 @@ import numpy as np
 
 from fogen.codegen.binding import open_library
 from fogen.codegen.emit import EmittedCode
+from fogen.codegen.pipeline import run_graph
 from fogen.codegen.signatures import refused, status_codes
 from fogen.core.errors import FogenError
-from fogen.design.derive import Controller
+from fogen.design.derive import Derivation
 from fogen.fractional.caputo import reference_signal, signal_function
 from fogen.simulation import sensor
-from fogen.simulation.simulate import (DIVERGENCE_BOUND, SimulationResult, _gain_args, _Progress, _result, _start,
-                                       _status_name, _stop_reason, reference_values)
+from fogen.simulation.simulate import (DIVERGENCE_BOUND, SimulationResult, _gain_args, _mapped, _Progress, _result,
+                                       _start, _status_name, _stop_reason, reference_values)
 
 
-def _inputs(ctrl: Controller):
+def _inputs(ctrl: Derivation):
     m = ctrl.model
     return reference_signal(m.simulation.r, m.alpha), signal_function(m.simulation.d)
 
 
-def run_sampled_reference(ctrl: Controller, code: EmittedCode, t_end: float, uncontrolled: bool,
+def run_sampled_reference(ctrl: Derivation, code: EmittedCode, t_end: float, uncontrolled: bool,
                  progress: bool, gains: np.ndarray | None = None, samples_only: bool = False,
                  on_target: bool = False) -> SimulationResult:
     t0 = time.perf_counter()
@@ -111,7 +113,8 @@ def run_sampled_reference(ctrl: Controller, code: EmittedCode, t_end: float, unc
     plant = code.manifest.schemes[[s.instance for s in code.manifest.schemes].index("plant")]
     res = _result(ctrl, code, times, x, u, inputs, est, stopped, wall, ref, [], "sampled", S,
                   f"{m.name}_step every h = {m.h:g} (zero-order hold); plant: fixed-memory product-trapezoidal "
-                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes", gains)
+                  f"PECE, step h / {S} = {plant.h:g}, plain start, {plant.modes} modes", gains,
+                  errors=_errors(code, x, inputs[:, 0], inputs[:, 1], est, n, gains))
     res.status = log[:, -1].astype(int)
     res.logged = "samples" if samples_only else "nodes"
     res.noise, res.sensor = None if noise is None else noise.astype(np.float64), sensor.describe(m.simulation)
@@ -131,3 +134,16 @@ def run_sampled_reference(ctrl: Controller, code: EmittedCode, t_end: float, unc
         res.notes.append(f"{m.name}_step returned {name} at {hits.size} samples from t = {sample_t[hits[0]]:.6g} "
                          f"({meaning})")
     return res
+
+
+def _errors(code: EmittedCode, x, r, dr, est, n: int, gains: np.ndarray | None = None):
+    """z_i and alpha_i of every row, through the `errors` graph (CasADi map)."""
+    graph = run_graph(code, "errors")
+    fn = graph.function
+    rows = x.shape[0]
+    extra = [np.tile(np.asarray(gains, dtype=float)[:, None], (1, rows))] if "gains" in graph.inputs else []
+    out = _mapped(fn, rows)(x.T, r[None, :], dr[None, :], est.T, *extra)
+    out = out if isinstance(out, (list, tuple)) else [out]
+    zs = np.array(out[0]).T
+    alphas = np.array(out[1]).T if n > 1 else np.zeros((rows, 0))
+    return zs, alphas
