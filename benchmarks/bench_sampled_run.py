@@ -218,7 +218,7 @@ def main(argv=None) -> int:
               f"{before / now:.1f} | {f_before * 1e3:.0f} | {f_now * 1e3:.0f} | {'yes' if ok else 'NO'} |")
 
     print(f"\nThe sweep's Evaluator.run per case ({args.cases} cases each, {args.t_end:g} s, one runtime-gain "
-          "build; most of a case is its spec read and validated again, not its run):\n")
+          "build; each case's spec is read and validated again, then run, logging every node):\n")
     print(f"| {'cases':<28} | {'median ms':>9} | {'min ms':>7} |")
     print(f"|{'-' * 30}|{'-' * 11}|{'-' * 9}|")
     for kind, median, low in sweep_per_case(args.t_end, args.cases):

@@ -7,7 +7,9 @@
     needs (the design alone is timed, not the imports);
 (b) warm run: `fogen simulate examples/chua_hartley.yaml --t-end 1000
     --no-plots` as a whole process, after one untimed run has filled the
-    caches (scheme and compiled C).
+    caches (scheme and compiled C); in this tree also with `--format npz`
+    (the table as numpy's exact doubles instead of CSV text), and the
+    imports alone (a process importing what simulate imports, doing nothing).
 Medians of --runs runs. --before DIR times another source tree the same way
 (e.g. `git archive <commit> | tar -x -C DIR`), in the same session, so the
 ratio is meaningful on a loaded machine. --smoke: one run of each, `--t-end 1` (the tests run it).
@@ -58,10 +60,13 @@ def cold_design(source: Path, runs: int, t_end: str = T_END) -> tuple[list[float
     return wall, cpu
 
 
-def warm_simulate(source: Path, runs: int, t_end: str = T_END) -> list[float]:
+IMPORTS = "import fogen.cli.commands, fogen.frontend.spec, fogen.simulation.simulate, fogen.codegen.pipeline"
+
+
+def warm_simulate(source: Path, runs: int, t_end: str = T_END, extra: tuple[str, ...] = ()) -> list[float]:
     with tempfile.TemporaryDirectory(prefix="fogen-bench-") as tmp:
         cmd = [sys.executable, "-m", "fogen.cli", "simulate", SPEC, "--t-end", t_end, "--no-plots",
-               "-o", str(Path(tmp) / "out")]
+               "-o", str(Path(tmp) / "out"), *extra]
         env = env_for(source, Path(tmp) / "cache")
         subprocess.run(cmd, cwd=source, env=env, capture_output=True, check=True)      # fill the caches
         out = []
@@ -69,6 +74,16 @@ def warm_simulate(source: Path, runs: int, t_end: str = T_END) -> list[float]:
             t0 = time.perf_counter()
             subprocess.run(cmd, cwd=source, env=env, capture_output=True, check=True)
             out.append(time.perf_counter() - t0)
+    return out
+
+
+def imports_only(source: Path, runs: int) -> list[float]:
+    out = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", IMPORTS], cwd=source, env=env_for(source, Path(tempfile.gettempdir())),
+                       capture_output=True, check=True)
+        out.append(time.perf_counter() - t0)
     return out
 
 
@@ -95,6 +110,10 @@ def main(argv=None) -> int:
         medians[label] = (report("cold design, wall (design only)", wall),
                           report(f"warm simulate --t-end {t_end} (process)", warm_simulate(source, args.runs, t_end)))
         report("cold design, CPU of all threads", cpu)
+        if source == ROOT:
+            report(f"warm simulate --t-end {t_end} --format npz", warm_simulate(source, args.runs, t_end,
+                                                                               ("--format", "npz")))
+            report("imports of simulate alone (process)", imports_only(source, args.runs))
     if args.before:
         (d1, s1), (d0, s0) = medians["this tree"], medians["before"]
         print(f"ratios before/this tree: cold design {d0 / d1:.1f}x, warm simulate {s0 / s1:.1f}x")

@@ -71,6 +71,9 @@ BENCHES = (
     Bench("sweep", "bench_sweep.py", ("--cases", "48", "--mc", "200"), ("--cases", "12", "--mc", "24",
                                                                          "--noop-tasks", "200"),
           "fogen sweep executors (process pool, Dask LocalCluster) on the sampled design: runs/s and overhead"),
+    Bench("emitted", "bench_emitted.py", ("--old", "3f9313b", "--quick"), ("--old", "3f9313b", "--quick", "--skip-qemu"),
+          "the emitted C of the generator before issue 21 (3f9313b) against this one: sizes, ns per step, and "
+          "Cortex-M4F instructions per <name>_step under QEMU (issue 21 item 5)"),
     Bench("sampled_check_confusion", "sampled_check_confusion.py", (), ("--cases", "20", "--t-end", "10"),
           "the sampled-data check's verdict (fogen verify) against sampled runs of random cases: how often it "
           "says ok for a loop that diverges"),
