@@ -267,9 +267,9 @@ def test_header_opens_with_the_firmware_capsule(ctrl2):
     code = emit(ctrl2)
     h = code.files["chain2.h"]
     guide = h[:h.index("#include <stdint.h>")]
-    for needle in ("chain2_init(&c, CHAIN2_H, est0)", "time since init", "Reset: call chain2_init again",
+    for needle in ("chain2_init(&c, CHAIN2_H, est0)", "time since init", "\n * Reset: call chain2_init again",
                    "chain2_estimates(&c, est)", "Link with -lm"):
-        assert needle in guide, needle
+        assert needle in guide, needle           # each paragraph of the guide on a line of its own
     order = [h.index(s) for s in ("typedef enum", "} chain2_ctrl;", "chain2_status chain2_init(",
                                   "chain2_status chain2_step(", "chain2_status chain2_last_status(", "void chain2_control_law(",
                                   "chain2_sim_init(")]

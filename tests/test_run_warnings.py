@@ -70,6 +70,8 @@ def test_each_warning_from_a_small_run(kind, overrides, t_end, expect):
         assert w.value == pytest.approx(np.mean(np.abs(res.u[:-1]) >= 2 * (1 - 1e-9)))
     if kind == "out_of_region":
         assert w.value == np.count_nonzero(res.raw.status == res.build.manifest.status["OUT_OF_REGION"])
+        (note,) = [n for n in res.notes if "OUT_OF_REGION" in n]      # the status's meaning, from the manifest's table
+        assert "estimates are frozen for this sample" in note and "unknown status" not in note
 
 
 def test_divergence_warns_and_exits_3(tmp_path, capsys):

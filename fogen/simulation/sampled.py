@@ -300,7 +300,7 @@ def _step_notes(res: SimulationResult, code: EmittedCode | EmittedFiles, name: s
         hits = np.flatnonzero(at_samples == value)
         if refused(status):
             res.step_errors[status] = (int(hits.size), float(sample_t[hits[0]]))
-        meaning = status_codes(gains=True).get(status, (value, "unknown status"))[1]
+        meaning = status_codes(gains=True, guard=True).get(status, (value, "unknown status"))[1]
         res.notes.append(f"{name}_step returned {status} at {hits.size} samples from t = {sample_t[hits[0]]:.6g} "
                          f"({meaning})")
 

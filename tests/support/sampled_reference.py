@@ -130,7 +130,7 @@ def run_sampled_reference(ctrl: Derivation, code: EmittedCode, t_end: float, unc
             continue
         if refused(name):
             res.step_errors[name] = (int(hits.size), float(sample_t[hits[0]]))
-        meaning = status_codes(gains=True).get(name, (value, "unknown status"))[1]
+        meaning = status_codes(gains=True, guard=True).get(name, (value, "unknown status"))[1]
         res.notes.append(f"{m.name}_step returned {name} at {hits.size} samples from t = {sample_t[hits[0]]:.6g} "
                          f"({meaning})")
     return res
