@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from fogen.codegen.pipeline import Build  # noqa: E402
-from fogen.frontend.noise import chain_rows, noise_on_zn, noise_slope  # noqa: E402
+from fogen.design.model import build_model  # noqa: E402
+from fogen.design.modifications.noise_rules import chain_rows, noise_on_zn, noise_slope  # noqa: E402
 from fogen.frontend.spec import load_spec, simulation_overrides, with_overrides  # noqa: E402
 from fogen.simulation import metrics as M  # noqa: E402
 from fogen.simulation.diagnostics import CHATTER_FRACTION, chatter_threshold  # noqa: E402
@@ -47,12 +48,13 @@ def fmt(v: float, digits: int = 4) -> str:
 
 
 def run(spec):
-    res = simulate(Build(spec), mode="sampled", progress=False, samples_only=True)
+    build = Build(spec)
+    res = simulate(build, mode="sampled", progress=False, samples_only=True)
     t, u = res.t, res.column("u")
     lq = M.last_quarter(t)
     D = res.column("D")
     d_max = float(spec.design.D_max)
-    return dict(eps=float(spec.design.eps_min), dz=spec.design.dead_zone_width,
+    return dict(eps=float(build.model.eps_min), dz=build.model.dead_zone_width,
                 tv=math.nan if res.stopped else M.total_variation_rate(t[lq], u[lq]),
                 z1=math.nan if res.stopped else M.max_abs(res.column("z1"), lq), sup_u=M.max_abs(u),
                 sup_D=M.max_abs(D), at_D_max=float(np.mean(D[:-1] >= d_max * (1 - 1e-9))),
@@ -86,7 +88,7 @@ def noisy(spec0, std, t_end, *, aware: bool, dead_zone: bool = False, eps: float
         spec = with_overrides(spec, {"design.dead_zone": "auto"})
     if not aware:
         free = simulation_overrides(spec0, t_end=t_end)
-        spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, eps_min=free.design.eps_min))
+        spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, eps_min=build_model(free).eps_min))
     if eps is not None:
         spec = dataclasses.replace(spec, design=dataclasses.replace(spec.design, eps_min=eps))
     return spec
@@ -101,7 +103,7 @@ def section_noise(out: list[str], t_end: float, quick: bool) -> dict:
     out += ["## Noise on Example 1 with the `sampled` preset", "",
             f"`{EXAMPLE.relative_to(ROOT)}`, h = {h:g}, t_end = {t_end:g} s, white noise of the std below on both "
             "measured states (seed 0), sampled mode. The nominal chain at zero estimates "
-            f"(`fogen.frontend.noise.chain_rows`): z_n = {t_n} x, v without the robust term = {a_n} x.", "",
+            f"(`fogen.design.modifications.noise_rules.chain_rows`): z_n = {t_n} x, v without the robust term = {a_n} x.", "",
             "| std | layer | eps_inf | slope D_max/eps_inf | dead zone | TV(u)/s (LQ) | max abs z1 (LQ) | sup abs u "
             "| D_hat at D_max | sup abs est | status | warnings |",
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -117,11 +119,11 @@ def section_noise(out: list[str], t_end: float, quick: bool) -> dict:
                        f"{fmt(r['sup_u'])} | {100 * r['at_D_max']:.0f} % | {fmt(r['sup_est'])} | {r['status']} | "
                        f"{r['warnings']} |")
     out += ["", "The noise-aware slope minimises J(s) = (k0 D_max / (k0 + s))² + ‖(a_n − s t_n) ∘ std‖² "
-            "(`fogen.frontend.noise.noise_slope`), capped by the stability rule; the dead zone is "
+            "(`fogen.design.modifications.noise_rules.noise_slope`), capped by the stability rule; the dead zone is "
             "3 std of the noise on z_n wide (`noise_on_zn`):", "",
             "| std | noise std on z_n | 3 std (dead zone) | slope minimising J | stability slope | "
             "predicted TV(u)/s of the nominal feedback alone |", "| --- | --- | --- | --- | --- | --- |"]
-    stab = D_max / float(simulation_overrides(spec0, t_end=t_end).design.eps_min)
+    stab = D_max / float(build_model(simulation_overrides(spec0, t_end=t_end)).eps_min)
     for std in STDS[1:]:
         sz = noise_on_zn(c, [std] * len(c))
         floor = 2 / math.sqrt(math.pi) * math.sqrt(sum((a * std) ** 2 for a in a_n)) / h

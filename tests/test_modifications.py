@@ -321,8 +321,9 @@ MARK = "#<"
 
 
 def _error(text: str, key: str, *fragments: str) -> None:
+    """The reader, or a modification's rule when the model is built, refuses the text in one line."""
     with pytest.raises(SpecError) as info:
-        parse_spec(text, "plant.yaml")
+        build_model(parse_spec(text, "plant.yaml"))
     err = info.value
     (line,) = [k for k, row in enumerate(text.splitlines(), start=1) if row.rstrip().endswith(MARK)]
     assert (err.key, err.line) == (key, line), str(err)
@@ -366,15 +367,15 @@ def test_bad_modification_is_one_located_line(case):
 
 
 def test_leakage_bound_is_where_the_estimates_stop_decaying(monkeypatch):
-    """The reader's bound on a sigma-modification rate (fogen.frontend.schema.leakage_problem:
+    """The leakage's bound on a sigma-modification rate (fogen.design.modifications.leakage.problem:
     sigma lambda_max(Gamma) h^alpha < Gamma(2 + alpha)) is the line between a loop that runs and
     one the leakage alone wrecks: 10 % below it the sampled run stays bounded to t_end, 10 %
-    above it (the reader's check bypassed) it does not. sigma_theta = 1e300 used to be accepted,
+    above it (the bound bypassed) it does not. sigma_theta = 1e300 used to be accepted,
     verify passed and every step returned ERR_NONFINITE."""
     import yaml
 
     import fogen
-    import fogen.frontend.reader as reader
+    import fogen.design.modifications.leakage as leakage
     from fogen.fractional.stability import pece_limit_closed_form
 
     data = yaml.safe_load(SAMPLED.read_text())
@@ -385,8 +386,8 @@ def test_leakage_bound_is_where_the_estimates_stop_decaying(monkeypatch):
     assert below.status == "ok" and np.all(np.abs(below.est) < 100), below.summary()
     data["design"]["leakage"] = {"sigma_theta": 1.1 * bound}
     with pytest.raises(SpecError, match="sigma_theta must be below"):
-        fogen.load_spec(data)
-    monkeypatch.setattr(reader, "leakage_problem", lambda *args: None)
+        build_model(fogen.load_spec(data))
+    monkeypatch.setattr(leakage, "problem", lambda *args: None)
     above = fogen.simulate(data)
     assert above.status != "ok" and above.t[-1] < 5, above.summary()
 
@@ -394,9 +395,9 @@ def test_leakage_bound_is_where_the_estimates_stop_decaying(monkeypatch):
 def test_leakage_bound_applies_to_the_sigma_modification_with_a_step():
     """kind e: the rate sigma |z_i| depends on the error, no static bound; no sampling period:
     no step to bound."""
-    parse_spec(_with_design_lines("  leakage: {sigma_theta: 1e300, kind: e}"), "t.yaml")
+    build_model(parse_spec(_with_design_lines("  leakage: {sigma_theta: 1e300, kind: e}"), "t.yaml"))
     text = _with_design_lines("  leakage: {sigma_theta: 1e300}")
-    parse_spec(text[:text.index("simulation:")], "t.yaml")
+    build_model(parse_spec(text[:text.index("simulation:")], "t.yaml"))
 
 
 def test_preset_sampled_without_D_max_names_the_override():
@@ -424,14 +425,16 @@ def test_auto_layer_needs_room_below_the_limit():
 
 def test_preset_sampled_sets_the_adaptive_layer_and_keys_override_it():
     spec = parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20"), "t.yaml")
-    d = spec.design
+    d = build_model(spec)           # the rule's eps_inf is the model's (the spec keeps the rule)
+    assert spec.design.boundary_layer == "adaptive" and spec.design.eps_min == 0
     k0, ha = 31.0, 0.01 ** 0.95
     eps_inf = 20 * ha / (stability.DEFAULT_MARGIN * stability.sampled_limit(0.95) - k0 * ha)
     assert d.boundary_layer == "adaptive" and d.D_max == 20 and spec.region.guard
     assert eps_inf <= float(d.eps_min) <= eps_inf * (1 + 1e-2)          # rounded up to 3 digits
     assert (k0 + 20 / float(d.eps_min)) * ha <= stability.DEFAULT_MARGIN * stability.sampled_limit(0.95)
-    fixed = parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20\n  boundary_layer: 0.6"), "t.yaml")
-    assert fixed.design.boundary_layer == "fixed" and fixed.design.eps_min == R(3, 5)
+    fixed = build_model(parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20\n  boundary_layer: 0.6"),
+                                   "t.yaml"))
+    assert fixed.boundary_layer == "fixed" and fixed.eps_min == R(3, 5)
 
 
 def test_bad_modification_on_the_command_line(tmp_path):
@@ -496,7 +499,7 @@ def test_adaptive_layer_keeps_the_slope_bound(controller_of):
     the slope D_bar/eps <= D_max/eps_inf for every D_hat; verify (with the sampled check) passes."""
     auto = parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20"), "t.yaml")
     spec = parse_spec(_with_design_lines("  preset: sampled\n  D_max: 20\n  boundary_layer: adaptive"), "t.yaml")
-    assert spec.design.boundary_layer == "adaptive" and spec.design.eps_min == auto.design.eps_min
+    assert spec.design.boundary_layer == "adaptive" and build_model(spec).eps_min == build_model(auto).eps_min > 0
     ctrl = controller_of(spec)
     eps = ctrl.dag.expand(ctrl.eps)
     m = ctrl.model
@@ -620,3 +623,32 @@ simulation: {theta: [[1], [1], [1]], d: "0.5*sin(t)", r: "0", x0: [0.5, 0, 0], t
 """
     result = check_sampled(controller_of(parse_spec(text, "third.yaml")))
     assert result.status == "FAIL", result.line()
+
+
+def test_each_modification_holds_its_keys_rule_gains_and_anchor():
+    """fogen.design.modifications: every class names spec keys the reader accepts, model fields as
+    its gains, its section of docs/method.md (test_method_doc checks the anchor resolves); the
+    fields the rules set are model fields, each set by one modification, and together they are
+    every field the model's modifications have (the reader only parses them)."""
+    import dataclasses
+
+    from fogen.design.model import GAIN_FIELDS, PlantModel
+    from fogen.design.modifications import MODIFICATIONS, model_fields
+    from fogen.frontend import schema
+
+    known = ({f"design.{k}" for k in schema._DESIGN_KEYS + schema._DESIGN_OPTIONAL}
+             | {f"design.leakage.{k}" for k in schema._LEAKAGE_OPTIONAL}
+             | {f"actuator.{k}" for k in schema._ACTUATOR_KEYS + schema._ACTUATOR_OPTIONAL}
+             | {f"simulation.noise.{k}" for k in schema._NOISE_OPTIONAL})
+    fields = {f.name for f in dataclasses.fields(PlantModel)}
+    spec = load_spec(str(SAMPLED))
+    seen: dict[str, str] = {}
+    for mod in MODIFICATIONS:
+        assert mod.spec_keys and set(mod.spec_keys) <= known, mod.kind
+        assert set(mod.gain_fields) <= fields & set(GAIN_FIELDS), mod.kind
+        assert mod.anchor.startswith("docs/method.md#"), mod.kind
+        for name in mod.fields(spec):
+            assert name in fields and name not in seen, (mod.kind, name, seen.get(name))
+            seen[name] = mod.kind
+    assert set(model_fields(spec)) == set(seen)
+    assert {f for mod in MODIFICATIONS for f in mod.gain_fields} == set(GAIN_FIELDS) - {"c", "Gamma", "lam", "eta", "a"}

@@ -18,7 +18,7 @@ from fogen.core.symbols import states
 from fogen.codegen.emit import emit
 from fogen.design.derive import derive
 from fogen.design.model import build_model
-from fogen.frontend.noise import DEAD_ZONE_SIGMAS, chain_rows, noise_on_zn, noise_slope
+from fogen.design.modifications.noise_rules import DEAD_ZONE_SIGMAS, chain_rows, noise_on_zn, noise_slope
 from fogen.frontend.schema import NoiseSpec, round_up
 from fogen.frontend.spec import load_spec, simulation_overrides, with_overrides
 from fogen.simulation.sensor import measurement_noise
@@ -203,14 +203,15 @@ def test_boundary_layer_and_dead_zone_follow_the_noise():
     layer; dead_zone: auto is DEAD_ZONE_SIGMAS std of the noise on z_n wide, and the D_hat law is 0
     inside it (x = [0, z2]: z1 = alpha_1 = 0 at zero estimates, so z_2 = x_2)."""
     base = load_spec(SAMPLED)
-    stability = base.design.eps_min
-    assert simulation_overrides(base, noise=1e-3).design.eps_min == stability     # the stability rule binds
+    stability = build_model(base).eps_min          # the rules run when the model is built
+    assert build_model(simulation_overrides(base, noise=1e-3)).eps_min == stability     # the stability rule binds
     noisy = simulation_overrides(base, noise=1e-2)
-    assert noisy.design.eps_min == round_up(20 / noise_slope([30, 1], [1e-2, 1e-2], 20), 3) > stability
+    assert build_model(noisy).eps_min == round_up(20 / noise_slope([30, 1], [1e-2, 1e-2], 20), 3) > stability
     spec = with_overrides(noisy, {"design.dead_zone": "auto"})
-    width = spec.design.dead_zone_width
-    assert spec.design.dead_zone and width == round_up(DEAD_ZONE_SIGMAS * noise_on_zn([30, 1], [1e-2] * 2), 3)
-    ctrl = derive(build_model(spec))
+    model = build_model(spec)
+    width = model.dead_zone_width
+    assert model.dead_zone and width == round_up(DEAD_ZONE_SIGMAS * noise_on_zn([30, 1], [1e-2] * 2), 3)
+    ctrl = derive(model)
     law = next(f.function for f in emit(ctrl).functions if f.name == "control_law")
     est = np.zeros(ctrl.model.n_est)
     est[-1] = 1.0

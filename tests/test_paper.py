@@ -723,13 +723,15 @@ def test_run_mode_and_solver_are_checked():
 def test_deployable_variants_are_the_spec_keys():
     """Each variant is its modifications and nothing else; the layer is the one the
     sampled preset derives at that h."""
+    from fogen.design.model import build_model
+
     for run in (r for r in RUNS + DEPLOYABLE_RUNS if r.group == "deployable"):
-        d = run_spec(run).design
+        m = build_model(run_spec(run))          # the modifications as the rules resolve them
         layer = run.variant != "paper"
-        assert (d.eps_min == preset_layer(run.h)) == layer, run.id
-        assert (d.D_max is not None) == (run.variant == "layer + cap"), run.id
-        assert (d.leakage.sigma_theta > 0) == (run.variant == "layer + sigma-leakage"), run.id
-        assert d.dead_zone == (run.variant == "layer + dead zone"), run.id
+        assert (m.eps_min == preset_layer(run.h)) == layer, run.id
+        assert (m.D_max is not None) == (run.variant == "layer + cap"), run.id
+        assert (m.sigma_theta > 0) == (run.variant == "layer + sigma-leakage"), run.id
+        assert m.dead_zone == (run.variant == "layer + dead zone"), run.id
     assert float(preset_layer(0.01)) == pytest.approx(0.467) and preset_layer(0.001) < preset_layer(0.01)
 
 

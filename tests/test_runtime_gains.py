@@ -36,7 +36,7 @@ from fogen.codegen.binding import bind
 from fogen.codegen.emit import emit
 from fogen.core.errors import FogenError, SpecError
 from fogen.design.derive import derive
-from fogen.design.model import build_model
+from fogen.design.model import build_model, with_runtime_gains
 from fogen.frontend.spec import load_spec, parse_spec
 from fogen.simulation.simulate import simulate
 from fogen.toolchain.cbuild import compile_shared, load
@@ -65,9 +65,11 @@ def sampled():
 def chain3():
     """n = 3 (Gamma_3 is 3 x 3) with every modification: eps_inf, D_max, the three sigmas and the width
     of the dead zone (as dead_zone: auto sets it) are gains."""
-    spec = runtime(with_modifications(chain_spec(3), name="rgchain", **ALL_MODIFICATIONS, dead_zone_width=R(1, 20)))
-    ctrl = derive(build_model(spec))
-    return spec, ctrl, emit(ctrl)
+    spec = with_modifications(chain_spec(3), name="rgchain", **ALL_MODIFICATIONS)
+    # the width dead_zone: auto gives (its rule reads the noise, which this spec has not got)
+    model = dataclasses.replace(build_model(spec), dead_zone_width=R(1, 20))
+    ctrl = derive(with_runtime_gains(model))
+    return runtime(spec), ctrl, emit(ctrl)
 
 
 # --------------------------------------------------------------------------

@@ -43,6 +43,7 @@ from fogen.codegen.numeric import casadi_function
 from fogen.core.functions import SPEC_FUNCTIONS
 from fogen.design.vocabulary import SmoothSign
 from fogen.design.derive import Derivation
+from fogen.design.modifications import BoundaryLayer, DeadZone, Leakage, Projection
 from fogen.codegen.binding import open_library
 from fogen.codegen.emit import EmittedCode
 from fogen.core.errors import FogenError
@@ -299,25 +300,21 @@ class _Modifications:
         self.dead_zone = None if m.dead_zone_width is None else _value(m.dead_zone_width, gains)
 
     def eps(self, t: float, D_hat: float) -> float:
-        if self.m.boundary_layer == "adaptive":
-            return max(math.exp(-self.a * t), self.eps_min * self.D_bar(D_hat) / self.D_max)
-        return max(math.exp(-self.a * t), self.eps_min)
+        return BoundaryLayer.epsilon_value(self.m.boundary_layer, self.a, self.eps_min, self.D_max, t,
+                                           self.D_bar(D_hat))
 
     def D_bar(self, D_hat: float) -> float:
-        return D_hat if self.D_max is None else min(max(D_hat, 0.0), self.D_max)
+        return Projection.clamped_value(self.D_max, D_hat)
 
     def drive(self, z_n: float, eps: float) -> float:
         """e_n: z_n, or z_Delta = z_n - sat_w(z_n) with the dead zone (w = eps, or its own width)."""
-        w = eps if self.dead_zone is None else self.dead_zone
-        return z_n - min(max(z_n, -w), w) if self.m.dead_zone else z_n
+        return DeadZone.error_value(self.m.dead_zone, self.dead_zone, z_n, eps)
 
     def weight(self, z_i: float) -> float:
-        return 1.0 if self.m.leakage_kind == "sigma" else abs(z_i)
+        return Leakage.weight_value(self.m.leakage_kind, z_i)
 
     def projected(self, f: float, D_hat: float) -> float:
-        if self.D_max is not None and D_hat >= self.D_max and f > 0.0:
-            return 0.0
-        return f
+        return Projection.law_value(self.D_max, D_hat, f)
 
 
 def check_identity(ctrl: Derivation, points: int, seed: int) -> CheckResult:

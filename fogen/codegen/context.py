@@ -23,6 +23,7 @@ from fogen.codegen.ir import GraphFunction
 from fogen.codegen.signatures import CSignature, wrap
 from fogen.core.precision import Precision
 from fogen.design.model import PlantModel
+from fogen.design.modifications import MODIFICATIONS
 from fogen.fractional.differentiator import design_differentiator
 from fogen.fractional.fixed_memory import FixedMemoryScheme, design_scheme
 
@@ -153,12 +154,9 @@ def design_constants(m: PlantModel, printer: CPrinter) -> tuple[tuple[str, str, 
     for i, G in enumerate(m.Gamma, start=1):
         vals = ", ".join(lit(float(v)) for v in G)
         out.append((f"Gamma_{i}", "{ " + vals + " }", f"{G.rows} x {G.cols} row-major"))
-    out += [("eta", lit(float(m.eta)), ""), ("a", lit(float(m.a)), "eps(t) = exp(-a t)"),
-            ("eps_min", lit(float(m.eps_min)), "eps floor; 0: the paper")]
-    if m.D_max is not None:
-        out.append(("D_max", lit(float(m.D_max)), "D_hat is kept in [0, D_max]: projection through its history"))
-    if m.dead_zone_width is not None:
-        out.append(("dead_zone", lit(float(m.dead_zone_width)), "the z_n-driven laws stop for |z_n| <= dead_zone"))
+    out += [("eta", lit(float(m.eta)), ""), ("a", lit(float(m.a)), "eps(t) = exp(-a t)")]
+    for mod in MODIFICATIONS:
+        out += mod.c_constants(m, lit)
     return tuple(out)
 
 

@@ -21,8 +21,8 @@ one of the robust-term variants sign(z), atan(10 z). Every quantity is a
 named intermediate of an ExprDAG (see dag.py), so the derivation scales to
 high n.
 
-The deployable modifications (modifications.py, docs/method.md#deployable-modifications),
-all off by default:
+The deployable modifications (fogen.design.modifications, one class each, with the hooks
+this recursion calls; docs/method.md#deployable-modifications), all off by default:
 
     eps     = max(exp(-a t), eps_inf)                       boundary layer (adaptive: max(exp(-a t), eps_inf D_bar/D_max))
     u       = [... - s(z_n) D_bar ...] / g(x),  D_bar = min(max(D_hat, 0), D_max)
@@ -41,7 +41,7 @@ import sympy as sp
 
 from fogen.design.dag import ExprDAG
 from fogen.design.model import PlantModel
-from fogen.design.modifications import dead_zone_error, leakage_weight, projected, saturate
+from fogen.design.modifications import BoundaryLayer, DeadZone, Leakage, Projection, Saturation
 from fogen.design.vocabulary import ChainRule, Label, OneBased, RobustTerm
 
 
@@ -82,13 +82,8 @@ def derive(model: PlantModel) -> Derivation:
 
     D_used: sp.Expr = m.D_hat
     if m.D_max is not None:     # the projected value u uses (docs/method.md#d-max-projection)
-        D_used = dag.define("D_bar", saturate(m.D_hat, 0, m.D_max), Label("D_bar", r"\bar{D}", "projection"))
-    eps = sp.exp(-m.a * m.t)
-    if m.boundary_layer == "adaptive":      # eps >= D_bar / s_max, s_max = D_max / eps_inf (docs/method.md#boundary-layer)
-        eps = sp.Max(eps, m.eps_min * D_used / m.D_max)
-    elif m.eps_min > 0:
-        eps = sp.Max(eps, m.eps_min)
-    eps = dag.define("eps", eps, Label("eps", r"\epsilon", "eps"))
+        D_used = dag.define("D_bar", Projection.clamped(m), Label("D_bar", r"\bar{D}", "projection"))
+    eps = dag.define("eps", BoundaryLayer.epsilon(m, D_used), Label("eps", r"\epsilon", "eps"))
 
     z: list[sp.Expr] = []
     alpha: list[sp.Expr] = []
@@ -113,7 +108,7 @@ def derive(model: PlantModel) -> Derivation:
 
     def leak(sigma, i: int, estimate):
         """-sigma w_i est, inside the law's gain (docs/method.md#leakage); 0 without leakage."""
-        return -sigma * leakage_weight(m.leakage_kind, z[i - 1]) * estimate if sigma > 0 else sp.Integer(0)
+        return -sigma * Leakage.weight(m.leakage_kind, z[i - 1]) * estimate if sigma > 0 else sp.Integer(0)
 
     def rho_law(i: int) -> sp.Expr:
         """D^a rho_hat_{i-1} = lambda_{i-1} (e_i - sigma_rho w_i rho_hat_{i-1}) (eq:eqALi; leakage)."""
@@ -155,10 +150,10 @@ def derive(model: PlantModel) -> Derivation:
         if i == n and m.chi is not None:     # anti-windup: step n works on zbar_n = z_n - chi (docs/method.md#actuator-limits)
             zbar = named("zbar", z[n - 1] - m.chi, "z", rf"\bar{{z}}_{{{n}}}", n)
             drive[i] = zbar
-            core = core + m.c[n - 1] * (z[n - 1] - zbar) - m.aux_gain * m.chi
+            core = Saturation.corrected_core(m, core, z[n - 1], zbar)
         if i == n and m.dead_zone:
             width = eps if m.dead_zone_width is None else m.dead_zone_width
-            drive[i] = named("z_dz", dead_zone_error(drive[n], width), "dead_zone", r"z_{\Delta}", n)
+            drive[i] = named("z_dz", DeadZone.error(drive[n], width), "dead_zone", r"z_{\Delta}", n)
         law_i = m.Gamma[i - 1] * phi_v[i - 1] * drive[i]
         if m.sigma_theta > 0:
             law_i = m.Gamma[i - 1] * (phi_v[i - 1] * drive[i] + sp.ImmutableMatrix([leak(m.sigma_theta, i, s) for s in th]))
@@ -172,7 +167,7 @@ def derive(model: PlantModel) -> Derivation:
             u = named("u_ctrl", (core - s_n * D_used) / m.g, "u", "u")                   # eq:equn
             if m.saturation is not None:     # the actuator's limit (docs/method.md#actuator-limits)
                 v = u
-                u = named("u_sat", saturate(v, -m.u_max, m.u_max), "u", r"\operatorname{sat}(u)")
+                u = named("u_sat", Saturation.limited(m, v), "u", r"\operatorname{sat}(u)")
 
     rho_laws = [named(f"law_rho{i}", rho_law(i + 1), "law", rf"D^{{\alpha}}\hat{{\rho}}_{{{i}}}", i)
                 for i in range(1, n)]                                                   # eq:eqALi
@@ -181,11 +176,11 @@ def derive(model: PlantModel) -> Derivation:
         D_law = m.eta * (drive[n] * s_n + leak(m.sigma_D, n, m.D_hat))
     if m.D_max is not None:     # the free law, then its projection onto [0, D_max]
         D_law = named("law_D_free", D_law, "law_free", r"f_{\hat{D}}")
-        D_law = projected(D_law, m.D_hat, m.D_max)
+        D_law = Projection.law(D_law, m.D_hat, m.D_max)
     D_law = named("law_D", D_law, "law", r"D^{\alpha}\hat{D}")
     laws = [e for vec in theta_law for e in vec] + rho_laws + [D_law]
     if m.chi is not None:      # D^a chi = -c_chi chi + g (sat(v) - v): what the actuator did not deliver
-        laws.append(named("law_chi", -m.aux_gain * m.chi + m.g * (u - v), "law", r"D^{\alpha}\chi"))
+        laws.append(named("law_chi", Saturation.auxiliary_law(m, u, v), "law", r"D^{\alpha}\chi"))
     laws = tuple(laws)
 
     rhs = [m.x[i] + (m.phi[i - 1].T * m.theta[i - 1])[0] for i in range(1, n)]

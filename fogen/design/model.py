@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from fogen.core import symbols
+from fogen.design.modifications import MODIFICATIONS, model_fields
 from fogen.design.vocabulary import Label
 from fogen.frontend.schema import (
     DEFAULT_REGION_D,
@@ -120,7 +121,6 @@ class PlantModel:
     lam: tuple[sp.Rational, ...]
     eta: sp.Rational
     a: sp.Rational
-    eps_min: sp.Rational
     robust: str
     chain_rule: str                            # "paper" | "extended" (terms of zeta_i)
     precision: str
@@ -132,7 +132,8 @@ class PlantModel:
     simulation: SimulationModel | None = None  # the spec's simulation section, in model layouts
     # deployable modifications (docs/method.md#deployable-modifications); defaults: the paper's design
     preset: str = "paper"
-    boundary_layer: str | None = None          # None | "fixed" | "auto"; the floor itself is eps_min
+    eps_min: sp.Rational = sp.Integer(0)       # the floor of eps: eps_inf of a boundary layer, or design.eps_min
+    boundary_layer: str | None = None          # None | "fixed" | "auto" | "adaptive"; the floor itself is eps_min
     D_max: sp.Rational | None = None           # D_hat projected to [0, D_max], the clamped value in u
     sigma_theta: sp.Rational = sp.Integer(0)   # leakage rates of the theta_hat, rho_hat, D_hat laws
     sigma_rho: sp.Rational = sp.Integer(0)
@@ -155,8 +156,7 @@ class PlantModel:
     @property
     def modified(self) -> bool:
         """True when any deployable modification is on (the design is not the paper's)."""
-        return (self.eps_min > 0 or self.D_max is not None or self.dead_zone
-                or any(s > 0 for s in (self.sigma_theta, self.sigma_rho, self.sigma_D)))
+        return any(mod.active(self) for mod in MODIFICATIONS)
 
     @property
     def runtime_gains(self) -> bool:
@@ -234,7 +234,8 @@ def build_model(spec: PlantSpec) -> PlantModel:
                         rf"\hat{{\rho}}_{{{i}}}"))
     est.append(Slot(D_hat.name, D_hat, "D_hat: estimate of the disturbance bound D", r"\hat{D}"))
     design = spec.design
-    chi = sp.Symbol("chi", real=True) if design.saturation == "auxiliary" else None
+    modified = model_fields(spec)          # the modifications' rules (fogen.design.modifications)
+    chi = modified["chi"]
     if chi is not None:
         est.append(Slot(chi.name, chi, "chi: state of the anti-windup auxiliary system (docs/method.md#actuator-limits)",
                         r"\chi"))
@@ -244,7 +245,6 @@ def build_model(spec: PlantSpec) -> PlantModel:
         Slot(s.name, s, f"theta_{i}[{k}]: true parameter", rf"\theta_{{{i},{k}}}")
         for i in range(1, n + 1) for k, s in enumerate(theta[i - 1], start=1)
     )
-    actuator = spec.actuator
     model = PlantModel(
         name=spec.name, n=n, p=p, q=q, alpha=spec.alpha,
         x=symbols.states(n),
@@ -255,19 +255,11 @@ def build_model(spec: PlantSpec) -> PlantModel:
         theta=theta, theta_slots=theta_slots,
         d=sp.Symbol("d", real=True), u=sp.Symbol("u", real=True),
         c=design.c, Gamma=design.Gamma, lam=design.lam, eta=design.eta, a=design.a,
-        eps_min=design.eps_min, robust=design.robust, chain_rule=design.chain_rule,
+        robust=design.robust, chain_rule=design.chain_rule,
         precision=spec.precision, spec_hash=spec.spec_hash,
         **_integrator_fields(spec),
         simulation=_simulation(spec),
-        preset=design.preset, boundary_layer=design.boundary_layer, D_max=design.D_max,
-        sigma_theta=design.leakage.sigma_theta, sigma_rho=design.leakage.sigma_rho,
-        sigma_D=design.leakage.sigma_D, leakage_kind=design.leakage.kind, dead_zone=design.dead_zone,
-        dead_zone_width=design.dead_zone_width, region=_region(spec, est),
-        u_max=actuator.u_max if actuator is not None else None,
-        rate_max=actuator.rate_max if actuator is not None else None,
-        saturation=design.saturation,
-        aux_gain=(design.aux_gain if design.aux_gain is not None else design.c[-1]) if chi is not None else None,
-        chi=chi,
+        preset=design.preset, region=_region(spec, est), **modified,
     )
     return with_runtime_gains(model) if design.runtime_gains else model
 
@@ -293,8 +285,7 @@ def _region(spec: PlantSpec, est: list[Slot]) -> OperatingRegion:
 CHI_BOX = (-1.0, 1.0)    # where verify draws the auxiliary state chi (it is not part of the spec's region)
 
 #: The PlantModel fields with_runtime_gains turns into gain symbols (and constant() back).
-GAIN_FIELDS = ("c", "Gamma", "lam", "eta", "a", "eps_min", "D_max", "sigma_theta", "sigma_rho", "sigma_D",
-               "dead_zone_width")
+GAIN_FIELDS = ("c", "Gamma", "lam", "eta", "a") + tuple(f for mod in MODIFICATIONS for f in mod.gain_fields)
 
 
 def with_runtime_gains(m: PlantModel) -> PlantModel:
@@ -333,19 +324,9 @@ def with_runtime_gains(m: PlantModel) -> PlantModel:
     lam = tuple(gain(f"lambda{i}", v, f"lambda_{i} > 0", latex=rf"\lambda_{{{i}}}") for i, v in enumerate(m.lam, start=1))
     eta = gain("eta", m.eta, "eta > 0", latex=r"\eta")
     a = gain("a", m.a, "a > 0: eps(t) = exp(-a t)")
-    eps_min = gain("eps_inf", m.eps_min, "eps_inf > 0: the floor of eps (boundary layer)", latex=r"\epsilon_{\infty}") \
-        if m.eps_min > 0 else m.eps_min
-    D_max = gain("D_max", m.D_max, "D_max > 0: D_hat is kept in [0, D_max]", latex=r"D_{\max}") \
-        if m.D_max is not None else None
-    sigma = {}
-    for key, value, used in (("theta", m.sigma_theta, True), ("rho", m.sigma_rho, m.n > 1), ("D", m.sigma_D, True)):
-        sigma[key] = (gain(f"sigma_{key}", value, f"sigma_{key} > 0: leakage rate",
-                           latex=rf"\sigma_{{\{key}}}" if key != "D" else r"\sigma_{D}")
-                      if value > 0 and used else value)
-    width = gain("dead_zone", m.dead_zone_width, "dead_zone > 0: the half-width of the dead zone on z_n",
-                 latex=r"\delta") if m.dead_zone_width is not None else None
-    fields = dict(c=c, Gamma=tuple(Gamma), lam=lam, eta=eta, a=a, eps_min=eps_min, D_max=D_max,
-                  sigma_theta=sigma["theta"], sigma_rho=sigma["rho"], sigma_D=sigma["D"], dead_zone_width=width)
+    fields = dict(c=c, Gamma=tuple(Gamma), lam=lam, eta=eta, a=a)
+    for mod in MODIFICATIONS:          # eps_inf, D_max, sigma_theta, sigma_rho, sigma_D, dead_zone: those in force
+        fields.update(mod.runtime_gains(m, gain))
     return dataclasses.replace(m, gains=tuple(gains), **fields)
 
 

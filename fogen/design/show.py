@@ -13,6 +13,7 @@ from sympy.printing.latex import LatexPrinter
 
 from fogen.design.derive import Derivation
 from fogen.design.model import PlantModel
+from fogen.design.modifications import MODIFICATIONS
 from fogen.design.vocabulary import Label
 
 
@@ -40,21 +41,8 @@ def modification_lines(m: PlantModel) -> list[str]:
         m = m.constant()
     if m.preset != "paper":
         out.append(f"# preset {m.preset} (docs/method.md#deployable-modifications)")
-    if m.boundary_layer is not None:
-        floor = "eps_inf D_bar/D_max" if m.boundary_layer == "adaptive" else "eps_inf"
-        out.append(f"# boundary layer: eps = max(exp(-a t), {floor}), eps_inf = {float(m.eps_min):g} ({m.boundary_layer})")
-    elif m.eps_min > 0:
-        out.append(f"# epsilon floor eps_min = {float(m.eps_min):g} (docs/method.md#epsilon-floor)")
-    if m.D_max is not None:
-        out.append(f"# D_max = {float(m.D_max):g}: u uses D_bar = min(max(D_hat, 0), D_max); the D_hat law is projected")
-    sigmas = [(k, v) for k, v in (("theta", m.sigma_theta), ("rho", m.sigma_rho), ("D", m.sigma_D)) if v > 0]
-    if sigmas:
-        kind = "sigma-modification (w = 1)" if m.leakage_kind == "sigma" else "e-modification (w = |z_i|)"
-        out.append(f"# leakage {kind}: " + ", ".join(f"sigma_{k} = {float(v):g}" for k, v in sigmas))
-    if m.dead_zone:
-        w = "eps" if m.dead_zone_width is None else f"{float(m.dead_zone_width):g}"
-        out.append(f"# dead zone: the z_n-driven laws use z_dz = z_n - min(max(z_n, -{w}), {w})"
-                   + (" (auto: from the measurement noise)" if m.dead_zone_width is not None else ""))
+    for mod in MODIFICATIONS:
+        out += mod.show(m)
     return out
 
 

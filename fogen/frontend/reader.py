@@ -21,12 +21,11 @@ from fogen.core.precision import Precision
 from fogen.core.symbols import states
 from fogen.frontend.expr import constant_out_of_range
 from fogen.frontend.gain_check import g_findings
-from fogen.frontend.noise import noise_dead_zone
 from fogen.frontend.reader_base import _Field
 from fogen.frontend.reader_design import _DesignReader
 from fogen.frontend.reader_region import _RegionReader
 from fogen.frontend.reader_simulation import _SimulationReader
-from fogen.frontend.schema import PRECISIONS, PlantSpec, _TOP_KEYS, _TOP_OPTIONAL, leakage_problem
+from fogen.frontend.schema import PRECISIONS, PlantSpec, _TOP_KEYS, _TOP_OPTIONAL
 from fogen.frontend.yaml_tree import shorten
 
 
@@ -65,10 +64,6 @@ class _Reader(_DesignReader, _SimulationReader, _RegionReader):
         design = self.design(top["design"], n, q, actuator)
         simulation = self.simulation(top["simulation"], p, q) if "simulation" in top else None
         integrator = self.integrator(top.get("integrator"), simulation, alpha)
-        design = self.boundary_layer(noise_dead_zone(self, design, simulation), alpha, integrator, simulation)
-        problem = leakage_problem(alpha, integrator.h if integrator else None, design)
-        if problem is not None:
-            self.fail(*problem)
         region = self.region(top.get("region"), n, design)
         self.domains(phi, g, region, simulation)
         self.precision_range(Precision(precision))

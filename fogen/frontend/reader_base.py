@@ -77,15 +77,18 @@ class _ReaderBase:
         return self.lines[path]
 
     def fail(self, path: str, message: str, at: str | None = None) -> NoReturn:
+        raise self.error(path, message, at)
+
+    def error(self, path: str, message: str, at: str | None = None) -> SpecError:
         """SpecError for the key `path`, located at `at` (default the key itself; e.g. a missing
         key at the key that asks for it): its YAML line, or its origin when overridden."""
         where = path if at is None else at
         origin = self.origin(where)
         if origin is not None:      # an overridden value has no YAML line: say where it came from
-            raise SpecError(self.source, f"{path} ({origin})", message)
+            return SpecError(self.source, f"{path} ({origin})", message)
         if self.overridden:
             message += f" (with {', '.join(sorted(set(self.overridden.values())))})"
-        raise SpecError(self.source, path, message, self.line(where))
+        return SpecError(self.source, path, message, self.line(where))
 
     def origin(self, path: str) -> str | None:
         """Where the value at `path` (or at an overridden parent of it) came from, if overridden."""

@@ -1,43 +1,31 @@
 """The spec reader's deployable modifications of the design
-(docs/method.md#deployable-modifications): `_ModificationsReader` reads design.preset,
-boundary_layer, D_max, dead_zone and leakage into the DesignSpec fields they set, and
-resolves boundary_layer: auto | adaptive once the sampling period is known
-(docs/method.md#boundary-layer; with measurement noise at least the noise-aware layer).
+(docs/method.md#deployable-modifications): `_ModificationsReader` parses design.preset,
+boundary_layer, D_max, dead_zone and leakage into the DesignSpec fields they set. Their rules
+(the eps_inf of boundary_layer: auto | adaptive, the width of dead_zone: auto, the bound on a
+leakage rate) run when the model is built: fogen.design.modifications.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 import sympy as sp
 
-from fogen.frontend.noise import noise_slope, noise_std
 from fogen.frontend.reader_base import _ReaderBase
-from fogen.frontend.schema import (
-    AUTO_LAYER_DIGITS,
-    LAYER_RULES,
-    LEAKAGE_KINDS,
-    PRESETS,
-    DesignSpec,
-    IntegratorSpec,
-    LeakageSpec,
-    SimulationSpec,
-    _LEAKAGE_OPTIONAL,
-    round_up,
-)
+from fogen.frontend.schema import LAYER_RULES, LEAKAGE_KINDS, PRESETS, LeakageSpec, _LEAKAGE_OPTIONAL
 from fogen.frontend.yaml_tree import TAG, Scalar
 
 _ADAPTIVE_TEXT = Scalar("adaptive", TAG + "str")   # the sampled preset's layer (docs/method.md#presets)
 
 
 class _ModificationsReader(_ReaderBase):
-    """design.preset, boundary_layer, D_max, dead_zone, leakage; the boundary layer's auto rules."""
+    """design.preset, boundary_layer, D_max, dead_zone, leakage."""
 
     def modifications(self, design: dict[str, Any], eps_min: sp.Rational) -> dict[str, Any]:
         """preset, boundary_layer, D_max, leakage, dead_zone; the DesignSpec fields they set.
-        A preset gives defaults; a key written in the design overrides them. boundary_layer: auto
-        is resolved once the sampling period is known (see `boundary_layer`)."""
+        A preset gives defaults; a key written in the design overrides them. boundary_layer: auto |
+        adaptive keeps eps_min 0 and dead_zone: auto has no width yet: their rules set them
+        (fogen.design.modifications)."""
         preset = self.option(design, "preset", "design.preset", PRESETS)
         D_max = self.positive(design["D_max"], "design.D_max", "the bound D_max of D_hat") if "D_max" in design else None
         layer = design.get("boundary_layer", _ADAPTIVE_TEXT if preset == "sampled" else None)
@@ -63,7 +51,7 @@ class _ModificationsReader(_ReaderBase):
                     self.fail("design.boundary_layer", f"the boundary layer eps_inf must be > 0, got {layer.text}")
                 out.update(boundary_layer="fixed", eps_min=number)
         auto = isinstance(design.get("dead_zone"), Scalar) and design["dead_zone"].text.strip() == "auto"
-        dead_zone = "auto" if auto else self.flag(design, "dead_zone", "design.dead_zone")   # auto: resolved later
+        dead_zone = "auto" if auto else self.flag(design, "dead_zone", "design.dead_zone")   # auto: its rule sizes it
         if dead_zone is True and out["boundary_layer"] is None and eps_min <= 0:
             self.fail("design.dead_zone", "the dead zone |z_n| <= eps needs a boundary layer "
                                           "(design.boundary_layer or preset: sampled): without one eps(t) -> 0")
@@ -84,26 +72,3 @@ class _ModificationsReader(_ReaderBase):
                 sigmas[key] = sigma
         kind = self.option(sec, "kind", "design.leakage.kind", LEAKAGE_KINDS)
         return LeakageSpec(**sigmas, kind=kind)
-
-    def boundary_layer(self, design: DesignSpec, alpha: sp.Rational,
-                       integrator: IntegratorSpec | None, simulation: SimulationSpec | None = None) -> DesignSpec:
-        """Resolve boundary_layer: auto | adaptive, eps_inf = D_max h^a / (mu lambda* - k0 h^a), rounded up
-        (docs/method.md#boundary-layer); the sampling period h is the integrator's. With measurement
-        noise (simulation.noise.std), at least the noise-aware layer (fogen.frontend.noise.noise_slope)."""
-        rule = design.boundary_layer
-        if rule not in LAYER_RULES:
-            return design
-        if integrator is None:
-            self.fail("design.boundary_layer", f"boundary_layer: {rule} needs the sampling period: "
-                                               "give integrator.h (or simulation.h)")
-        from fogen.fractional.stability import auto_boundary_layer
-
-        k0 = float(sum(design.c))
-        try:
-            eps_inf = auto_boundary_layer(float(alpha), float(integrator.h), float(design.D_max), k0)
-        except ValueError as exc:
-            self.fail("design.boundary_layer", f"boundary_layer: {rule} at h = {integrator.h}: {exc}")
-        std = noise_std(simulation)
-        if std is not None:
-            eps_inf = max(eps_inf, float(design.D_max) / noise_slope(design.c, std, float(design.D_max)))
-        return dataclasses.replace(design, eps_min=round_up(eps_inf, AUTO_LAYER_DIGITS))

@@ -56,11 +56,12 @@ class DesignSpec:
     # deployable modifications (docs/method.md#deployable-modifications); the defaults are the paper's design
     preset: str = "paper"                      # paper | sampled
     boundary_layer: str | None = None          # None, "fixed" (a number; eps_min holds it), "auto" or "adaptive"
-                                               # (eps_min resolved by the rule; adaptive: eps >= eps_min D_bar/D_max)
+                                               # (eps_min 0 here: the model's is the rule's, adaptive: eps >= eps_min
+                                               # D_bar/D_max; fogen.design.modifications.boundary_layer)
     D_max: sp.Rational | None = None           # projection of D_hat to [0, D_max] (docs/method.md#d-max-projection)
     leakage: LeakageSpec = LeakageSpec()       # docs/method.md#leakage
-    dead_zone: bool = False                    # z_n-driven laws use z_Delta (docs/method.md#dead-zone)
-    dead_zone_width: sp.Rational | None = None  # the zone |z_n| <= width (dead_zone: auto, from the noise); None: eps
+    dead_zone: bool | str = False              # z_n-driven laws use z_Delta (docs/method.md#dead-zone); "auto":
+                                               # its width from the noise (fogen.design.modifications.dead_zone)
     # the gains as run-time inputs of the emitted C (a <name>_gains struct; docs/method.md#runtime-gains);
     # the values above are their defaults
     runtime_gains: bool = False
@@ -242,41 +243,6 @@ def integrator_design_problem(alpha, h, horizon, tol) -> tuple[str, str] | None:
             f"the design horizon of {steps:.3g} steps (horizon {_num(horizon)} / h {_num(h)}) at tol {tol_f:g} "
             f"needs more than the 80 exponential modes the kernel fit allows: at this tol the horizon "
             f"can be at most {limit:.3g} steps (or loosen integrator.tol)")
-    return None
-
-
-def leakage_problem(alpha, h, design: DesignSpec) -> tuple[str, str] | None:
-    """(key, one-line message) when a leakage rate of the sigma-modification makes the loop
-    meaningless at the sampling period h, else None (also without h: no step is emitted).
-
-    With w = 1 each leaky law holds the linear mode D^a est = -sigma k est, k = lambda_max(Gamma_i)
-    (sigma_theta), lambda_i (sigma_rho) or eta (sigma_D), integrated by the controller's own PECE
-    every h. That mode is stable only for sigma k h^a < lambda*_PECE = Gamma(2 + a)
-    (fogen.fractional.stability): beyond it the leakage, meant to keep the estimates bounded,
-    makes them grow by itself until the loop diverges or every step returns ERR_NONFINITE.
-    The e-modification's rate sigma |z_i| k depends on the error: no bound here."""
-    leak = design.leakage
-    if h is None or leak.kind != "sigma" or not leak.active:
-        return None
-    import numpy as np
-
-    from fogen.fractional.stability import pece_limit_closed_form
-
-    limit = pece_limit_closed_form(float(alpha))
-    ha = float(h) ** float(alpha)
-    laws = (("sigma_theta", leak.sigma_theta, "lambda_max(Gamma_i)",
-             max(float(np.linalg.eigvalsh(np.array(g.tolist(), dtype=float)).max()) for g in design.Gamma)),
-            ("sigma_rho", leak.sigma_rho, "max lambda_i", max((float(v) for v in design.lam), default=0.0)),
-            ("sigma_D", leak.sigma_D, "eta", float(design.eta)))
-    for key, sigma, label, gain in laws:
-        z = float(sigma) * gain * ha
-        if sigma > 0 and gain > 0 and not z < limit:
-            return f"design.leakage.{key}", (
-                f"{key} {label} h^alpha = {_num(sigma)} x {gain:.4g} x {ha:.4g} = {z:.4g} is not below "
-                f"lambda* = Gamma(2 + alpha) = {limit:.4f}, the stability limit of the controller's integrator: "
-                f"the leakage by itself makes the estimates grow without bound (the loop diverges, or every "
-                f"step returns ERR_NONFINITE); at h = {_num(h)} {key} must be below {limit / (gain * ha):.4g} "
-                "(docs/method.md#leakage)")
     return None
 
 

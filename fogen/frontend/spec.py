@@ -52,7 +52,7 @@ __all__ = ["AUTO_LAYER_DIGITS", "CHAIN_RULES", "DEFAULT_HORIZON_STEPS", "DEFAULT
            "LEAKAGE_KINDS", "MAX_HORIZON_STEPS", "MAX_SIMULATION_STEPS", "PRECISIONS", "PRESETS", "ROBUST_TERMS",
            "SOE_MODE_ESTIMATE_MAX", "TOL_MIN", "DesignSpec", "InitialEstimates", "IntegratorSpec", "LeakageSpec",
            "PlantSpec", "SimulationSpec", "integrator_design_problem", "max_horizon_steps", "load_spec",
-           "parse_spec", "read_text_file", "with_overrides", "simulation_overrides"]
+           "parse_spec", "read_text_file", "with_overrides", "simulation_overrides", "located_error"]
 
 
 def load_spec(path: str | os.PathLike[str]) -> PlantSpec:
@@ -114,6 +114,15 @@ def _validate(data: Any, source: str, lines: dict[str, int], root_line: int,
     spec = _Reader(source, lines, root_line, overridden).plant(data, digest)
     # data is the caller's own (a fresh tree, or with_overrides' copy) and the reader only reads it
     return dataclasses.replace(spec, tree=data, overridden=dict(overridden or {}))
+
+
+def located_error(spec: PlantSpec, path: str, message: str, at: str | None = None) -> SpecError:
+    """The SpecError the reader raises for the key `path` of this spec (at `at`, default the key):
+    its YAML line, or the override its value came from. For the rules that run after reading
+    (fogen.design.modifications)."""
+    from fogen.frontend.reader_base import _ReaderBase
+
+    return _ReaderBase(spec.source, dict(spec.lines), 1, spec.overridden).error(path, message, at)
 
 
 def with_overrides(spec: PlantSpec, overrides: Mapping[str, Any], origin: str = "override",

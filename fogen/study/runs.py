@@ -264,7 +264,9 @@ def resolve_actuator(run: Run, csv_dir: Path, tables: dict | None = None) -> Run
 def preset_layer(h: float | None):
     """eps_inf of `preset: sampled` with D_max = 20 (examples/paper_second_order_sampled.yaml)
     at sampling period h (the example's if None): the layer of the 'layer' variants."""
-    return run_spec(Run("layer", EX1_SAMPLED, h=h)).design.eps_min
+    from fogen.design.model import build_model
+
+    return build_model(run_spec(Run("layer", EX1_SAMPLED, h=h))).eps_min      # the rule's eps_inf
 
 
 def horizon(run: Run, spec, quick: bool) -> float:

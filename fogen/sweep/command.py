@@ -33,9 +33,11 @@ def _executor(args):
 
 
 def _spec(path: str):
+    from fogen.design.model import build_model
     from fogen.frontend.spec import load_spec
 
     spec = load_spec(path)
+    build_model(spec)             # the modifications' rules refuse the spec now, not in every case
     for w in spec.warnings:
         print(f"fogen: warning: {w}", file=sys.stderr)
     if spec.simulation is None:

@@ -51,6 +51,7 @@ import yaml
 
 from fogen.core.files import make_output_dir, replace_atomically, save_figure, write_atomic
 from fogen.core.errors import EXIT_VERIFY_FAILED, FogenError
+from fogen.design.model import build_model
 from fogen.frontend.spec import PlantSpec, parse_spec
 from fogen.sweep.cases import Case
 from fogen.sweep.config import SearchParameter, SpaceConfig
@@ -246,7 +247,7 @@ def write_best_spec(ev: Evaluator, values: dict[str, float], path: Path, note: s
     header = (f"# Tuned by `fogen tune` from {ev.source} (spec {ev.spec().name}): {note}.\n"
               f"# Tuned values: {', '.join(f'{k} = {v!r}' for k, v in sorted(values.items()))}.\n")
     text = header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
-    parse_spec(text, source=str(path))                  # fails loudly rather than write a bad spec
+    build_model(parse_spec(text, source=str(path)))     # reader and rules: fail loudly rather than write a bad spec
     write_atomic(path, text)
     return path
 

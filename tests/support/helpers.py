@@ -72,19 +72,17 @@ def make_spec(phi, g=1, c=None, Gamma=None, lam=None, eta=1, a=1, name="plant",
 
 def with_modifications(spec: PlantSpec, *, name: str | None = None, boundary_layer=None, D_max=None,
                        sigma_theta=0, sigma_rho=0, sigma_D=0, kind: str = "sigma",
-                       dead_zone: bool = False, layer_rule: str = "fixed", dead_zone_width=None) -> PlantSpec:
+                       dead_zone: bool = False, layer_rule: str = "fixed") -> PlantSpec:
     """The spec with deployable modifications (docs/method.md#deployable-modifications) set
     directly on its DesignSpec: boundary_layer a number (eps_inf; layer_rule "adaptive" makes the
-    floor eps_inf D_bar/D_max), D_max, leakage, dead zone (of width eps, or dead_zone_width as
-    dead_zone: auto sets it)."""
+    floor eps_inf D_bar/D_max), D_max, leakage, dead zone (of width eps)."""
     R = sp.Rational
     design = dataclasses.replace(
         spec.design,
         eps_min=R(boundary_layer) if boundary_layer is not None else spec.design.eps_min,
         boundary_layer=layer_rule if boundary_layer is not None else spec.design.boundary_layer,
         D_max=R(D_max) if D_max is not None else None,
-        leakage=LeakageSpec(R(sigma_theta), R(sigma_rho), R(sigma_D), kind), dead_zone=dead_zone,
-        dead_zone_width=None if dead_zone_width is None else R(dead_zone_width))
+        leakage=LeakageSpec(R(sigma_theta), R(sigma_rho), R(sigma_D), kind), dead_zone=dead_zone)
     return dataclasses.replace(spec, design=design, name=name or spec.name)
 
 
