@@ -82,6 +82,8 @@ def test_quick_page_has_every_run_and_the_goals(plant):
     for g in data["goals"]:
         if str(LONG_T) in "".join(g["runs"]) or "1e4" in g["goal"]:
             assert g["verdict"].startswith("not measured (--quick")
+        elif "no goal: reported" in g["goal"]:
+            assert g["verdict"] == "reported"
         else:
             assert g["verdict"] in (MET, MISSED)
     # the README's section lists the same goal lines

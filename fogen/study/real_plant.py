@@ -50,6 +50,9 @@ SATURATED_Z1 = 0.05                          # auxiliary over LONG_T: max |z1| (
 CHUA_Z1 = 0.01                               # Chua-Hartley, 40 s: max |z1| (LQ)
 
 
+NO_GUARD_ID = "rp_chua_n0_noguard"     # Chua-Hartley, preset, region.guard: false
+
+
 def base_id(plant: str, std: float) -> str:
     return f"rp_{plant}_n{_num(std)}"
 
@@ -71,6 +74,11 @@ def _runs() -> tuple[Run, ...]:
                      full_only=True, label=f"{label}, h = {REAL_PLANT_H:g}, no noise, u_max = {U_MAX_FRACTION:.0%} "
                                            f"of {reference}'s sup abs u, {sat}, {LONG_TEXT} s")
                  for sat in SATURATIONS]
+    # the guard's cost: the preset without it (where the loop leaves the region, the guard freezes the estimates)
+    example, extra, t_end, label = PLANTS["chua"]
+    runs.append(Run(NO_GUARD_ID, example, h=REAL_PLANT_H, mode="sampled", spec=(*extra, ("region.guard", False)),
+                    t_end=t_end, group="real_plant", variant="chua",
+                    label=f"{label}, region.guard: false, h = {REAL_PLANT_H:g}, noise std 0, no u_max, {t_end:g} s"))
     return tuple(runs)
 
 
@@ -138,7 +146,8 @@ def _measured(r: dict) -> str:
     return (f"TV(u)/s {fmt(r['u_tv_lq'])}, max abs z1 {fmt(r['z1_lq'])}, sup abs u {fmt(r['u_sup'])}, "
             f"sup abs estimate {fmt(max((v for _, v in r['est_sup']), default=None))}, "
             + (f"diverged at t = {fmt_time(r['diverged_at'])}" if r["diverged_at"] is not None
-               else "bounded" if r["bounded"] else "not bounded") + f" ({fmt_time(r['t_last'])} s)")
+               else "bounded" if r["bounded"] else "not bounded") + f" ({fmt_time(r['t_last'])} s)"
+            + (f"; warnings: {', '.join(r['warnings'])}" if r["warnings"] else ""))
 
 
 def goal_rows(rows: list[dict], quick: bool) -> list[dict]:
@@ -185,6 +194,10 @@ def goal_rows(rows: list[dict], quick: bool) -> list[dict]:
         out.append(_goal(g, [r_id], _measured(r), r["z1_lq"] <= CHUA_Z1 and r["diverged_at"] is None))
     else:
         out.append(_goal(g, [r_id], "-", None, "not measured (run missing)"))
+    if have(NO_GUARD_ID):
+        out.append(_goal(f"Chua-Hartley, preset with region.guard: false, {PLANTS['chua'][2]:g} s (no goal: reported, "
+                         "against the row above: what the guard costs where the loop leaves the region)",
+                         [NO_GUARD_ID], _measured(by_id[NO_GUARD_ID]), None))
     return out
 
 
