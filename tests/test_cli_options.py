@@ -116,10 +116,12 @@ def test_verify_json_and_quiet(capsys):
     summary = json.loads(out)
     checks = summary["checks"]
     assert summary["passed"] and summary["status"] == "ok" and summary["strict"] is False
-    assert [c["status"] for c in checks] == ["ok", "ok", "ok", "warn"]          # the paper's eps(t) -> 0
+    # the paper's eps(t) -> 0, and its own run chatters (the closed-loop run)
+    assert [c["status"] for c in checks] == ["ok", "ok", "ok", "warn", "warn"]
     assert [c["comparisons"] > 0 for c in checks[:3]] == [True] * 3
     warn = checks[3]
     assert warn["passed"] is True and warn["comparisons"] is None and "lambda*" in warn["message"]
+    assert checks[4]["name"].startswith("closed-loop run") and "u chatters" in checks[4]["message"]
     for c in checks:
         assert all(c[key] is None or isinstance(c[key], (int, float)) for key in ("worst", "tolerance"))
     assert _strings_that_are_numbers(summary) == []
@@ -128,7 +130,7 @@ def test_verify_json_and_quiet(capsys):
 def test_verify_strict_fails_on_a_warn(capsys):
     code, out, err = run(capsys, "verify", GOOD, "--points", "2", "--strict", "-q")
     assert code == 1 and out.splitlines()[3].startswith("WARN ")
-    assert out.splitlines()[-1].endswith("VERIFICATION FAILED (--strict: 1 WARN)")
+    assert out.splitlines()[-1].endswith("VERIFICATION FAILED (--strict: 2 WARN)")
     code, out, _ = run(capsys, "verify", GOOD, "--points", "2", "--strict", "--json", "-q")
     summary = json.loads(out)
     assert code == 1 and summary["exit_code"] == 1 and summary["status"] == "failed" and not summary["passed"]

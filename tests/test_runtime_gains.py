@@ -593,5 +593,6 @@ def test_cli_build_and_verify_runtime_gains(tmp_path):
     res = fogen_cli("verify", SAMPLED, "--runtime-gains", "--points", 10, "--json")
     assert res.returncode == 0, res.stdout + res.stderr
     checks = json.loads(res.stdout)["checks"]
-    assert len(checks) == 5 and all(c["passed"] for c in checks)
-    assert checks[-1]["name"].startswith("runtime-gain C at the default gains")
+    assert len(checks) == 6 and all(c["passed"] for c in checks)
+    assert checks[-2]["name"].startswith("runtime-gain C at the default gains")
+    assert checks[-1]["name"].startswith("closed-loop run") and checks[-1]["status"] == "ok"

@@ -76,14 +76,84 @@ def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
 @pytest.mark.parametrize("example", ["paper_second_order", "chua_hartley", "first_order",
                                      "fourth_order_vector", "nonconstant_gain"])
 def test_verify_passes_on_the_bundled_examples(example):
-    from fogen.design.derive import derive
-    from fogen.design.model import build_model
+    """Every check passes (a WARN passes), the spec's own closed-loop run included."""
+    from fogen.codegen.pipeline import Build
     from fogen.frontend.spec import load_spec
 
+    b = Build(load_spec(str(EXAMPLES / f"{example}.yaml")))
+    report = verify(b.derivation, b.code, points=100, build=b)
+    assert report.passed and report.checks[-1].name.startswith("closed-loop run"), [c.line() for c in report.checks]
 
-    ctrl = derive(build_model(load_spec(str(EXAMPLES / f"{example}.yaml"))))
-    report = verify(ctrl, emit(ctrl), points=100)
-    assert report.passed, [c.line() for c in report.checks]
+
+def _saturated(u_max: float, t_end: int = 100):
+    """The sampled example with an actuator limit u_max (below the disturbance's amplitude for u_max = 1)."""
+    from fogen.frontend.spec import load_spec, with_overrides
+
+    return with_overrides(load_spec(str(EXAMPLES / "paper_second_order_sampled.yaml")),
+                          {"actuator": {"u_max": u_max}, "simulation.t_end": t_end})
+
+
+def test_closed_loop_run_fails_where_the_spec_s_own_loop_diverges():
+    """u_max = 1 below |d| = |sin t + cos t| <= 1.41: the loop diverges at t = 11.8 s while every
+    check at points of the region passes (this verdict was "all checks passed")."""
+    from fogen.checks.closed_loop import check_closed_loop
+    from fogen.codegen.pipeline import Build
+
+    b = Build(_saturated(1))
+    check = check_closed_loop(b)
+    assert check.status == "FAIL" and not check.passed and "the run stops at t = 11.7" in check.message
+    assert check.worst < check.tol == 100
+    assert check_sampled_passes(b)
+
+
+def check_sampled_passes(b) -> bool:
+    from fogen.checks.sampled_check import check_sampled
+
+    return check_sampled(b.derivation).status == "ok"
+
+
+def test_closed_loop_run_warns_where_it_leaves_the_region_and_is_ok_inside():
+    from fogen.checks.closed_loop import check_closed_loop
+    from fogen.codegen.pipeline import Build
+    from fogen.frontend.spec import load_spec
+
+    left = check_closed_loop(Build(_saturated(3)))
+    assert left.status == "WARN" and left.passed
+    assert "leaves the operating region at t = 25.96 (x2 = 1.505 outside [-1.5, 1.5]" in left.message
+    assert "OUT_OF_REGION" not in left.message            # the guard's warning is the same finding: said once
+    chua = check_closed_loop(Build(load_spec(str(EXAMPLES / "chua_hartley.yaml"))))
+    assert chua.status == "WARN" and "x3 = 3.014 outside [-3, 3]" in chua.message
+    inside = check_closed_loop(Build(load_spec(str(EXAMPLES / "paper_second_order_sampled.yaml"))))
+    assert inside.status == "ok" and "inside the region to t = 40" in inside.message
+
+
+def test_closed_loop_run_skips_without_a_simulation():
+    import fogen
+    from fogen.checks.closed_loop import check_closed_loop
+
+    spec = chain_spec(2)
+    assert spec.simulation is None
+    check = check_closed_loop(fogen.build(spec))
+    assert check.status == "skip" and check.passed and "no simulation section" in check.message
+
+
+def test_leaves_region_names_the_first_sample_outside():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from fogen.checks.closed_loop import leaves_region
+
+    cols = {"x1": np.array([0.0, 0.5, 2.5, 0.1]), "x2": np.array([0.0, -1.0, 0.0, -3.0]),
+            "r": np.array([0.0, 0.0, 0.0, 0.0])}
+    res = SimpleNamespace(t=np.array([0.0, 0.1, 0.2, 0.3]), column=cols.__getitem__)
+    region = SimpleNamespace(x=((-1.0, 2.0), (-2.0, 2.0)), r=(-1.0, 1.0))
+    assert leaves_region(res, region).startswith("the run leaves the operating region at t = 0.2 "
+                                                 "(x1 = 2.5 outside [-1, 2]; 2 of 4 samples outside)")
+    cols["x1"][2], cols["x2"][3], cols["r"][1] = 0.0, 0.0, 1.5
+    assert "at t = 0.1 (r = 1.5 outside [-1, 1]; 1 of 4" in leaves_region(res, region)
+    cols["r"][1] = 0.0
+    assert leaves_region(res, region) is None
 
 
 def test_robust_variants_differ_only_in_the_robust_term_in_c(controller_of):

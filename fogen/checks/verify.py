@@ -37,6 +37,7 @@ import mpmath
 import numpy as np
 import sympy as sp
 
+from fogen.checks.closed_loop import check_closed_loop
 from fogen.checks.results import CheckResult, VerifyReport
 from fogen.checks.sampled_check import check_sampled
 from fogen.codegen.numeric import casadi_function
@@ -476,7 +477,9 @@ def check_runtime(ctrl: Derivation, code: EmittedCode, points: int, seed: int) -
                       REL_TOL_RUNTIME[code.precision], note=f"{equal} of {total} outputs bitwise equal")
 
 
-def verify(ctrl: Derivation, code: EmittedCode, points: int = 100, seed: int = 1) -> VerifyReport:
+def verify(ctrl: Derivation, code: EmittedCode, points: int = 100, seed: int = 1, build=None) -> VerifyReport:
+    """The checks of `fogen verify`; with `build` (the fogen.codegen.pipeline.Build of ctrl and
+    code) also the spec's own closed-loop run (fogen.checks.closed_loop)."""
     if points < 1 or seed < 0:
         raise FogenError(f"verify needs points >= 1 and seed >= 0, got points = {points}, seed = {seed}")
     checks = (
@@ -485,5 +488,6 @@ def verify(ctrl: Derivation, code: EmittedCode, points: int = 100, seed: int = 1
         check_identity(ctrl, points, seed + 2),
         check_sampled(ctrl),
         *((check_runtime(ctrl, code, points, seed + 3),) if ctrl.model.runtime_gains else ()),
+        *((check_closed_loop(build),) if build is not None else ()),
     )
     return VerifyReport(ctrl.model.name, points, checks)

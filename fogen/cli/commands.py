@@ -179,7 +179,7 @@ def cmd_verify(args, ui: Ui) -> int:
     b = _build(ui, spec, precision)
     code = b.code
     with ui.stage(f"checking at {args.points} random points (seed {args.seed})"):
-        report = verify(b.derivation, code, points=args.points, seed=args.seed)
+        report = verify(b.derivation, code, points=args.points, seed=args.seed, build=b)
     for check in report.checks:
         ui.result(check.line())
     strict_failure = args.strict and report.passed and bool(report.warned)
