@@ -6,6 +6,7 @@
     ctrl = b.controller()                           # the emitted C, compiled and bound
     u = ctrl.step(t, x, r, dr)                      # one sample of <name>_step
     res = fogen.simulate(spec, t_end=20)            # closed loop through the emitted C
+    report = fogen.verify(spec)                     # fogen verify's checks; report.passed
     fmus = fogen.export_fmu(spec, "out/fmu", plant=True)   # FMI co-simulation FMUs (docs/fmu.md)
     res.t, res.x, res.u, res.z, res.estimates["D"]; res.to_pandas(); res.plot()
 
@@ -32,6 +33,7 @@ from fogen.core.examples import example_path  # noqa: F401  (re-exported: fogen.
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from fogen.checks.results import VerifyReport
     from fogen.fmu.export import ExportedFmu
     from fogen.frontend.spec import PlantSpec
     from fogen.simulation.simulate import SimulationResult
@@ -139,6 +141,18 @@ def export_fmu(spec: SpecLike, out: str | os.PathLike[str], fmi: int = 2, precis
     check_request(b.model, spec.source, fmi, dr, plant)
     check_targets(out, spec.name, plant, force)
     return export(b.derivation, b.code, out, fmi=fmi, dr=dr, plant=plant, force=force)
+
+
+def verify(spec: SpecLike, points: int = 100, seed: int = 1, precision: str | None = None,
+           runtime_gains: bool = False) -> VerifyReport:
+    """`fogen verify`: the checks of the spec's build (docs/method.md#sampled-data-check,
+    #closed-loop-run; the README's Verification section) at `points` random points (seed).
+    report.passed (a WARN passes), report.warned (what `--strict` fails on), and per check
+    .verdict (ok | warn | fail | skip), .line() as the CLI prints it, .summary() as --json."""
+    from fogen.checks.verify import verify as run_checks
+
+    b = build(spec, precision=precision, runtime_gains=runtime_gains)
+    return run_checks(b.derivation, b.code, points=points, seed=seed, build=b)
 
 
 # -- simulation --------------------------------------------------------------------------

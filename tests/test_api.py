@@ -25,7 +25,7 @@ def second():
 
 
 def test_exports():
-    for name in ("load_spec", "build", "simulate", "example_path", "Build", "Controller", "ControllerStepError",
+    for name in ("load_spec", "build", "simulate", "verify", "example_path", "Build", "Controller", "ControllerStepError",
                  "Result", "FogenError", "SpecError", "__version__"):
         assert hasattr(fogen, name)
     assert fogen.example_path("paper_second_order") == SECOND
@@ -337,3 +337,19 @@ def test_readme_example_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "api" / "states.png").is_file()
     assert (tmp_path / "out" / "api" / "paper_second_order" / "paper_second_order.c").is_file()
+
+
+def test_verify_is_the_cli_s_checks():
+    """fogen.verify: the checks fogen verify prints, the closed-loop run last; a spec whose own
+    loop diverges (an actuator below the disturbance) does not pass."""
+    import yaml
+
+    report = fogen.verify(EXAMPLES / "paper_second_order_sampled.yaml", points=5)
+    assert report.passed and [c.verdict for c in report.checks] == ["ok"] * 5
+    assert report.checks[-1].name.startswith("closed-loop run") and not report.warned
+    data = yaml.safe_load((EXAMPLES / "paper_second_order_sampled.yaml").read_text())
+    data["actuator"] = {"u_max": 1}
+    data["simulation"]["t_end"] = 20
+    weak = fogen.verify(data, points=5)
+    assert not weak.passed and [c.verdict for c in weak.checks] == ["ok", "ok", "ok", "ok", "fail"]
+    assert "the run stops at t = 11.7" in weak.checks[-1].line()
