@@ -109,7 +109,7 @@ def run(out: Path, t_end: float) -> int:
         spec = load_spec(path)
         spec = simulation_overrides(spec, t_end=sp.Rational(repr(t_end)))
         b = fogen.build(spec, out=out / spec.name)
-        report = verify(b.derivation, b.code)
+        report = verify(b.derivation, b.code, build=b)      # with the closed-loop runs (its WARN passes)
         print(f"demo: {path.name}: C in {out / spec.name}, verify {'passed' if report.passed else 'FAILED'}",
               flush=True)
         for check in report.checks:

@@ -345,8 +345,8 @@ def test_verify_is_the_cli_s_checks():
     import yaml
 
     report = fogen.verify(EXAMPLES / "paper_second_order_sampled.yaml", points=5)
-    assert report.passed and [c.verdict for c in report.checks] == ["ok"] * 5
-    assert report.checks[-1].name.startswith("closed-loop run") and not report.warned
+    assert report.passed and [c.verdict for c in report.checks] == ["ok"] * 4 + ["warn"]
+    assert report.checks[-1].name.startswith("closed-loop run") and report.warned == [report.checks[-1]]
     data = yaml.safe_load((EXAMPLES / "paper_second_order_sampled.yaml").read_text())
     data["actuator"] = {"u_max": 1}
     data["simulation"]["t_end"] = 20

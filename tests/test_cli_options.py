@@ -127,7 +127,7 @@ def test_verify_json_and_quiet(capsys):
     assert _strings_that_are_numbers(summary) == []
 
 
-def test_verify_strict_fails_on_a_warn(capsys):
+def test_verify_strict_fails_on_a_warn(capsys, tmp_path):
     code, out, err = run(capsys, "verify", GOOD, "--points", "2", "--strict", "-q")
     assert code == 1 and out.splitlines()[3].startswith("WARN ")
     assert out.splitlines()[-1].endswith("VERIFICATION FAILED (--strict: 2 WARN)")
@@ -135,9 +135,14 @@ def test_verify_strict_fails_on_a_warn(capsys):
     summary = json.loads(out)
     assert code == 1 and summary["exit_code"] == 1 and summary["status"] == "failed" and not summary["passed"]
     assert summary["strict"] is True and [c["status"] for c in summary["checks"]][3] == "warn"
-    # the sampled preset has no WARN: --strict passes it
+    # the sampled preset WARNs: from 2 corners of its region the guard strands the loop outside it
     code, out, err = run(capsys, "verify", EXAMPLES / "paper_second_order_sampled.yaml", "--points", "2",
                          "--strict", "-q")
+    assert code == 1 and "does not return to the region" in out.splitlines()[-2], out + err
+    # without the guard it has no WARN: --strict passes it
+    spec = tmp_path / "sampled.yaml"
+    spec.write_text((EXAMPLES / "paper_second_order_sampled.yaml").read_text() + "region:\n  guard: false\n")
+    code, out, err = run(capsys, "verify", spec, "--points", "2", "--strict", "-q")
     assert code == 0 and out.splitlines()[-1].endswith("all checks passed"), out + err
 
 

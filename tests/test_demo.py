@@ -21,7 +21,7 @@ def test_demo_smoke(tmp_path):
                        capture_output=True, text=True, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("verify passed") == 2
-    lines = [line for line in r.stdout.splitlines() if "TV(u)/s" in line]
+    lines = [line for line in r.stdout.splitlines() if "TV(u)/s (last quarter)" in line]     # the comparison lines
     assert len(lines) == 2 and "paper's design" in lines[0] and "sampled preset" in lines[1]
     png = out / "demo_overlay.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

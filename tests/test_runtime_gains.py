@@ -595,4 +595,5 @@ def test_cli_build_and_verify_runtime_gains(tmp_path):
     checks = json.loads(res.stdout)["checks"]
     assert len(checks) == 6 and all(c["passed"] for c in checks)
     assert checks[-2]["name"].startswith("runtime-gain C at the default gains")
-    assert checks[-1]["name"].startswith("closed-loop run") and checks[-1]["status"] == "ok"
+    assert checks[-1]["name"].startswith("closed-loop run") and checks[-1]["status"] == "warn"
+    assert "does not return to the region" in checks[-1]["message"]         # the guard, from 2 corners

@@ -73,58 +73,67 @@ def test_a_wrong_zeta_breaks_the_identity(controller_of, monkeypatch):
     assert not check_identity(broken, points=20, seed=0).passed
 
 
+#: the bundled examples whose closed-loop run FAILs: from the corners of the region, the paper's
+#: design sampled at the example's h diverges within a few samples (docs/method.md#closed-loop-run)
+CLOSED_LOOP_FAILS = {"chua_hartley", "fourth_order_vector"}
+
+
 @pytest.mark.parametrize("example", ["paper_second_order", "chua_hartley", "first_order",
-                                     "fourth_order_vector", "nonconstant_gain"])
-def test_verify_passes_on_the_bundled_examples(example):
-    """Every check passes (a WARN passes), the spec's own closed-loop run included."""
+                                     "fourth_order_vector", "nonconstant_gain", "paper_second_order_sampled"])
+def test_verify_on_the_bundled_examples(example):
+    """Every pointwise check passes (a WARN passes); the spec's own closed-loop run passes, except
+    where the sampled loop diverges from a corner of the region (a finding, not hidden)."""
     from fogen.codegen.pipeline import Build
     from fogen.frontend.spec import load_spec
 
     b = Build(load_spec(str(EXAMPLES / f"{example}.yaml")))
     report = verify(b.derivation, b.code, points=100, build=b)
-    assert report.passed and report.checks[-1].name.startswith("closed-loop run"), [c.line() for c in report.checks]
+    *pointwise, closed = report.checks
+    assert all(c.passed or not c.applicable for c in pointwise) and closed.name.startswith("closed-loop run"), \
+        [c.line() for c in report.checks]
+    if example in CLOSED_LOOP_FAILS:
+        assert closed.status == "FAIL" and "from the corner x(0)" in closed.message and not report.passed
+    else:
+        assert closed.passed and report.passed, closed.line()
 
 
-def _saturated(u_max: float, t_end: int = 100):
-    """The sampled example with an actuator limit u_max (below the disturbance's amplitude for u_max = 1)."""
+def _sampled(overrides: dict):
+    """The sampled example with spec overrides (an actuator, a region, t_end)."""
     from fogen.frontend.spec import load_spec, with_overrides
 
-    return with_overrides(load_spec(str(EXAMPLES / "paper_second_order_sampled.yaml")),
-                          {"actuator": {"u_max": u_max}, "simulation.t_end": t_end})
+    return with_overrides(load_spec(str(EXAMPLES / "paper_second_order_sampled.yaml")), overrides)
 
 
 def test_closed_loop_run_fails_where_the_spec_s_own_loop_diverges():
     """u_max = 1 below |d| = |sin t + cos t| <= 1.41: the loop diverges at t = 11.8 s while every
-    check at points of the region passes (this verdict was "all checks passed")."""
+    check at points of the region passes (this verdict was "all checks passed"); u_max = 3: the
+    spec's run stays bounded, the one from the corner (-1.5, -1.5) diverges."""
     from fogen.checks.closed_loop import check_closed_loop
-    from fogen.codegen.pipeline import Build
-
-    b = Build(_saturated(1))
-    check = check_closed_loop(b)
-    assert check.status == "FAIL" and not check.passed and "the run stops at t = 11.7" in check.message
-    assert check.worst < check.tol == 100
-    assert check_sampled_passes(b)
-
-
-def check_sampled_passes(b) -> bool:
     from fogen.checks.sampled_check import check_sampled
+    from fogen.codegen.pipeline import Build
 
-    return check_sampled(b.derivation).status == "ok"
+    b = Build(_sampled({"actuator": {"u_max": 1}, "simulation.t_end": 100}))
+    check = check_closed_loop(b)
+    assert check.status == "FAIL" and not check.passed
+    assert "from x(0) = (0.5, -0.5) the run stops at t = 11.7" in check.message
+    assert check.worst < check.tol == 100 and check_sampled(b.derivation).status == "ok"
+    corner = check_closed_loop(Build(_sampled({"actuator": {"u_max": 3}, "simulation.t_end": 100})))
+    assert corner.status == "FAIL" and "from the corner x(0) = (-1.5, -1.5) the run stops at t = 1.71" in corner.message
 
 
-def test_closed_loop_run_warns_where_it_leaves_the_region_and_is_ok_inside():
+def test_closed_loop_run_warns_where_a_run_leaves_the_region_and_is_ok_inside():
     from fogen.checks.closed_loop import check_closed_loop
     from fogen.codegen.pipeline import Build
-    from fogen.frontend.spec import load_spec
 
-    left = check_closed_loop(Build(_saturated(3)))
-    assert left.status == "WARN" and left.passed
-    assert "leaves the operating region at t = 25.96 (x2 = 1.505 outside [-1.5, 1.5]" in left.message
-    assert "OUT_OF_REGION" not in left.message            # the guard's warning is the same finding: said once
-    chua = check_closed_loop(Build(load_spec(str(EXAMPLES / "chua_hartley.yaml"))))
-    assert chua.status == "WARN" and "x3 = 3.014 outside [-3, 3]" in chua.message
-    inside = check_closed_loop(Build(load_spec(str(EXAMPLES / "paper_second_order_sampled.yaml"))))
-    assert inside.status == "ok" and "inside the region to t = 40" in inside.message
+    # the spec's run leaves the box (x2 below -1 at t = 0.1) and comes back; the corners' runs come back
+    left = check_closed_loop(Build(_sampled({"region.x": [[-1.2, 1.2], [-1, 1]]})))
+    assert left.status == "WARN" and left.passed and "corners" not in left.message.split(": ", 1)[1]
+    assert "from x(0): the run leaves the operating region at t = 0.1 (x2 = -1.003 outside [-1, 1]" in left.message
+    # the preset's guard freezes the estimates outside the box: from 2 corners the loop stays out
+    stranded = check_closed_loop(Build(_sampled({})))
+    assert stranded.status == "WARN" and "from 2 of 4 corners the run does not return to the region" in stranded.message
+    inside = check_closed_loop(Build(_sampled({"region.guard": False})))
+    assert inside.status == "ok" and "every run inside the region to t = 40" in inside.message
 
 
 def test_closed_loop_run_skips_without_a_simulation():
@@ -135,6 +144,16 @@ def test_closed_loop_run_skips_without_a_simulation():
     assert spec.simulation is None
     check = check_closed_loop(fogen.build(spec))
     assert check.status == "skip" and check.passed and "no simulation section" in check.message
+
+
+def test_corner_states_are_every_corner_up_to_n_4_then_a_fixed_draw():
+    from fogen.checks.closed_loop import CORNERS, corner_states
+
+    assert corner_states(((-1, 1), (-2, 2))) == [(-1, -2), (-1, 2), (1, -2), (1, 2)]
+    box = tuple((-float(i), float(i)) for i in range(1, 8))
+    many = corner_states(box)
+    assert len(many) == len(set(many)) == CORNERS and many == corner_states(box)
+    assert all(abs(v) == i for c in many for i, v in enumerate(c, start=1))
 
 
 def test_leaves_region_names_the_first_sample_outside():
