@@ -132,6 +132,7 @@ def test_closed_loop_run_warns_where_a_run_leaves_the_region_and_is_ok_inside():
     # the preset's guard freezes the estimates outside the box: from 2 corners the loop stays out
     stranded = check_closed_loop(Build(_sampled({})))
     assert stranded.status == "WARN" and "from 2 of 4 corners the run does not return to the region" in stranded.message
+    assert "the region guard froze the estimates there (OUT_OF_REGION at 3982 samples from t = 0.01)" in stranded.message
     inside = check_closed_loop(Build(_sampled({"region.guard": False})))
     assert inside.status == "ok" and "every run inside the region to t = 40" in inside.message
 

@@ -63,12 +63,16 @@ def check_closed_loop(build) -> SampledCheck:
     if left is not None:
         findings.append(f"from x(0): {left}")
     findings += [w.message for w in own.warnings if w.kind != "out_of_region" or left is None]
-    away = [(x0, outside_at_the_end(r, m.region)) for x0, r in zip(corners, runs)]
-    away = [(x0, text) for x0, text in away if text is not None]
+    away = [(x0, r, outside_at_the_end(r, m.region)) for x0, r in zip(corners, runs)]
+    away = [(x0, r, text) for x0, r, text in away if text is not None]
     if away:
-        x0, text = away[0]
+        x0, first, text = away[0]
+        frozen = next((w for w in first.warnings if w.kind == "out_of_region"), None)
+        why = ("; the region guard froze the estimates there (OUT_OF_REGION at "
+               f"{int(frozen.value)} samples from t = {frozen.first_t:.6g}) and nothing brings the loop back: "
+               "firmware needs its fallback controller (docs/method.md#region-guard)") if frozen else ""
         findings.append(f"from {len(away)} of {len(corners)} corners the run does not return to the region "
-                        f"(from {_point(x0)}: {text})")
+                        f"(from {_point(x0)}: {text}{why})")
     if findings:
         return result("WARN", "; ".join(findings))
     return result("ok", f"every run inside the region to t = {reached:.6g}, no run warning")
