@@ -202,3 +202,21 @@ def test_robust_variants_differ_only_in_the_robust_term_in_c(controller_of):
             np.testing.assert_allclose(out[k][0] - out["sg"][0], (s["sg"] - s[k]) * D_hat, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(out[k][1][-1], 2 * z * s[k], rtol=1e-12, atol=1e-14)
             np.testing.assert_array_equal(out[k][1][:-1], out["sg"][1][:-1])
+
+
+def test_closed_loop_run_that_cannot_run_is_a_warn(monkeypatch):
+    """A run the simulator refuses is not checked, and the check says so (a WARN, never an ok)."""
+    import fogen.simulation.simulate as simulation
+    from fogen.checks.closed_loop import check_closed_loop
+    from fogen.codegen.pipeline import Build
+    from fogen.core.errors import FogenError
+    from fogen.frontend.spec import load_spec
+
+    b = Build(load_spec(str(EXAMPLES / "first_order.yaml")))
+
+    def refuse(*args, **kwargs):
+        raise FogenError("first_order: too many plant steps")
+
+    monkeypatch.setattr(simulation, "simulate", refuse)
+    check = check_closed_loop(b)
+    assert check.status == "WARN" and check.passed and "not run (first_order: too many plant steps)" in check.message

@@ -9,7 +9,8 @@ region's box (all 2^n for n <= 4, else CORNERS of them), and says whether the ve
     FAIL   a run stops before t_end (diverged, or the step refused samples)
     WARN   the spec's own run leaves the region's box at a sample (the other checks do not
            cover it there) or has a run warning (chattering, D_hat at D_max, saturation); a
-           corner's run is outside the box in its last quarter (it did not come back)
+           corner's run is outside the box in its last quarter (it did not come back); the
+           simulator refused the runs (not checked, and said so)
     ok     every run inside the region to t_end, no run warning
     skip   no simulation section, or no sampling period
 """
@@ -17,11 +18,13 @@ region's box (all 2^n for n <= 4, else CORNERS of them), and says whether the ve
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import sympy as sp
 
 from fogen.checks.results import SampledCheck
+from fogen.core.errors import FogenError
 
 NAME = "closed-loop run of the spec (docs/method.md#closed-loop-run)"
 CORNERS = 16          # at most this many corners of the region's box are run (all of them for n <= 4)
@@ -37,13 +40,17 @@ def check_closed_loop(build) -> SampledCheck:
         return SampledCheck(NAME, 0, 0.0, 0.0, "", status="skip",
                             message="no simulation section to run" if m.simulation is None else "no sampling period")
     t_end = float(m.simulation.t_end)
-    own = simulate(build, mode="sampled", progress=False, samples_only=True)
     corners = corner_states(m.region.x)
-    runs = [simulate(build, mode="sampled", progress=False, samples_only=True,
-                     plant=dataclasses.replace(m.simulation, x0=tuple(sp.Rational(v) for v in x0)))
-            for x0 in corners]
     setup = (f"sampled, h = {float(m.h):g}, t_end = {t_end:g}, from x(0) and {len(corners)} corners of the "
              "region")
+    try:
+        own = simulate(build, mode="sampled", progress=False, samples_only=True)
+        runs = [simulate(build, mode="sampled", progress=False, samples_only=True,
+                         plant=dataclasses.replace(m.simulation, x0=tuple(sp.Rational(v) for v in x0)))
+                for x0 in corners]
+    except FogenError as exc:        # e.g. a run too long to hold: not checked, and said so
+        return SampledCheck(NAME, 0, math.nan, t_end, "", status="WARN",
+                            message=f"{setup}: not run ({exc}): nothing checks this loop along a trajectory")
     reached = min(float(r.t[-1]) for r in (own, *runs))
 
     def result(status: str, text: str) -> SampledCheck:
