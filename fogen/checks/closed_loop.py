@@ -96,13 +96,18 @@ def corner_states(box) -> list[tuple[float, ...]]:
     return [tuple(box[i][(code >> (n - 1 - i)) & 1] for i in range(n)) for code in codes]
 
 
-def leaves_region(res, region) -> str | None:
-    """Where the run's x or r first leaves the region's box (at a logged row), or None."""
+def _outside(res, region):
+    """(x, lo, hi, out): the run's states, the box, and which state is outside it at each row."""
     x = np.column_stack([res.column(f"x{i}") for i in range(1, len(region.x) + 1)])
     lo = np.array([b[0] for b in region.x])
     hi = np.array([b[1] for b in region.x])
+    return x, lo, hi, (x < lo) | (x > hi)
+
+
+def leaves_region(res, region) -> str | None:
+    """Where the run's x or r first leaves the region's box (at a logged row), or None."""
+    x, lo, hi, out_x = _outside(res, region)
     r = res.column("r")
-    out_x = (x < lo) | (x > hi)
     out_r = (r < region.r[0]) | (r > region.r[1])
     rows = np.flatnonzero(out_x.any(axis=1) | out_r)
     if rows.size == 0:
@@ -121,12 +126,9 @@ def leaves_region(res, region) -> str | None:
 def outside_at_the_end(res, region) -> str | None:
     """Whether a run is outside the region's box in its last quarter (it did not come back: a
     run that starts on the box's corner leaves it at once, which says nothing), or None."""
-    x = np.column_stack([res.column(f"x{i}") for i in range(1, len(region.x) + 1)])
-    lo = np.array([b[0] for b in region.x])
-    hi = np.array([b[1] for b in region.x])
     t = res.t
     last = t >= t[0] + 0.75 * (t[-1] - t[0])
-    out = ((x < lo) | (x > hi)).any(axis=1) & last
+    out = _outside(res, region)[3].any(axis=1) & last
     if not out.any():
         return None
     return (f"{np.count_nonzero(out)} of the last quarter's {np.count_nonzero(last)} samples outside, "
@@ -135,4 +137,3 @@ def outside_at_the_end(res, region) -> str | None:
 
 def _point(values) -> str:
     return "(" + ", ".join(f"{float(v):g}" for v in values) + ")"
-
