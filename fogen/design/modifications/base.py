@@ -65,10 +65,3 @@ class Modification:
 def saturate(v: sp.Expr, lower: sp.Expr, upper: sp.Expr) -> sp.Expr:
     """min(max(v, lower), upper): v clamped to [lower, upper]."""
     return sp.Min(sp.Max(v, lower), upper)
-
-
-def spec_failure(spec: PlantSpec, path: str, message: str, at: str | None = None):
-    """The SpecError the reader would raise for `path` (its YAML line, or the override it came from)."""
-    from fogen.frontend.spec import located_error
-
-    return located_error(spec, path, message, at)

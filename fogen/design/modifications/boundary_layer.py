@@ -15,10 +15,11 @@ from typing import TYPE_CHECKING, Any
 
 import sympy as sp
 
-from fogen.design.modifications.base import GainMaker, Literal, Modification, spec_failure
+from fogen.design.modifications.base import GainMaker, Literal, Modification
 from fogen.design.modifications.noise_rules import noise_slope
 from fogen.frontend.noise import noise_std
 from fogen.frontend.schema import AUTO_LAYER_DIGITS, LAYER_RULES, round_up
+from fogen.frontend.spec import located_error
 
 if TYPE_CHECKING:
     from fogen.design.model import PlantModel
@@ -48,13 +49,13 @@ class BoundaryLayer(Modification):
         d = spec.design
         key = "design.boundary_layer"
         if spec.integrator is None:
-            raise spec_failure(spec, key, f"boundary_layer: {d.boundary_layer} needs the sampling period: "
+            raise located_error(spec, key, f"boundary_layer: {d.boundary_layer} needs the sampling period: "
                                           "give integrator.h (or simulation.h)")
         h = spec.integrator.h
         try:
             eps_inf = auto_boundary_layer(float(spec.alpha), float(h), float(d.D_max), float(sum(d.c)))
         except ValueError as exc:
-            raise spec_failure(spec, key, f"boundary_layer: {d.boundary_layer} at h = {h}: {exc}") from None
+            raise located_error(spec, key, f"boundary_layer: {d.boundary_layer} at h = {h}: {exc}") from None
         std = noise_std(spec.simulation)
         if std is not None:
             eps_inf = max(eps_inf, float(d.D_max) / noise_slope(d.c, std, float(d.D_max)))

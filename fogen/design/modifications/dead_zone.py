@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING, Any
 
 import sympy as sp
 
-from fogen.design.modifications.base import GainMaker, Literal, Modification, saturate, spec_failure
+from fogen.design.modifications.base import GainMaker, Literal, Modification, saturate
 from fogen.design.modifications.noise_rules import DEAD_ZONE_SIGMAS, noise_on_zn
 from fogen.frontend.noise import noise_std
 from fogen.frontend.schema import AUTO_LAYER_DIGITS, round_up
+from fogen.frontend.spec import located_error
 
 if TYPE_CHECKING:
     from fogen.design.model import PlantModel
@@ -34,7 +35,7 @@ class DeadZone(Modification):
             return dict(dead_zone=spec.design.dead_zone, dead_zone_width=None)
         std = noise_std(spec.simulation)
         if std is None:
-            raise spec_failure(spec, "design.dead_zone",
+            raise located_error(spec, "design.dead_zone",
                                "dead_zone: auto sizes the zone from the measurement noise: give "
                                "simulation.noise.std (> 0), or dead_zone: true (the boundary layer's width)")
         width = round_up(DEAD_ZONE_SIGMAS * noise_on_zn(spec.design.c, std), AUTO_LAYER_DIGITS)

@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING, Any
 
 import sympy as sp
 
-from fogen.design.modifications.base import GainMaker, Modification, spec_failure
+from fogen.design.modifications.base import GainMaker, Modification
 from fogen.frontend.schema import _num
+from fogen.frontend.spec import located_error
 
 if TYPE_CHECKING:
     from fogen.design.model import PlantModel
@@ -37,7 +38,7 @@ class Leakage(Modification):
     def fields(cls, spec: PlantSpec) -> dict[str, Any]:
         found = problem(spec.alpha, spec.integrator.h if spec.integrator else None, spec.design)
         if found is not None:
-            raise spec_failure(spec, *found)
+            raise located_error(spec, *found)
         leak = spec.design.leakage
         return dict(sigma_theta=leak.sigma_theta, sigma_rho=leak.sigma_rho, sigma_D=leak.sigma_D,
                     leakage_kind=leak.kind)
