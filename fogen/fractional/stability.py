@@ -244,7 +244,7 @@ def zoh_stability_limit(alpha: float, substeps: int | None = None, *, steps: int
 def sampled_limit(alpha: float) -> float:
     """The limit the sampled controller must respect: the smaller of lambda*_ZOH (the
     target: plant continuous, u held) and lambda*_PECE (the joint simulation). Kept per
-    process (30-digit zeta and gamma: the reader asks for it at every spec read)."""
+    process (30-digit zeta and gamma: the boundary layer's rule asks for it at every model build)."""
     return min(zoh_limit_closed_form(alpha), pece_limit_closed_form(alpha))
 
 
